@@ -1,0 +1,102 @@
+"""The complete safe guidance law (15): LOS + θ update + safeguard κ + saturation σ."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+from safeguard_nn.geometry import rotate_T
+from safeguard_nn.guidance.los import NominalGuidance, nominal_guidance
+from safeguard_nn.guidance.safeguard import critical_obstacle, in_nominal_set, safeguard
+from safeguard_nn.paths import Path
+from safeguard_nn.saturation import Saturation
+
+__all__ = ["GuidanceParameters", "SafeGuidance", "safe_guidance"]
+
+
+@dataclass(frozen=True)
+class GuidanceParameters:
+    """Tuning of the LOS law.
+
+    Attributes:
+        lookahead_m: lookahead distance Δ > 0 [m], eq. (7).
+        mu: gradient-feedback gain μ ≥ 0 of the update law (9) [1/s for arc-length paths].
+        safety_margin_m: added to every obstacle radius *for guidance only* [m] (scoring
+            always uses the true radius).
+    """
+
+    lookahead_m: float = 10.0
+    mu: float = 0.5
+    safety_margin_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not self.lookahead_m > 0 or self.lookahead_m != self.lookahead_m:
+            raise ValueError(f"guidance.lookahead_m must be > 0, got {self.lookahead_m}")
+        if not self.mu >= 0:
+            raise ValueError(f"guidance.mu must be >= 0, got {self.mu}")
+        if not self.safety_margin_m >= 0:
+            raise ValueError(f"guidance.safety_margin_m must be >= 0, got {self.safety_margin_m}")
+
+
+@dataclass(frozen=True)
+class SafeGuidance:
+    """Output of the safe guidance law (15) at one state; leading dims (..., S).
+
+    Attributes:
+        nominal: the LOS quantities (ε, z_Δ, κ̄, θ̇, ...).
+        B: barrier value of the most critical obstacle [m] (with the guidance margin).
+        z_o: unit direction from that obstacle's centre to the vehicle.
+        sigma: σ(B, y) ∈ (−1, 1).
+        course: safeguarded course z = κ(κ̄, z_o, σ) (unit vector).
+        nominal_active: membership of 𝒩, eq. (19).
+    """
+
+    nominal: NominalGuidance
+    B: Tensor
+    z_o: Tensor
+    sigma: Tensor
+    course: Tensor
+    nominal_active: Tensor
+
+
+def safe_guidance(
+    path: Path,
+    obstacles: Tensor | None,
+    saturation: Saturation,
+    params: GuidanceParameters,
+    p: Tensor,
+    theta: Tensor,
+    v: Tensor,
+    body_axis: Tensor | None,
+    body_velocity: Tensor,
+) -> SafeGuidance:
+    """Evaluate the guidance law (15) for a batch of scenarios.
+
+    Args:
+        path: S reference paths.
+        obstacles: (S, K, 3) rows (north, east, radius) [m], or None for pure path following.
+        saturation: σ, called as ``saturation(B, y)``.
+        params: Δ, μ and the guidance safety margin.
+        p: NED position [m], (..., S, 2).
+        theta: path parameter, (..., S).
+        v: speed over ground [m/s], (..., S).
+        body_axis: unit vector of the vehicle's body x-axis in NED (..., S, 2) used to express z_o
+            in the body frame for y; None uses the nominal course κ̄ (the unicycle's "body").
+        body_velocity: (ν₁, ν₂) [m/s], (..., S, 2).
+    """
+    nom = nominal_guidance(path, p, theta, v, params.lookahead_m, params.mu)
+    if obstacles is None:
+        ones = torch.ones_like(theta)
+        return SafeGuidance(nom, -torch.inf * ones, nom.course, -ones, nom.course, ones > 0)
+    if params.safety_margin_m:
+        obstacles = torch.cat(
+            (obstacles[..., :2], obstacles[..., 2:] + params.safety_margin_m), dim=-1
+        )
+    B, z_o, _ = critical_obstacle(p, obstacles)
+    axis = nom.course if body_axis is None else body_axis
+    y = torch.cat((rotate_T(axis, z_o), body_velocity), dim=-1)
+    sigma = saturation(B, y)
+    course = safeguard(nom.course, z_o, sigma)
+    return SafeGuidance(nom, B, z_o, sigma, course, in_nominal_set(nom.course, z_o, sigma))

@@ -1,0 +1,151 @@
+"""Saturation functions σ(B, y) for the safeguard, eqs. (20)–(22) of the paper.
+
+Every saturation is an ``nn.Module`` called as ``sat(B, y)`` with the barrier value ``B`` [m] of
+shape (...) and the extra input ``y`` of shape (..., 4) = (z_o in the vehicle's body frame (2
+components), ν₁ [m/s], ν₂ [m/s]); it returns σ of shape (...) in (−1, 1) with Bσ(B) > 0 for B ≠ 0,
+which is all Theorem 2 needs. :class:`TanhSaturation` ignores ``y``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import torch
+from torch import Tensor, nn
+
+__all__ = [
+    "LogCosh",
+    "NeuralSaturation",
+    "Saturation",
+    "Swish",
+    "TanhSaturation",
+    "log_cosh",
+]
+
+
+def log_cosh(x: Tensor) -> Tensor:
+    """log(cosh x) without overflow: |x| + softplus(−2|x|) − log 2."""
+    ax = x.abs()
+    return ax + torch.nn.functional.softplus(-2.0 * ax) - math.log(2.0)
+
+
+class Swish(nn.Module):
+    """swish(x) = x·ς(x) with ς the logistic function, eq. (24) (Ramachandran et al., 2017)."""
+
+    def forward(self, x: Tensor) -> Tensor:
+        return x * torch.sigmoid(x)
+
+
+class LogCosh(nn.Module):
+    """log(cosh(x)) activation, computed stably by :func:`log_cosh`."""
+
+    def forward(self, x: Tensor) -> Tensor:
+        return log_cosh(x)
+
+
+class Saturation(nn.Module):
+    """Interface of a saturation function: ``forward(B, y) -> σ``."""
+
+    #: number of components of the extra input y
+    y_dim: int = 4
+
+    def forward(self, B: Tensor, y: Tensor | None = None) -> Tensor:
+        raise NotImplementedError
+
+
+class TanhSaturation(Saturation):
+    """σ(B) = tanh(B / a), eq. (20), with slope parameter a > 0 [m]."""
+
+    a: Tensor
+
+    def __init__(self, a: float = 3.0) -> None:
+        super().__init__()
+        if not math.isfinite(a) or a <= 0:
+            raise ValueError(f"saturation.a must be positive and finite, got {a}")
+        self.register_buffer("a", torch.tensor(float(a), dtype=torch.float64))
+
+    def forward(self, B: Tensor, y: Tensor | None = None) -> Tensor:
+        return torch.tanh(B / self.a.to(B.dtype))
+
+    def extra_repr(self) -> str:
+        return f"a={float(self.a):g}"
+
+
+_ACTIVATIONS: dict[str, type[nn.Module]] = {"swish": Swish, "logcosh": LogCosh}
+
+
+class NeuralSaturation(Saturation):
+    """σ_φ(x, y) = tanh(x / a_φ(x, y)) with a neural a_φ ∈ (0, a_max), eq. (21), §4.3.
+
+    The default network is the paper's: inputs (x = B, y) ∈ ℝ⁵, hidden layers of widths 30, 30 and
+    10 with swish, swish and log(cosh) activations, and an output a_max·ς(·) (scaled logistic).
+    Because a_φ > 0, σ_φ(x, y)·x > tanh(x / a_max)·x > 0 for x ≠ 0 (eq. 22) for *any* weights.
+
+    Numerics: a_φ is floored at a_max·ς(−30) ≈ 9e−14·a_max (still inside (0, a_max)), so B / a_φ
+    is finite and no 0/0 can occur at B = 0 even for extreme weights.
+
+    Args:
+        a_max: upper bound of a_φ [m], > 0.
+        hidden: widths of the hidden layers.
+        activations: activation names per hidden layer ("swish" or "logcosh").
+        seed: if given, the weights are initialised from ``torch.Generator().manual_seed(seed)``
+            (PyTorch's default ``nn.Linear`` initialisation), independent of the global RNG.
+    """
+
+    def __init__(
+        self,
+        a_max: float = 10.0,
+        hidden: Sequence[int] = (30, 30, 10),
+        activations: Sequence[str] = ("swish", "swish", "logcosh"),
+        seed: int | None = None,
+    ) -> None:
+        super().__init__()
+        if not math.isfinite(a_max) or a_max <= 0:
+            raise ValueError(f"saturation.a_max must be positive and finite, got {a_max}")
+        if len(hidden) != len(activations):
+            raise ValueError(
+                f"saturation.hidden ({len(hidden)} layers) and saturation.activations "
+                f"({len(activations)}) must have the same length"
+            )
+        unknown = [a for a in activations if a not in _ACTIVATIONS]
+        if unknown:
+            raise ValueError(f"unknown activation(s) {unknown}; choose from {sorted(_ACTIVATIONS)}")
+        self.a_max = float(a_max)
+        self.hidden = tuple(int(h) for h in hidden)
+        self.activations = tuple(activations)
+        layers: list[nn.Module] = []
+        width = 1 + self.y_dim
+        for h, act in zip(self.hidden, self.activations, strict=True):
+            layers += [nn.Linear(width, h), _ACTIVATIONS[act]()]
+            width = h
+        layers.append(nn.Linear(width, 1))
+        self.net = nn.Sequential(*layers)
+        if seed is not None:
+            self.reset_parameters(seed)
+
+    def reset_parameters(self, seed: int) -> None:
+        """Re-initialise all weights reproducibly from ``seed`` (default ``nn.Linear`` scheme)."""
+        gen = torch.Generator().manual_seed(int(seed))
+        for m in self.net:
+            if isinstance(m, nn.Linear):
+                bound = 1.0 / math.sqrt(m.in_features)
+                with torch.no_grad():
+                    m.weight.uniform_(-bound, bound, generator=gen)
+                    m.bias.uniform_(-bound, bound, generator=gen)
+
+    def a_phi(self, B: Tensor, y: Tensor) -> Tensor:
+        """The network a_φ(x = B, y) ∈ (0, a_max) [m], shape (...)."""
+        x = torch.cat((B.unsqueeze(-1), y), dim=-1)
+        first = self.net[0]
+        assert isinstance(first, nn.Linear)
+        out = self.net(x.to(first.weight.dtype)).squeeze(-1).to(B.dtype)
+        return self.a_max * torch.sigmoid(out.clamp(min=-30.0))
+
+    def forward(self, B: Tensor, y: Tensor | None = None) -> Tensor:
+        if y is None:
+            raise ValueError("NeuralSaturation needs the extra input y = (z_o body (2), ν₁, ν₂)")
+        return torch.tanh(B / self.a_phi(B, y))
+
+    def extra_repr(self) -> str:
+        return f"a_max={self.a_max:g}, hidden={self.hidden}, activations={self.activations}"
