@@ -1,0 +1,25 @@
+# Primary config of evaluate.py. Every key is documented in docs/configuration.md.
+defaults:
+  - evaluate_schema
+  - vehicle: otter
+  - scenario: paper_eval_3_5
+  - saturation: neural
+  - guidance: default
+  - solver@sim: rk4
+  - loss: default
+  - logger: tensorboard
+  - _self_
+  - optional experiment: null
+
+seed: 0
+checkpoint: pretrained/paper_otter.ckpt
+animate: false
+
+hydra:
+  job:
+    chdir: false
+  run:
+    dir: outputs/evaluate/${now:%Y-%m-%d}/${now:%H-%M-%S}
+  sweep:
+    dir: multirun/evaluate/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    subdir: ${hydra.job.num}

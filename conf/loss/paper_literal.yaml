@@ -1,0 +1,6 @@
+# The paper's literal values (section 4.3): c1 = 1, c2 = 1000, c3 = 100, read as rad/s.
+# With the Otter's yaw rates (< 1 rad/s) the turn-rate penalty never activates.
+c1: 1.0
+c2: 1000.0
+c3: 100.0
+turn_rate_unit: rad_s

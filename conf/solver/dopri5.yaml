@@ -1,0 +1,9 @@
+# Adaptive Dormand-Prince 5(4) (torchdiffeq "dopri5").
+horizon_s: 60.0
+samples: 601
+method: dopri5
+step_s: null
+rtol: 1.0e-6
+atol: 1.0e-8
+adjoint: false
+dtype: float64

@@ -1,0 +1,2 @@
+# Unicycle kinematics (eq. 1): constant speed over ground, the course is the input.
+name: unicycle

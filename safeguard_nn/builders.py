@@ -1,0 +1,183 @@
+"""Build the package's objects from a (validated) Hydra/OmegaConf config.
+
+These are the library functions behind ``train.py`` and ``evaluate.py``; tests call them
+directly with configs composed from ``conf/``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+from torch import Tensor, nn
+
+from safeguard_nn.guidance.law import GuidanceParameters
+from safeguard_nn.saturation import NeuralSaturation, Saturation, TanhSaturation
+from safeguard_nn.scenarios import ScenarioSet, paper_evaluation_set, paper_training_set
+from safeguard_nn.unicycle import UnicycleClosedLoop
+
+__all__ = [
+    "ConfigError",
+    "SimulationSetup",
+    "build_guidance",
+    "build_saturation",
+    "build_scenarios",
+    "build_setup",
+    "dtype_of",
+    "time_grid",
+]
+
+VEHICLES = ("otter", "unicycle")
+SATURATIONS = ("tanh", "neural")
+
+
+class ConfigError(ValueError):
+    """A configuration value is invalid; the message names the key and the value."""
+
+
+def dtype_of(cfg: DictConfig) -> torch.dtype:
+    """The simulation dtype of ``sim.dtype``."""
+    name = str(cfg.sim.dtype)
+    if name not in ("float64", "float32"):
+        raise ConfigError(f"sim.dtype must be float64 or float32, got {name!r}")
+    return torch.float64 if name == "float64" else torch.float32
+
+
+def time_grid(cfg: DictConfig) -> Tensor:
+    """The N output times on [0, T] of ``sim.horizon_s`` and ``sim.samples`` [s]."""
+    return torch.linspace(0.0, float(cfg.sim.horizon_s), int(cfg.sim.samples), dtype=dtype_of(cfg))
+
+
+def build_saturation(cfg: DictConfig) -> Saturation:
+    """σ from the ``saturation`` group."""
+    sat = cfg.saturation
+    if sat.kind == "tanh":
+        return TanhSaturation(float(sat.a))
+    if sat.kind == "neural":
+        return NeuralSaturation(
+            a_max=float(sat.a_max),
+            hidden=tuple(int(h) for h in sat.hidden),
+            activations=tuple(str(a) for a in sat.activations),
+            seed=int(sat.seed),
+        ).to(dtype_of(cfg))
+    raise ConfigError(f"saturation.kind must be one of {SATURATIONS}, got {sat.kind!r}")
+
+
+def build_guidance(cfg: DictConfig) -> GuidanceParameters:
+    """Δ, μ and the guidance margin from the ``guidance`` group."""
+    g = cfg.guidance
+    try:
+        return GuidanceParameters(float(g.lookahead_m), float(g.mu), float(g.safety_margin_m))
+    except ValueError as err:
+        raise ConfigError(str(err)) from err
+
+
+def _otter(cfg: DictConfig) -> Any:
+    from safeguard_nn.otter.model import Otter
+    from safeguard_nn.otter.parameters import OtterParameters
+
+    raw = cfg.vehicle.get("parameters")
+    overrides = OmegaConf.to_container(raw, resolve=True) if OmegaConf.is_config(raw) else {}
+    assert isinstance(overrides, dict)
+    try:
+        params = OtterParameters.from_dict({str(k): v for k, v in overrides.items()})
+    except ValueError as err:
+        raise ConfigError(f"vehicle.parameters: {err}") from err
+    return Otter(params, dtype=dtype_of(cfg))
+
+
+def build_scenarios(cfg: DictConfig) -> ScenarioSet:
+    """The scenario set of the ``scenario`` group (for either vehicle)."""
+    sc = cfg.scenario
+    from safeguard_nn.otter.parameters import OtterParameters
+
+    d11 = _surge_damping(OtterParameters())
+    if sc.name == "paper_train":
+        return paper_training_set(d11)
+    if sc.name == "paper_eval":
+        if sc.speed_mps is None or not float(sc.speed_mps) > 0:
+            raise ConfigError(f"scenario.speed_mps must be > 0, got {sc.speed_mps}")
+        return paper_evaluation_set(float(sc.speed_mps), d11)
+    raise ConfigError(
+        f"scenario.name must be one of paper_train, paper_eval, file, random_encounters; "
+        f"got {sc.name!r}"
+    )
+
+
+def _surge_damping(params: Any) -> float:
+    """Linear surge damping D₁₁ [N·s/m] of the Otter (the steady speed is u = X / D₁₁)."""
+    from safeguard_nn.otter.matrices import otter_matrices
+
+    return float(otter_matrices(params).D[0, 0])
+
+
+@dataclass
+class SimulationSetup:
+    """A ready-to-simulate closed loop: the ODE function, x₀, the output times, solver args."""
+
+    system: nn.Module
+    x0: Tensor
+    t: Tensor
+    scenarios: ScenarioSet
+    saturation: Saturation
+    method: str
+    options: dict[str, Any] | None
+    rtol: float
+    atol: float
+    adjoint: bool
+
+
+def build_setup(
+    cfg: DictConfig, scenarios: ScenarioSet | None = None, saturation: Saturation | None = None
+) -> SimulationSetup:
+    """Closed loop, initial state and solver settings for ``vehicle`` on ``scenario``."""
+    dtype = dtype_of(cfg)
+    sc = (scenarios if scenarios is not None else build_scenarios(cfg)).to(dtype)
+    sat = saturation if saturation is not None else build_saturation(cfg)
+    guidance = build_guidance(cfg)
+    name = cfg.vehicle.name
+    system: nn.Module
+    if name == "unicycle":
+        uni = UnicycleClosedLoop(sc.path, sc.speed, sat, sc.obstacles, guidance)
+        system, x0 = uni, uni.initial_state(sc.start, sc.theta0)
+    elif name == "otter":
+        system, x0 = _otter_setup(cfg, sc, sat, guidance)
+    else:
+        raise ConfigError(f"vehicle.name must be one of {VEHICLES}, got {name!r}")
+    step = cfg.sim.step_s
+    options = None if step is None else {"step_size": float(step)}
+    if step is not None and not (math.isfinite(float(step)) and float(step) > 0):
+        raise ConfigError(f"sim.step_s must be > 0, got {step}")
+    return SimulationSetup(
+        system=system,
+        x0=x0,
+        t=time_grid(cfg),
+        scenarios=sc,
+        saturation=sat,
+        method=str(cfg.sim.method),
+        options=options,
+        rtol=float(cfg.sim.rtol),
+        atol=float(cfg.sim.atol),
+        adjoint=bool(cfg.sim.adjoint),
+    )
+
+
+def _otter_setup(
+    cfg: DictConfig, sc: ScenarioSet, sat: Saturation, guidance: GuidanceParameters
+) -> tuple[nn.Module, Tensor]:
+    from safeguard_nn.closed_loop import OtterClosedLoop
+    from safeguard_nn.otter.autopilot import CourseAutopilot
+    from safeguard_nn.otter.equilibrium import steady_state
+
+    otter = _otter(cfg)
+    ap_cfg = {k: v for k, v in dict(cfg.vehicle.autopilot).items() if v is not None}
+    autopilot = CourseAutopilot(otter, **{k: float(v) for k, v in ap_cfg.items()})
+    current = sc.current if bool((sc.current != 0).any()) else None
+    loop = OtterClosedLoop(
+        otter, autopilot, sc.path, sc.surge_force, sat, sc.obstacles, guidance, current
+    )
+    x_otter = steady_state(otter, sc.surge_force, heading=sc.heading, position_ne=sc.start)
+    return loop, loop.initial_state(x_otter, sc.theta0)

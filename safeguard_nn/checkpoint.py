@@ -1,0 +1,135 @@
+"""Checkpoints: atomic writes, and loading that never unpickles anything but plain data.
+
+A checkpoint is a ``dict`` saved with ``torch.save`` and loaded with
+``torch.load(path, weights_only=True)``. It holds at least:
+
+- ``format``: ``"safeguard_nn.checkpoint/1"``,
+- ``model``: the saturation network's ``state_dict``,
+- ``saturation``: its constructor arguments (kind, a_max, hidden, activations),
+- ``optimizer``: the optimiser's ``state_dict`` (training checkpoints),
+- ``iteration``: number of completed iterations,
+- ``rng``: RNG states (``torch`` CPU generator and Python's ``random``),
+- ``config``: the resolved run config as a YAML string,
+- ``metrics``: the last iteration's scalar metrics.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import tempfile
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from safeguard_nn.saturation import NeuralSaturation
+
+__all__ = [
+    "FORMAT",
+    "CheckpointError",
+    "load_checkpoint",
+    "load_saturation",
+    "save_checkpoint",
+]
+
+FORMAT = "safeguard_nn.checkpoint/1"
+REQUIRED_KEYS = ("format", "model", "saturation", "iteration")
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint is missing, truncated, foreign, unsafe or does not fit the config."""
+
+
+def save_checkpoint(path: str | os.PathLike[str], state: dict[str, Any]) -> None:
+    """Write ``state`` to ``path`` atomically: a temporary file in the same folder, fsync, rename.
+
+    A reader (or a kill at any moment) sees either the previous complete file or the new one.
+    """
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    try:
+        os.chmod(tmp, 0o644)
+        with os.fdopen(fd, "wb") as f:
+            torch.save(state, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, target)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    dir_fd = os.open(target.parent, os.O_RDONLY)
+    try:
+        os.fsync(dir_fd)
+    finally:
+        os.close(dir_fd)
+
+
+def load_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """Load a checkpoint with ``weights_only=True`` and check that it is one of ours.
+
+    Raises:
+        CheckpointError: with a clear message if the file is missing, truncated/corrupt, contains
+            anything but plain tensors and containers (e.g. a pickle that would run code — it is
+            refused and its code is never executed), or is not a safeguard_nn checkpoint.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise CheckpointError(f"checkpoint not found: {p}")
+    try:
+        state = torch.load(p, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as err:
+        raise CheckpointError(
+            f"checkpoint {p} was refused: it contains objects other than tensors and plain "
+            f"containers, which safeguard_nn never unpickles ({str(err).splitlines()[0]})"
+        ) from err
+    except (RuntimeError, EOFError, zipfile.BadZipFile, OSError, ValueError) as err:
+        raise CheckpointError(
+            f"checkpoint {p} is truncated or corrupt: {str(err).splitlines()[0]}"
+        ) from err
+    if not isinstance(state, dict) or state.get("format") != FORMAT:
+        raise CheckpointError(
+            f"{p} is not a safeguard_nn checkpoint (expected format {FORMAT!r}, "
+            f"got {state.get('format') if isinstance(state, dict) else type(state).__name__!r})"
+        )
+    missing = [k for k in REQUIRED_KEYS if k not in state]
+    if missing:
+        raise CheckpointError(f"checkpoint {p} lacks the key(s) {', '.join(missing)}")
+    return state
+
+
+def load_saturation(
+    path: str | os.PathLike[str], expect: dict[str, Any] | None = None
+) -> NeuralSaturation:
+    """Rebuild the trained :class:`NeuralSaturation` stored in a checkpoint.
+
+    Args:
+        path: checkpoint file.
+        expect: if given, the network shape the config asks for (``a_max``, ``hidden``,
+            ``activations``); a mismatch raises :class:`CheckpointError` naming the field.
+    """
+    state = load_checkpoint(path)
+    spec = state["saturation"]
+    if expect is not None:
+        for key in ("hidden", "activations"):
+            if key in expect and list(expect[key]) != list(spec[key]):
+                raise CheckpointError(
+                    f"checkpoint {path} has saturation.{key}={list(spec[key])}, but the config "
+                    f"asks for saturation.{key}={list(expect[key])}"
+                )
+    sat = NeuralSaturation(
+        a_max=float(spec["a_max"]),
+        hidden=tuple(spec["hidden"]),
+        activations=tuple(spec["activations"]),
+    ).to(torch.float64)
+    try:
+        sat.load_state_dict(state["model"])
+    except RuntimeError as err:
+        raise CheckpointError(
+            f"checkpoint {path}: the network does not fit saturation "
+            f"{spec}: {str(err).splitlines()[0]}"
+        ) from err
+    return sat

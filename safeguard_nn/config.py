@@ -1,0 +1,182 @@
+"""Structured-config schemas (Hydra ConfigStore) for ``train.py`` and ``evaluate.py``.
+
+Every YAML file under ``conf/`` is validated against these dataclasses when the config is
+composed: a misspelt key or a value of the wrong type fails at compose time with Hydra's message
+naming the key. Value ranges (e.g. Δ > 0) are checked by :func:`safeguard_nn.builders.validate`
+before any work starts. See ``docs/configuration.md`` for every key.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from hydra.core.config_store import ConfigStore
+
+__all__ = [
+    "AutopilotConfig",
+    "EvaluateConfig",
+    "GuidanceConfig",
+    "LoggerConfig",
+    "LossConfig",
+    "OptimConfig",
+    "PhaseConfig",
+    "SaturationConfig",
+    "ScenarioConfig",
+    "SimConfig",
+    "TrainConfig",
+    "VehicleConfig",
+    "register_configs",
+]
+
+
+@dataclass
+class AutopilotConfig:
+    """Course autopilot (Otter only); null values keep the tuned defaults of
+    :class:`safeguard_nn.otter.autopilot.CourseAutopilot`."""
+
+    kp: float | None = None  # proportional gain [N·m/rad]
+    ki: float | None = None  # integral gain [N·m/(rad·s)]
+    kd: float | None = None  # derivative gain on the yaw rate [N·m·s/rad]
+    u6_max: float | None = None  # yaw-moment limit [N·m]
+
+
+@dataclass
+class VehicleConfig:
+    """``vehicle=otter`` (6-DOF Otter USV, eq. 23) or ``vehicle=unicycle`` (eq. 1)."""
+
+    name: str = "otter"
+    # Overrides of OtterParameters fields, e.g. {m_payload: 40.0} (Otter only).
+    parameters: dict[str, Any] = field(default_factory=dict)
+    autopilot: AutopilotConfig = field(default_factory=AutopilotConfig)
+
+
+@dataclass
+class ScenarioConfig:
+    """Which scenario set to simulate (``scenario=...``)."""
+
+    name: str = "paper_train"  # paper_train | paper_eval | file | random_encounters
+    speed_mps: float | None = None  # paper_eval: steady surge speed [m/s]
+    path: str | None = None  # file: YAML/JSON encounter file
+    count: int = 100  # random_encounters: number of encounters
+    seed: int = 0  # random_encounters: RNG seed
+    current_speed_max: float = 0.0  # random_encounters: max current speed [m/s] (Otter)
+
+
+@dataclass
+class SaturationConfig:
+    """``saturation=tanh`` (eq. 20) or ``saturation=neural`` (eq. 21)."""
+
+    kind: str = "neural"  # tanh | neural
+    a: float = 3.0  # tanh slope parameter a [m]
+    a_max: float = 10.0  # neural: upper bound of a_φ [m]
+    seed: int = 0  # neural: weight initialisation seed
+    hidden: list[int] = field(default_factory=lambda: [30, 30, 10])
+    activations: list[str] = field(default_factory=lambda: ["swish", "swish", "logcosh"])
+
+
+@dataclass
+class GuidanceConfig:
+    """LOS guidance, eqs. (5)–(9), and the guidance-only obstacle margin."""
+
+    lookahead_m: float = 10.0  # Δ [m]
+    mu: float = 0.5  # μ [1/s]
+    safety_margin_m: float = 0.0  # added to obstacle radii for guidance only [m]
+
+
+@dataclass
+class SimConfig:
+    """ODE solution: horizon T, N output samples, torchdiffeq method (``solver=...``)."""
+
+    horizon_s: float = 60.0  # T [s]
+    samples: int = 601  # N evenly spaced output points on [0, T]
+    method: str = "rk4"  # any torchdiffeq method
+    step_s: float | None = 0.05  # fixed-step methods: step [s]
+    rtol: float = 1e-6  # adaptive methods
+    atol: float = 1e-8  # adaptive methods
+    adjoint: bool = False  # odeint_adjoint instead of backprop through the solver
+    dtype: str = "float64"  # float64 | float32
+
+
+@dataclass
+class LossConfig:
+    """Loss (25)–(27) weights; ``turn_rate_unit`` is the unit of ω in (27)."""
+
+    c1: float = 1.0
+    c2: float = 1000.0
+    c3: float = 100.0
+    turn_rate_unit: str = "rad_s"  # rad_s | deg_s
+
+
+@dataclass
+class PhaseConfig:
+    """One phase of the learning-rate schedule."""
+
+    lr: float = 0.05
+    iterations: int = 30
+
+
+@dataclass
+class OptimConfig:
+    """Adam, full batch; the schedule is a list of phases (paper: 0.05 × 30, then 0.01 × 100)."""
+
+    name: str = "adam"
+    phases: list[PhaseConfig] = field(
+        default_factory=lambda: [PhaseConfig(0.05, 30), PhaseConfig(0.01, 100)]
+    )
+    max_iterations: int | None = None  # caps the total number of iterations
+    grad_clip: float | None = None  # max gradient norm (None: no clipping)
+
+
+@dataclass
+class LoggerConfig:
+    """TensorBoard and console output."""
+
+    tensorboard: bool = True
+    figure_every: int = 10  # write trajectory and σ-surface figures every k iterations
+    progress: bool = True  # progress bar on stderr
+
+
+@dataclass
+class TrainConfig:
+    """Primary config of ``train.py``."""
+
+    vehicle: VehicleConfig = field(default_factory=VehicleConfig)
+    scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
+    saturation: SaturationConfig = field(default_factory=SaturationConfig)
+    guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+    loss: LossConfig = field(default_factory=LossConfig)
+    optim: OptimConfig = field(default_factory=OptimConfig)
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
+    seed: int = 0
+    resume: str | None = None  # path of a checkpoint to continue from
+
+
+@dataclass
+class EvaluateConfig:
+    """Primary config of ``evaluate.py``."""
+
+    vehicle: VehicleConfig = field(default_factory=VehicleConfig)
+    scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
+    saturation: SaturationConfig = field(default_factory=SaturationConfig)
+    guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+    loss: LossConfig = field(default_factory=LossConfig)
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
+    seed: int = 0
+    checkpoint: str | None = None  # trained model; null: use `saturation` as configured
+    animate: bool = False
+
+
+def register_configs() -> None:
+    """Register the primary schemas with Hydra's ConfigStore (idempotent).
+
+    They are stored as ``train_schema`` and ``evaluate_schema``; ``conf/train.yaml`` and
+    ``conf/evaluate.yaml`` list them first in their defaults, so every group option merged into
+    them (vehicle, scenario, saturation, guidance, solver → ``sim``, loss, optim, logger) is
+    validated against the typed schema.
+    """
+    cs = ConfigStore.instance()
+    cs.store(name="train_schema", node=TrainConfig)
+    cs.store(name="evaluate_schema", node=EvaluateConfig)
