@@ -5,7 +5,7 @@ defaults:
   - scenario: paper_eval_3_5
   - saturation: neural
   - guidance: default
-  - solver@sim: rk4
+  - solver: rk4
   - loss: default
   - logger: tensorboard
   - _self_

@@ -5,7 +5,7 @@ defaults:
   - scenario: paper_train
   - saturation: neural
   - guidance: default
-  - solver@sim: rk4
+  - solver: rk4
   - loss: default
   - optim: paper
   - logger: tensorboard

@@ -75,7 +75,7 @@ def build_guidance(cfg: DictConfig) -> GuidanceParameters:
         raise ConfigError(str(err)) from err
 
 
-def _otter(cfg: DictConfig) -> Any:
+def _otter(cfg: DictConfig, dtype: torch.dtype | None = None) -> Any:
     from safeguard_nn.otter.model import Otter
     from safeguard_nn.otter.parameters import OtterParameters
 
@@ -86,32 +86,29 @@ def _otter(cfg: DictConfig) -> Any:
         params = OtterParameters.from_dict({str(k): v for k, v in overrides.items()})
     except ValueError as err:
         raise ConfigError(f"vehicle.parameters: {err}") from err
-    return Otter(params, dtype=dtype_of(cfg))
+    return Otter(params, dtype=dtype or dtype_of(cfg))
 
 
 def build_scenarios(cfg: DictConfig) -> ScenarioSet:
-    """The scenario set of the ``scenario`` group (for either vehicle)."""
-    sc = cfg.scenario
-    from safeguard_nn.otter.parameters import OtterParameters
+    """The scenario set of the ``scenario`` group (for either vehicle).
 
-    d11 = _surge_damping(OtterParameters())
+    Forces and speeds are related through the configured Otter's steady state (also for the
+    unicycle, so that both vehicles see the same speeds on the same set).
+    """
+    from safeguard_nn.otter.equilibrium import steady_speed, surge_force_for_speed
+
+    sc = cfg.scenario
+    otter = _otter(cfg, torch.float64)
     if sc.name == "paper_train":
-        return paper_training_set(d11)
+        return paper_training_set(lambda f: steady_speed(otter, f))
     if sc.name == "paper_eval":
         if sc.speed_mps is None or not float(sc.speed_mps) > 0:
             raise ConfigError(f"scenario.speed_mps must be > 0, got {sc.speed_mps}")
-        return paper_evaluation_set(float(sc.speed_mps), d11)
+        return paper_evaluation_set(float(sc.speed_mps), lambda v: surge_force_for_speed(otter, v))
     raise ConfigError(
         f"scenario.name must be one of paper_train, paper_eval, file, random_encounters; "
         f"got {sc.name!r}"
     )
-
-
-def _surge_damping(params: Any) -> float:
-    """Linear surge damping D₁₁ [N·s/m] of the Otter (the steady speed is u = X / D₁₁)."""
-    from safeguard_nn.otter.matrices import otter_matrices
-
-    return float(otter_matrices(params).D[0, 0])
 
 
 @dataclass

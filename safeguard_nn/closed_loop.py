@@ -90,7 +90,10 @@ class OtterClosedLoop(nn.Module):
 
     def _inputs(self, x: Tensor, g: SafeGuidance) -> tuple[Tensor, Tensor, Tensor]:
         xo = x[..., OtterLoopState.OTTER]
-        u6, integral_dot = self.autopilot.yaw_moment(g.course, xo, x[..., OtterLoopState.INTEGRAL])
+        current = None if self.current is None else self.current.to(x.dtype)
+        u6, integral_dot = self.autopilot.yaw_moment(
+            g.course, xo, x[..., OtterLoopState.INTEGRAL], current
+        )
         u1 = self.surge_force.to(x.dtype).expand_as(u6)
         zero = torch.zeros_like(u6)
         tau = torch.stack((u1, zero, zero, zero, zero, u6), dim=-1)

@@ -35,6 +35,9 @@ class AutopilotConfig:
     """Course autopilot (Otter only); null values keep the tuned defaults of
     :class:`safeguard_nn.otter.autopilot.CourseAutopilot`."""
 
+    omega_n: float = 3.0  # pole-placement natural frequency [rad/s] (used when kp/ki/kd null)
+    zeta: float = 1.0  # pole-placement relative damping [-]
+    munk_gain: float = 1.0  # fraction of the Munk yaw moment cancelled [-]
     kp: float | None = None  # proportional gain [N·m/rad]
     ki: float | None = None  # integral gain [N·m/(rad·s)]
     kd: float | None = None  # derivative gain on the yaw rate [N·m·s/rad]
@@ -79,7 +82,7 @@ class SaturationConfig:
 class GuidanceConfig:
     """LOS guidance, eqs. (5)–(9), and the guidance-only obstacle margin."""
 
-    lookahead_m: float = 10.0  # Δ [m]
+    lookahead_m: float = 20.0  # Δ [m]
     mu: float = 0.5  # μ [1/s]
     safety_margin_m: float = 0.0  # added to obstacle radii for guidance only [m]
 
@@ -88,8 +91,8 @@ class GuidanceConfig:
 class SimConfig:
     """ODE solution: horizon T, N output samples, torchdiffeq method (``solver=...``)."""
 
-    horizon_s: float = 60.0  # T [s]
-    samples: int = 601  # N evenly spaced output points on [0, T]
+    horizon_s: float = 90.0  # T [s]
+    samples: int = 901  # N evenly spaced output points on [0, T]
     method: str = "rk4"  # any torchdiffeq method
     step_s: float | None = 0.05  # fixed-step methods: step [s]
     rtol: float = 1e-6  # adaptive methods
@@ -103,9 +106,9 @@ class LossConfig:
     """Loss (25)–(27) weights; ``turn_rate_unit`` is the unit of ω in (27)."""
 
     c1: float = 1.0
-    c2: float = 1000.0
-    c3: float = 100.0
-    turn_rate_unit: str = "rad_s"  # rad_s | deg_s
+    c2: float = 0.3046
+    c3: float = 10.0
+    turn_rate_unit: str = "deg_s"  # rad_s | deg_s
 
 
 @dataclass

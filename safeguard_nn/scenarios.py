@@ -3,12 +3,15 @@
 A :class:`ScenarioSet` is a batch of S encounters that both vehicles can simulate. The Otter uses
 ``surge_force`` (constant u₁, N) and starts in the steady state of that force; the unicycle uses
 ``speed`` (m/s). Each set carries both so one set serves both vehicles: where a set is defined by
-forces, the speed is the Otter's steady surge speed for that force (u = X / D₁₁, see
-:func:`safeguard_nn.otter.equilibrium.steady_state`), and vice versa.
+forces, the speed is the Otter's steady surge speed for that force
+(:func:`safeguard_nn.otter.equilibrium.steady_speed`; 5–7 % above X/D₁₁ because the payload's
+weight has a surge component at the bow-down trim), and where it is defined by speeds, the force
+is the one with that steady speed (:func:`~safeguard_nn.otter.equilibrium.surge_force_for_speed`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import torch
@@ -103,7 +106,7 @@ def _paper_set(name: str, forces: Tensor, speeds: Tensor, tags: list[str]) -> Sc
     )
 
 
-def paper_training_set(surge_damping: float) -> ScenarioSet:
+def paper_training_set(steady_speed: Callable[[Tensor], Tensor]) -> ScenarioSet:
     """The paper's training set (Fig. 3): 9 starts × 9 surge forces = 81 scenarios.
 
     Scenario index = 9·i_force + i_start (forces 100 … 300 N, starts East −8 … 8 m). Each start
@@ -111,18 +114,23 @@ def paper_training_set(surge_damping: float) -> ScenarioSet:
     with θ₀ = 0 and heading North.
 
     Args:
-        surge_damping: the Otter's linear surge damping D₁₁ [N·s/m], which gives each force's
-            steady speed u = X / D₁₁ (stored as ``speed`` for the unicycle).
+        steady_speed: maps surge forces [N] to the Otter's steady surge speeds [m/s] (stored as
+            ``speed`` for the unicycle).
     """
     forces = torch.tensor(PAPER_SURGE_FORCES_N, dtype=torch.float64)
     tags = [f"u1={f:.0f} N" for f in PAPER_SURGE_FORCES_N]
-    return _paper_set("paper_train", forces, forces / surge_damping, tags)
+    return _paper_set("paper_train", forces, steady_speed(forces).to(forces), tags)
 
 
-def paper_evaluation_set(speed: float, surge_damping: float) -> ScenarioSet:
+def paper_evaluation_set(
+    speed: float, force_for_speed: Callable[[Tensor], Tensor]
+) -> ScenarioSet:
     """The evaluation set of Figs. 5–6: the 9 training starts at one steady surge speed [m/s].
 
-    The surge force is the one whose steady speed is ``speed``: u₁ = D₁₁·u.
+    Args:
+        speed: the steady surge speed [m/s] (3.5 for Fig. 5, 2.2 for Fig. 6).
+        force_for_speed: maps speeds [m/s] to the surge forces [N] with those steady speeds.
     """
     v = torch.tensor([speed], dtype=torch.float64)
-    return _paper_set(f"paper_eval_{speed:g}mps", v * surge_damping, v, [f"u={speed:g} m/s"])
+    force = force_for_speed(v).to(v)
+    return _paper_set(f"paper_eval_{speed:g}mps", force, v, [f"u={speed:g} m/s"])

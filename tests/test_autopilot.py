@@ -85,7 +85,7 @@ def test_gains_follow_pole_placement_by_hand(autopilot: CourseAutopilot) -> None
     ref = _ref()
     m66 = ref["M_rigid_body_plus_added"][5][5]
     d66 = ref["D_linear_damping"][5][5]
-    wn, zeta = 1.25, 1.0
+    wn, zeta = 3.0, 1.0
     assert autopilot.kp == pytest.approx(m66 * wn**2, rel=1e-12)
     assert autopilot.kd == pytest.approx(2 * zeta * wn * m66 - d66, rel=1e-12)
     assert autopilot.ki == pytest.approx(wn / 10 * m66 * wn**2, rel=1e-12)

@@ -30,7 +30,7 @@ PRIMARY_GROUPS = [("train", g) for g in GROUPS] + [
 
 @pytest.mark.parametrize(("primary", "group"), PRIMARY_GROUPS)
 def test_every_option_composes(primary: str, group: str) -> None:
-    key = "solver@sim" if group == "solver" else group
+    key = group
     for option in options(group):
         cfg = compose_config(primary, [f"{key}={option}"])
         assert cfg.sim.method in ("rk4", "dopri5")

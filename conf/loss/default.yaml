@@ -1,6 +1,9 @@
-# Default loss: c1 = 1 /m^2, turn-rate penalty c2 (|omega| - c3)^2 with omega in deg/s.
-# (placeholder values, tuned in docs/training.md)
+# Default loss (docs/training.md): the paper's c1 = 1 and c2 = 1000 per (rad/s)^2, with omega
+# compared in deg/s against c3 = 10 deg/s. c2 = 1000 * (pi/180)^2 = 0.3046 per (deg/s)^2 is the
+# paper's weight converted to deg/s. With c3 = 10 deg/s the penalty is active on about a third of
+# the evasive samples of the paper's training set (the Otter turns at up to ~30 deg/s there);
+# the paper's literal c3 = 100 (rad/s or deg/s) never activates: see loss=paper_literal.
 c1: 1.0
-c2: 1.0
+c2: 0.3046
 c3: 10.0
 turn_rate_unit: deg_s

@@ -1,6 +1,7 @@
+# @package sim
 # Adaptive Dormand-Prince 5(4) (torchdiffeq "dopri5").
-horizon_s: 60.0
-samples: 601
+horizon_s: 90.0
+samples: 901
 method: dopri5
 step_s: null
 rtol: 1.0e-6

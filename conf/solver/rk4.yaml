@@ -1,6 +1,7 @@
+# @package sim
 # Fixed-step classical Runge-Kutta (torchdiffeq "rk4").
-horizon_s: 60.0
-samples: 601
+horizon_s: 90.0
+samples: 901
 method: rk4
 step_s: 0.05
 adjoint: false

@@ -2,6 +2,9 @@
 name: otter
 parameters: {}
 autopilot:
+  omega_n: 3.0
+  zeta: 1.0
+  munk_gain: 1.0
   kp: null
   ki: null
   kd: null

@@ -27,7 +27,7 @@ class GuidanceParameters:
             always uses the true radius).
     """
 
-    lookahead_m: float = 10.0
+    lookahead_m: float = 20.0
     mu: float = 0.5
     safety_margin_m: float = 0.0
 

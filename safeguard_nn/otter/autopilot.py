@@ -51,11 +51,16 @@ lever arm = pontoon centroid distance y_pont).
 **Tuning** (Fossen 2021, Ch. 15, PID pole placement). On m66 ṙ + d66 r = N with
 m66 = M[5, 5] = 42.65 kg m² and d66 = D[5, 5] = 42.65 N m s (the 1 s yaw time constant), the PD
 part places the poles of m66 χ̈ + (d66 + K_d) χ̇ + K_p χ = 0 at ω_n and ζ: K_p = m66 ω_n²,
-K_d = 2 ζ ω_n m66 − d66, and K_i = (ω_n / 10) K_p. With ω_n = 1.25 rad/s and ζ = 1:
-K_p = 66.64 N m/rad, K_d = 63.98 N m s/rad, K_i = 8.330 N m/(rad s). Verified on the 6-DOF model
-(tests/test_autopilot.py): a 30° course step from the steady state of each surge force
-100…300 N overshoots by 0.93…0.96° (limit 5°) and stays within ±1° of the command after
-6.1…7.7 s (settling time ≤ 8 s), with |u6| ≤ 43 N m and |r| ≤ 9.3 °/s.
+K_d = 2 ζ ω_n m66 − d66, and K_i = (ω_n / 10) K_p. With ω_n = 3.0 rad/s and ζ = 1:
+K_p = 383.9 N m/rad, K_d = 213.3 N m s/rad, K_i = 115.2 N m/(rad s). Why ω_n = 3 rad/s: the
+guidance law commands course changes of 60–90° within a few seconds when an obstacle is close
+(the paper's training starts are 10.5 m from the obstacle's boundary); with ω_n = 1.25 rad/s the
+vessel reached only 40 % of such a command in 2 s and entered the obstacle for every a of
+tanh(B/a), with 3 rad/s the tanh guidance keeps every paper scenario outside (see
+tests/test_closed_loop.py). Verified on the 6-DOF model (tests/test_autopilot.py): a 30° course
+step from the steady state of each surge force 100…300 N overshoots by 1.4…1.7° (limit 5°) and
+stays within ±1° of the command after 4.8…5.1 s (settling time ≤ 8 s); a 90° step overshoots by
+≤ 1.8° and settles within 7.5 s.
 """
 
 from __future__ import annotations
@@ -117,7 +122,7 @@ class CourseAutopilot(nn.Module):
         self,
         otter: Otter | None = None,
         *,
-        omega_n: float = 1.25,
+        omega_n: float = 3.0,
         zeta: float = 1.0,
         kp: float | None = None,
         ki: float | None = None,

@@ -164,3 +164,27 @@ def _lead(*ts: Tensor) -> list[Tensor]:
     """Broadcast leading dimensions of tensors with different trailing sizes (helper)."""
     shape = torch.broadcast_shapes(*(t.shape[:-1] for t in ts))
     return [t.expand(*shape, t.shape[-1]) for t in ts]
+
+
+def steady_speed(model: Otter, surge_force: Tensor) -> Tensor:
+    """Steady surge speed u [m/s] of constant surge forces X (...) [N] (from :func:`steady_state`)."""
+    return steady_state(model, surge_force)[..., OtterState.U]
+
+
+def surge_force_for_speed(model: Otter, speed: Tensor | float, iterations: int = 30) -> Tensor:
+    """The constant surge force X [N] whose steady surge speed is ``speed`` [m/s] (secant method).
+
+    Starts from the linear-damping guess X = D₁₁ u and converges to ~1e-12 m/s in a few steps.
+    """
+    u = torch.as_tensor(speed, dtype=model.dtype, device=model.M.device).detach()
+    d11 = float(model.D[0, 0])
+    x0, x1 = u * d11, u * d11 * 0.95
+    f0, f1 = steady_speed(model, x0) - u, steady_speed(model, x1) - u
+    for _ in range(iterations):
+        denom = torch.where((f1 - f0).abs() > 0, f1 - f0, torch.ones_like(f1))
+        x2 = torch.where((f1 - f0).abs() > 0, x1 - f1 * (x1 - x0) / denom, x1)
+        x0, f0 = x1, f1
+        x1, f1 = x2, steady_speed(model, x2) - u
+        if float(f1.abs().max()) < 1e-12:
+            break
+    return x1
