@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from collections.abc import Callable
 from typing import Any
 
 import torch
@@ -125,6 +126,11 @@ class SimulationSetup:
     rtol: float
     atol: float
     adjoint: bool
+    rhs: Callable[[Tensor, Tensor], Tensor] | None = None
+
+    def __post_init__(self) -> None:
+        if self.rhs is None:
+            self.rhs = self.system
 
 
 def build_setup(
@@ -159,7 +165,19 @@ def build_setup(
         rtol=float(cfg.sim.rtol),
         atol=float(cfg.sim.atol),
         adjoint=bool(cfg.sim.adjoint),
+        rhs=_compiled(system) if bool(cfg.sim.get("compile", False)) else system,
     )
+
+
+def _compiled(system: nn.Module) -> Callable[[Tensor, Tensor], Tensor]:
+    """``torch.compile`` of the closed loop's ``forward(t, x)`` (fixed shapes, one graph).
+
+    The compiled function is an ``nn.Module`` sharing the parameters of ``system``, so gradients
+    flow to the same network; the first call compiles (about a minute on 2 cores, cached on
+    disk by PyTorch Inductor for later runs).
+    """
+    compiled = torch.compile(system, dynamic=False)
+    return compiled  # type: ignore[return-value]
 
 
 def _otter_setup(

@@ -94,10 +94,11 @@ class SimConfig:
     horizon_s: float = 90.0  # T [s]
     samples: int = 901  # N evenly spaced output points on [0, T]
     method: str = "rk4"  # any torchdiffeq method
-    step_s: float | None = 0.05  # fixed-step methods: step [s]
+    step_s: float | None = 0.1  # fixed-step methods: step [s]
     rtol: float = 1e-6  # adaptive methods
     atol: float = 1e-8  # adaptive methods
     adjoint: bool = False  # odeint_adjoint instead of backprop through the solver
+    compile: bool = True  # torch.compile the closed-loop right-hand side (see docs/benchmarks.md)
     dtype: str = "float64"  # float64 | float32
 
 

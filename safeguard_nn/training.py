@@ -86,7 +86,7 @@ def loss_weights(cfg: DictConfig) -> LossWeights:
 def run_setup(setup: SimulationSetup) -> Trajectory:
     """Simulate a :class:`SimulationSetup`."""
     return simulate(
-        setup.system,  # type: ignore[arg-type]
+        setup.rhs,  # type: ignore[arg-type]
         setup.x0,
         setup.t,
         method=setup.method,

@@ -17,6 +17,7 @@ SHRINK = [
     "sim.horizon_s=2.0",
     "sim.samples=11",
     "sim.step_s=0.1",
+    "sim.compile=false",
     "logger.progress=false",
     "logger.figure_every=0",
 ]

@@ -7,4 +7,5 @@ step_s: null
 rtol: 1.0e-6
 atol: 1.0e-8
 adjoint: false
+compile: true
 dtype: float64

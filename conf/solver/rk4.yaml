@@ -3,6 +3,7 @@
 horizon_s: 90.0
 samples: 901
 method: rk4
-step_s: 0.05
+step_s: 0.1
 adjoint: false
+compile: true
 dtype: float64
