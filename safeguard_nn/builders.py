@@ -7,8 +7,8 @@ directly with configs composed from ``conf/``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import torch
@@ -177,7 +177,7 @@ def _compiled(system: nn.Module) -> Callable[[Tensor, Tensor], Tensor]:
     disk by PyTorch Inductor for later runs).
     """
     compiled = torch.compile(system, dynamic=False)
-    return compiled  # type: ignore[return-value]
+    return compiled
 
 
 def _otter_setup(

@@ -66,7 +66,8 @@ def sgn(x: Tensor) -> Tensor:
 
 def ssa(angle_rad: Tensor) -> Tensor:
     """Smallest signed angle: map any angle (rad) to the interval [-π, π)."""
-    return torch.remainder(angle_rad + math.pi, 2.0 * math.pi) - math.pi
+    y = torch.remainder(angle_rad + math.pi, 2.0 * math.pi) - math.pi
+    return torch.where(y >= math.pi, y - 2.0 * math.pi, y)  # remainder may round up to 2π
 
 
 def unit(angle_rad: Tensor) -> Tensor:

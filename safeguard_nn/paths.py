@@ -198,11 +198,18 @@ def _arc_to(a: Tensor, t: Tensor, b: Tensor) -> tuple[float, float]:
     chord = float(c.norm())
     cross = float(t[0] * c[1] - t[1] * c[0])  # > 0: b lies to starboard of the tangent
     phi = math.atan2(cross, float(dot(t, c)))  # half the turning angle
-    length = chord if abs(phi) < 1e-12 else chord * phi / math.sin(phi)
+    if abs(phi) < 1e-12:  # straight: exactly zero curvature (projection relies on k == 0)
+        return 0.0, chord
+    length = chord * phi / math.sin(phi)
     return 2.0 * phi / length, length
 
 
-def waypoints(points: Tensor | Sequence[Sequence[float]] | Sequence[Tensor]) -> Path:
+def waypoints(
+    points: Tensor
+    | Sequence[Sequence[float]]
+    | Sequence[Sequence[Sequence[float]]]
+    | Sequence[Tensor],
+) -> Path:
     """C¹ paths through waypoints, built from biarcs (two tangent circular arcs per leg).
 
     The path passes *through* every waypoint. The tangent at an interior waypoint bisects the

@@ -8,13 +8,13 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import torch  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-from torch import Tensor  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+import torch
+from matplotlib.figure import Figure
+from torch import Tensor
 
-from safeguard_nn.saturation import Saturation  # noqa: E402
+from safeguard_nn.saturation import Saturation
 
 __all__ = ["plot_sigma_surface", "plot_trajectories"]
 
@@ -39,7 +39,9 @@ def plot_trajectories(
         fig = ax.figure  # type: ignore[assignment]
     pn = p.detach().cpu().numpy()
     for s in range(pn.shape[1]):
-        ax.plot(pn[:, s, 1], pn[:, s, 0], color=color or "C0", lw=1.0, label=label if s == 0 else None)
+        ax.plot(
+            pn[:, s, 1], pn[:, s, 0], color=color or "C0", lw=1.0, label=label if s == 0 else None
+        )
         if nominal is not None:
             ev = ~nominal[:, s].cpu().numpy()
             ax.plot(pn[ev, s, 1], pn[ev, s, 0], ".", color="C3", ms=1.5)
@@ -50,7 +52,7 @@ def plot_trajectories(
     ax.set_ylabel("North [m]")
     if title:
         ax.set_title(title)
-    return fig  # type: ignore[return-value]
+    return fig
 
 
 def plot_sigma_surface(

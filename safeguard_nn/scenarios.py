@@ -122,9 +122,7 @@ def paper_training_set(steady_speed: Callable[[Tensor], Tensor]) -> ScenarioSet:
     return _paper_set("paper_train", forces, steady_speed(forces).to(forces), tags)
 
 
-def paper_evaluation_set(
-    speed: float, force_for_speed: Callable[[Tensor], Tensor]
-) -> ScenarioSet:
+def paper_evaluation_set(speed: float, force_for_speed: Callable[[Tensor], Tensor]) -> ScenarioSet:
     """The evaluation set of Figs. 5–6: the 9 training starts at one steady surge speed [m/s].
 
     Args:

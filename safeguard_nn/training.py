@@ -24,8 +24,8 @@ from safeguard_nn.loss import LossBreakdown, LossWeights, closed_loop_loss
 from safeguard_nn.metrics import min_clearance
 from safeguard_nn.saturation import NeuralSaturation
 from safeguard_nn.simulate import simulate
-from safeguard_nn.trajectory import Trajectory
 from safeguard_nn.tracking import TrainLogger
+from safeguard_nn.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
 
@@ -58,7 +58,7 @@ class TrainResult:
 
 
 def learning_rates(cfg: DictConfig) -> list[float]:
-    """Learning rate of every iteration from ``optim.phases``, capped by ``optim.max_iterations``."""
+    """Per-iteration learning rates from ``optim.phases``, capped by ``optim.max_iterations``."""
     lrs: list[float] = []
     for i, phase in enumerate(cfg.optim.phases):
         lr, n = float(phase.lr), int(phase.iterations)
@@ -145,7 +145,9 @@ def train(cfg: DictConfig, run_dir: str | Path) -> TrainResult:
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     if cfg.saturation.kind != "neural":
-        raise ConfigError(f"training needs saturation=neural, got saturation.kind={cfg.saturation.kind!r}")
+        raise ConfigError(
+            f"training needs saturation=neural, got saturation.kind={cfg.saturation.kind!r}"
+        )
     lrs = learning_rates(cfg)
     weights = loss_weights(cfg)
     seed = int(cfg.seed)
@@ -173,7 +175,9 @@ def train(cfg: DictConfig, run_dir: str | Path) -> TrainResult:
         log.info("resumed from %s at iteration %d", cfg.resume, start)
     tracker = TrainLogger(cfg, run_dir, total=len(lrs), initial=start)
 
-    def checkpoint(name: str, model: dict[str, Any], iteration: int, metrics: dict[str, float]) -> None:
+    def checkpoint(
+        name: str, model: dict[str, Any], iteration: int, metrics: dict[str, float]
+    ) -> None:
         save_checkpoint(
             run_dir / name,
             {

@@ -34,7 +34,9 @@ def test_paper_training_set_is_figure_3() -> None:
     assert torch.equal(
         sc.surge_force.reshape(9, 9)[:, 0], torch.tensor(PAPER_SURGE_FORCES_N, dtype=F64)
     )
-    assert torch.equal(sc.surge_force.reshape(9, 9)[:, 0], 100.0 + 25.0 * torch.arange(9.0, dtype=F64))
+    assert torch.equal(
+        sc.surge_force.reshape(9, 9)[:, 0], 100.0 + 25.0 * torch.arange(9.0, dtype=F64)
+    )
     assert torch.all(sc.obstacles == torch.tensor(PAPER_OBSTACLE, dtype=F64))
     # straight paths going North from each start
     p, dp = sc.path.evaluate(torch.full((81,), 10.0, dtype=F64))

@@ -24,7 +24,9 @@ def test_every_group_has_options() -> None:
 
 
 PRIMARY_GROUPS = [("train", g) for g in GROUPS] + [
-    ("evaluate", g) for g in GROUPS if g != "optim"  # evaluate.yaml has no optimiser
+    ("evaluate", g)
+    for g in GROUPS
+    if g != "optim"  # evaluate.yaml has no optimiser
 ]
 
 

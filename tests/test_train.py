@@ -168,7 +168,9 @@ def test_non_finite_loss_stops_with_location(tmp_path: Path) -> None:
     state = torch.load(tmp_path / "a" / "last.ckpt", weights_only=True)
     state["model"]["net.0.bias"][:] = float("nan")
     save_checkpoint(tmp_path / "nan.ckpt", state)
-    cfg = compose_config("train", [*SHRINK, "optim.max_iterations=2", f"resume={tmp_path / 'nan.ckpt'}"])
+    cfg = compose_config(
+        "train", [*SHRINK, "optim.max_iterations=2", f"resume={tmp_path / 'nan.ckpt'}"]
+    )
     with pytest.raises(TrainingError, match=r"iteration 1.*scenario \d+ at t = "):
         train(cfg, tmp_path / "b")
     assert not (tmp_path / "b" / "last.ckpt").exists()

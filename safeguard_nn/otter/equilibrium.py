@@ -167,7 +167,7 @@ def _lead(*ts: Tensor) -> list[Tensor]:
 
 
 def steady_speed(model: Otter, surge_force: Tensor) -> Tensor:
-    """Steady surge speed u [m/s] of constant surge forces X (...) [N] (from :func:`steady_state`)."""
+    """Steady surge speed u [m/s] of surge forces X (...) [N], from :func:`steady_state`."""
     return steady_state(model, surge_force)[..., OtterState.U]
 
 

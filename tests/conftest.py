@@ -1,0 +1,68 @@
+"""Shared test settings: a deterministic hypothesis profile and small float64 helpers.
+
+Import the helpers with ``from tests.conftest import f64, uniform, unit_batch`` (the project root
+is on ``sys.path`` through ``pythonpath = ["."]`` in pyproject.toml).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+
+import pytest
+import torch
+from hypothesis import HealthCheck, settings
+from torch import Tensor
+
+# CI must be deterministic: derandomize every hypothesis test, no example database, no deadline
+# (first calls into torch are slow and would trip hypothesis' timing checks).
+settings.register_profile(
+    "safeguard",
+    derandomize=True,
+    database=None,
+    deadline=None,
+    print_blob=True,
+    suppress_health_check=[HealthCheck.too_slow],
+)
+settings.load_profile("safeguard")
+
+F64 = torch.float64
+
+# One intra-op thread for the whole suite: the tests use many small and mid-sized tensors, for
+# which torch's 2-thread kernels were measured up to 20x slower on the 2-core CI machine.
+torch.set_num_threads(1)
+
+
+@pytest.fixture(scope="module")
+def single_thread() -> Iterator[None]:
+    """One intra-op thread for a module (``pytestmark = pytest.mark.usefixtures(...)``).
+
+    The tests use many mid-sized tensors (10⁴–10⁶ elements); on a 2-core machine shared with other
+    processes torch's 2-thread kernels on those were measured 20× slower than 1 thread.
+    """
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+def f64(x: object) -> Tensor:
+    """``torch.as_tensor(x, dtype=float64)``."""
+    return torch.as_tensor(x, dtype=F64)
+
+
+def generator(seed: int) -> torch.Generator:
+    """A CPU generator seeded with ``seed``, independent of the global RNG."""
+    return torch.Generator().manual_seed(seed)
+
+
+def uniform(g: torch.Generator, shape: int | tuple[int, ...], lo: float, hi: float) -> Tensor:
+    """float64 samples uniform in [lo, hi)."""
+    size = (shape,) if isinstance(shape, int) else shape
+    return lo + (hi - lo) * torch.rand(size, generator=g, dtype=F64)
+
+
+def unit_batch(g: torch.Generator, shape: int | tuple[int, ...]) -> Tensor:
+    """Uniformly random float64 unit vectors of shape (*shape, 2)."""
+    a = uniform(g, shape, -math.pi, math.pi)
+    return torch.stack((torch.cos(a), torch.sin(a)), dim=-1)
