@@ -110,6 +110,7 @@ class LossConfig:
     c2: float = 0.3046
     c3: float = 10.0
     turn_rate_unit: str = "deg_s"  # rad_s | deg_s
+    c_entry: float = 10000.0  # squared penetration depth into obstacles [1/m²]; 0 = paper
 
 
 @dataclass

@@ -77,7 +77,11 @@ def loss_weights(cfg: DictConfig) -> LossWeights:
     """The loss weights of the ``loss`` group."""
     try:
         return LossWeights(
-            float(cfg.loss.c1), float(cfg.loss.c2), float(cfg.loss.c3), str(cfg.loss.turn_rate_unit)
+            float(cfg.loss.c1),
+            float(cfg.loss.c2),
+            float(cfg.loss.c3),
+            str(cfg.loss.turn_rate_unit),
+            float(cfg.loss.c_entry),
         )
     except ValueError as err:
         raise ConfigError(str(err)) from err
@@ -100,7 +104,7 @@ def run_setup(setup: SimulationSetup) -> Trajectory:
 def evaluate_loss(setup: SimulationSetup, weights: LossWeights) -> tuple[Trajectory, LossBreakdown]:
     """Simulate and evaluate the loss (28) (with gradients if the saturation has parameters)."""
     traj = run_setup(setup)
-    return traj, closed_loop_loss(traj, weights)
+    return traj, closed_loop_loss(traj, weights, setup.scenarios.obstacles)
 
 
 def _locate_nonfinite(traj: Trajectory) -> str:
@@ -227,6 +231,7 @@ def train(cfg: DictConfig, run_dir: str | Path) -> TrainResult:
                 "loss/total": float(lb.total.detach()),
                 "loss/cross_track": float(lb.cross_track.detach().sum()),
                 "loss/turn_rate": float(lb.turn_rate.detach().sum()),
+                "loss/entry": float(lb.entry.detach().sum()),
                 "loss/penalised_fraction": float(lb.penalised_fraction),
                 "loss/evasive_fraction": float(lb.evasive_fraction),
                 "safety/min_clearance_m": float(clear.min()),

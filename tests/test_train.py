@@ -54,10 +54,14 @@ def test_schedule_is_the_papers_phases() -> None:
 
 def test_train_py_writes_scalars_and_checkpoints(tmp_path: Path) -> None:
     out = tmp_path / "run"
-    proc = run_train(["optim.max_iterations=2", *SHRINK, f"hydra.run.dir={out}"])
+    proc = run_train(
+        ["optim.max_iterations=2", *SHRINK, "logger.figure_every=1", f"hydra.run.dir={out}"]
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     ea = EventAccumulator(str(out / "tensorboard"))
     ea.Reload()
+    assert {"figures/trajectories", "figures/sigma_surface"} <= set(ea.Tags()["images"])
+    assert [e.step for e in ea.Images("figures/sigma_surface")] == [0, 1]
     scalars = ea.Tags()["scalars"]
     for tag in TAGS:
         assert tag in scalars, tag
@@ -69,6 +73,18 @@ def test_train_py_writes_scalars_and_checkpoints(tmp_path: Path) -> None:
         for key in ("model", "optimizer", "iteration", "rng", "config"):
             assert key in state, (name, key)
     assert torch.load(out / "last.ckpt", weights_only=True)["iteration"] == 2
+
+
+def test_multirun_sweep(tmp_path: Path) -> None:
+    sweep = tmp_path / "sweep"
+    proc = run_train(
+        ["-m", "optim.max_iterations=1", "loss.c2=0.1,0.2", *SHRINK, f"hydra.sweep.dir={sweep}"]
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    for job in ("0", "1"):
+        state = load_checkpoint(sweep / job / "last.ckpt")
+        assert state["iteration"] == 1
+    assert "c2: 0.2" in load_checkpoint(sweep / "1" / "last.ckpt")["config"]
 
 
 def test_resume_is_bit_identical(tmp_path: Path) -> None:

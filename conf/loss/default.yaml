@@ -7,3 +7,5 @@ c1: 1.0
 c2: 0.3046
 c3: 10.0
 turn_rate_unit: deg_s
+# Beyond the paper: penalty on the squared depth inside an obstacle (0 = the paper's loss).
+c_entry: 10000.0

@@ -4,3 +4,4 @@ c1: 1.0
 c2: 1000.0
 c3: 100.0
 turn_rate_unit: rad_s
+c_entry: 0.0
