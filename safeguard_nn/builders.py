@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import PurePath
 from typing import Any
 
 import torch
@@ -93,8 +94,11 @@ def _otter(cfg: DictConfig, dtype: torch.dtype | None = None) -> Any:
 def build_scenarios(cfg: DictConfig) -> ScenarioSet:
     """The scenario set of the ``scenario`` group (for either vehicle).
 
-    Forces and speeds are related through the configured Otter's steady state (also for the
-    unicycle, so that both vehicles see the same speeds on the same set).
+    ``paper_train``, ``paper_eval`` (at ``scenario.speed_mps``), ``file`` (an encounter file at
+    ``scenario.path``, see docs/encounters.md) or ``random_encounters`` (``scenario.count``,
+    ``scenario.seed``, ``scenario.current_speed_max``). Forces and speeds are related through
+    the configured Otter's steady state (also for the unicycle, so that both vehicles see the
+    same speeds on the same set).
     """
     from safeguard_nn.otter.equilibrium import steady_speed, surge_force_for_speed
 
@@ -106,9 +110,42 @@ def build_scenarios(cfg: DictConfig) -> ScenarioSet:
         if sc.speed_mps is None or not float(sc.speed_mps) > 0:
             raise ConfigError(f"scenario.speed_mps must be > 0, got {sc.speed_mps}")
         return paper_evaluation_set(float(sc.speed_mps), lambda v: surge_force_for_speed(otter, v))
+    if sc.name in ("file", "random_encounters"):
+        return _encounter_scenarios(
+            cfg, lambda f: steady_speed(otter, f), lambda v: surge_force_for_speed(otter, v)
+        )
     raise ConfigError(
         f"scenario.name must be one of paper_train, paper_eval, file, random_encounters; "
         f"got {sc.name!r}"
+    )
+
+
+def _encounter_scenarios(
+    cfg: DictConfig,
+    steady_speed: Callable[[Tensor], Tensor],
+    force_for_speed: Callable[[Tensor], Tensor],
+) -> ScenarioSet:
+    """``scenario=file`` (an encounter file) or ``scenario=random_encounters``."""
+    from safeguard_nn.encounter_set import encounter_scenario_set
+    from safeguard_nn.encounters import load_encounters
+    from safeguard_nn.random_encounters import random_encounter_set
+
+    sc, vehicle = cfg.scenario, str(cfg.vehicle.name)
+    if sc.name == "random_encounters":
+        return random_encounter_set(
+            int(sc.count),
+            int(sc.seed),
+            float(sc.current_speed_max),
+            steady_speed,
+            force_for_speed,
+            vehicle,
+        )
+    if not sc.get("path"):
+        raise ConfigError("scenario=file needs scenario.path=FILE (a YAML or JSON encounter file)")
+    encounters = load_encounters(str(sc.path))
+    name = f"file_{PurePath(str(sc.path)).stem}"
+    return encounter_scenario_set(
+        encounters, name, steady_speed, force_for_speed, vehicle, source=str(sc.path)
     )
 
 

@@ -21,6 +21,7 @@ __all__ = [
     "LossConfig",
     "OptimConfig",
     "PhaseConfig",
+    "RunConfig",
     "SaturationConfig",
     "ScenarioConfig",
     "SimConfig",
@@ -143,8 +144,8 @@ class LoggerConfig:
 
 
 @dataclass
-class TrainConfig:
-    """Primary config of ``train.py``."""
+class RunConfig:
+    """What ``train.py`` and ``evaluate.py`` share: the closed loop, its scenarios and the loss."""
 
     vehicle: VehicleConfig = field(default_factory=VehicleConfig)
     scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
@@ -152,24 +153,22 @@ class TrainConfig:
     guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
     sim: SimConfig = field(default_factory=SimConfig)
     loss: LossConfig = field(default_factory=LossConfig)
-    optim: OptimConfig = field(default_factory=OptimConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     seed: int = 0
+
+
+@dataclass
+class TrainConfig(RunConfig):
+    """Primary config of ``train.py``."""
+
+    optim: OptimConfig = field(default_factory=OptimConfig)
     resume: str | None = None  # path of a checkpoint to continue from
 
 
 @dataclass
-class EvaluateConfig:
+class EvaluateConfig(RunConfig):
     """Primary config of ``evaluate.py``."""
 
-    vehicle: VehicleConfig = field(default_factory=VehicleConfig)
-    scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
-    saturation: SaturationConfig = field(default_factory=SaturationConfig)
-    guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
-    sim: SimConfig = field(default_factory=SimConfig)
-    loss: LossConfig = field(default_factory=LossConfig)
-    logger: LoggerConfig = field(default_factory=LoggerConfig)
-    seed: int = 0
     checkpoint: str | None = None  # trained model; null: use `saturation` as configured
     animate: bool = False
 

@@ -190,3 +190,20 @@ def test_non_finite_loss_stops_with_location(tmp_path: Path) -> None:
     with pytest.raises(TrainingError, match=r"iteration 1.*scenario \d+ at t = "):
         train(cfg, tmp_path / "b")
     assert not (tmp_path / "b" / "last.ckpt").exists()
+
+
+def test_comparison_scores_learned_and_tanh(tmp_path: Path) -> None:
+    from safeguard_nn.comparison import compare
+
+    cfg = compose_config("train", [*SHRINK, "optim.max_iterations=1"])
+    train(cfg, tmp_path)
+    rows = compare(cfg, str(tmp_path / "last.ckpt"), [3.0, 6.0])
+    assert [r["variant"] for r in rows] == ["learned", "tanh a=3", "tanh a=6"]
+    # independent check of one row: the loss recomputed with the library's loss on tanh(B/3)
+    from safeguard_nn.builders import build_setup
+    from safeguard_nn.saturation import TanhSaturation
+    from safeguard_nn.training import evaluate_loss, loss_weights
+
+    _, lb = evaluate_loss(build_setup(cfg, saturation=TanhSaturation(3.0)), loss_weights(cfg))
+    assert rows[1]["loss_total"] == pytest.approx(float(lb.total), rel=1e-12)
+    assert rows[2]["min_clearance_m"] >= rows[1]["min_clearance_m"]

@@ -1,0 +1,6 @@
+# Random obstacles, paths (lines, circles, waypoints), starts and speeds; deterministic in `seed`.
+# Distribution: docs/encounters.md. current_speed_max > 0 adds random currents (Otter only).
+name: random_encounters
+count: 100
+seed: 0
+current_speed_max: 0.0

@@ -1,0 +1,36 @@
+"""Evaluate a guidance variant on a scenario set: ``python evaluate.py [hydra overrides]``.
+
+A thin entry point over :func:`safeguard_nn.evaluation.evaluate`; see docs/configuration.md and
+docs/encounters.md. Examples::
+
+    python evaluate.py                                          # the shipped model
+    python evaluate.py saturation=tanh saturation.a=3.0 checkpoint=null
+    python evaluate.py saturation=neural saturation.seed=1 checkpoint=null vehicle=unicycle
+    python evaluate.py scenario=file scenario.path=conf/encounters/example.yaml
+"""
+
+from __future__ import annotations
+
+import math
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig
+
+from safeguard_nn.cli import run_cli
+from safeguard_nn.config import register_configs
+from safeguard_nn.evaluation import evaluate
+
+register_configs()
+
+
+@hydra.main(config_path="conf", config_name="evaluate", version_base="1.3")
+def main(cfg: DictConfig) -> float:
+    """Run one evaluation; returns the total loss (for Hydra sweepers)."""
+    result = run_cli(lambda: evaluate(cfg, HydraConfig.get().runtime.output_dir))
+    total = result.metrics.get("summary", {}).get("loss_sum", {}).get("total")
+    return float(total) if total is not None else math.nan
+
+
+if __name__ == "__main__":
+    main()
