@@ -54,17 +54,20 @@ def time_grid(cfg: DictConfig) -> Tensor:
 
 
 def build_saturation(cfg: DictConfig) -> Saturation:
-    """σ from the ``saturation`` group."""
+    """σ from the ``saturation`` group (invalid values raise :class:`ConfigError`)."""
     sat = cfg.saturation
-    if sat.kind == "tanh":
-        return TanhSaturation(float(sat.a))
-    if sat.kind == "neural":
-        return NeuralSaturation(
-            a_max=float(sat.a_max),
-            hidden=tuple(int(h) for h in sat.hidden),
-            activations=tuple(str(a) for a in sat.activations),
-            seed=int(sat.seed),
-        ).to(dtype_of(cfg))
+    try:
+        if sat.kind == "tanh":
+            return TanhSaturation(float(sat.a))
+        if sat.kind == "neural":
+            return NeuralSaturation(
+                a_max=float(sat.a_max),
+                hidden=tuple(int(h) for h in sat.hidden),
+                activations=tuple(str(a) for a in sat.activations),
+                seed=int(sat.seed),
+            ).to(dtype_of(cfg))
+    except ValueError as err:
+        raise ConfigError(str(err)) from err
     raise ConfigError(f"saturation.kind must be one of {SATURATIONS}, got {sat.kind!r}")
 
 

@@ -27,11 +27,13 @@ def plot_trajectories(
     ax: plt.Axes | None = None,
     color: str | None = None,
     label: str | None = None,
+    window_m: float | None = 40.0,
 ) -> Figure:
     """Plot NED trajectories p (N, S, 2) with East on the x-axis and North up.
 
     Obstacles (S, K, 3) are drawn as discs; if ``nominal`` (N, S) is given, samples outside the
-    nominal set 𝒩 are marked.
+    nominal set 𝒩 are marked. ``window_m`` [m] crops the view to the starts and the obstacles
+    plus that margin beyond them (None: show everything).
     """
     if ax is None:
         fig, ax = plt.subplots(figsize=(6, 6))
@@ -45,8 +47,21 @@ def plot_trajectories(
         if nominal is not None:
             ev = ~nominal[:, s].cpu().numpy()
             ax.plot(pn[ev, s, 1], pn[ev, s, 0], ".", color="C3", ms=1.5)
-    for n, e, r in {tuple(o) for o in obstacles.reshape(-1, 3).cpu().tolist()}:
+    discs = {tuple(o) for o in obstacles.reshape(-1, 3).cpu().tolist()}
+    for n, e, r in discs:
         ax.add_patch(plt.Circle((e, n), r, color="0.6", alpha=0.6))
+    if window_m is not None and discs:
+        # show the encounters, not the whole (long) path: the starts and every obstacle with a
+        # margin of ``window_m`` around it
+        obs = np.array(sorted(discs))
+        lo = np.minimum(pn[0].min(axis=0), (obs[:, :2] - obs[:, 2:]).min(axis=0)) - 5.0
+        hi = (obs[:, :2] + obs[:, 2:]).max(axis=0) + window_m
+        inside = (pn >= lo - window_m) & (pn <= hi)
+        keep = inside.all(axis=-1)
+        if keep.any():
+            e_lo, e_hi = pn[..., 1][keep].min() - 2.0, pn[..., 1][keep].max() + 2.0
+            ax.set_xlim(min(e_lo, lo[1]), max(e_hi, hi[1] - window_m + 5.0))
+        ax.set_ylim(lo[0], hi[0])
     ax.set_aspect("equal")
     ax.set_xlabel("East [m]")
     ax.set_ylabel("North [m]")
