@@ -6,8 +6,12 @@ is on ``sys.path`` through ``pythonpath = ["."]`` in pyproject.toml).
 
 from __future__ import annotations
 
+import json
 import math
+import os
 from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
 
 import pytest
 import torch
@@ -66,3 +70,22 @@ def unit_batch(g: torch.Generator, shape: int | tuple[int, ...]) -> Tensor:
     """Uniformly random float64 unit vectors of shape (*shape, 2)."""
     a = uniform(g, shape, -math.pi, math.pi)
     return torch.stack((torch.cos(a), torch.sin(a)), dim=-1)
+
+
+#: The pinned Otter parameter file (tests only; the package never reads ../shared).
+OTTER_PARAMETERS_FILE = (
+    Path(__file__).resolve().parents[1].parent / "shared" / "reference" / "otter_parameters.json"
+)
+
+
+def otter_reference_parameters() -> dict[str, Any]:
+    """The pinned Otter parameters (``$SAFEGUARD_OTTER_PARAMETERS`` overrides the path).
+
+    A missing file fails the calling test (it is never skipped).
+    """
+    path = Path(os.environ.get("SAFEGUARD_OTTER_PARAMETERS", str(OTTER_PARAMETERS_FILE)))
+    if not path.is_file():
+        pytest.fail(f"Otter reference parameters not found: {path}", pytrace=False)
+    with path.open() as fh:
+        data: dict[str, Any] = json.load(fh)
+    return data

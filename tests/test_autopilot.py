@@ -6,10 +6,7 @@ ODE state) with torchdiffeq for every surge force 100 … 300 N (25 N steps).
 
 from __future__ import annotations
 
-import json
 import math
-import os
-from pathlib import Path
 from typing import Any
 
 import pytest
@@ -20,10 +17,9 @@ from safeguard_nn.geometry import unit
 from safeguard_nn.otter.autopilot import CourseAutopilot, max_yaw_moment, pole_placement_gains
 from safeguard_nn.otter.equilibrium import steady_state
 from safeguard_nn.otter.model import Otter, OtterState
+from tests.conftest import otter_reference_parameters
 
 F64 = torch.float64
-REPO_ROOT = Path(__file__).resolve().parents[1]
-PARAMS_FILE = REPO_ROOT.parent / "shared" / "reference" / "otter_parameters.json"
 SURGE_FORCES = [100.0 + 25.0 * k for k in range(9)]  # 100 … 300 N
 
 STEP_DEG = 30.0
@@ -33,12 +29,7 @@ SETTLING_TIME_S = 8.0  # documented in safeguard_nn.otter.autopilot
 
 
 def _ref() -> dict[str, Any]:
-    path = Path(os.environ.get("SAFEGUARD_OTTER_PARAMETERS", str(PARAMS_FILE)))
-    if not path.is_file():
-        pytest.fail(f"Otter reference parameters not found: {path}", pytrace=False)
-    with path.open() as fh:
-        data: dict[str, Any] = json.load(fh)
-    return data
+    return otter_reference_parameters()
 
 
 def _state(psi_deg: float, u: float, v: float, r: float = 0.0) -> torch.Tensor:

@@ -9,11 +9,8 @@ from __future__ import annotations
 import builtins
 import dataclasses
 import io
-import json
 import math
-import os
 import pathlib
-from pathlib import Path
 from typing import Any
 
 import pytest
@@ -24,20 +21,14 @@ from safeguard_nn.otter.equilibrium import hydrostatic_equilibrium, steady_state
 from safeguard_nn.otter.model import Otter, OtterODE, OtterState
 from safeguard_nn.otter.parameters import OtterParameters
 from safeguard_nn.quaternion import quat_from_euler
+from tests.conftest import otter_reference_parameters
 
 F64 = torch.float64
-REPO_ROOT = Path(__file__).resolve().parents[1]
-PARAMS_FILE = REPO_ROOT.parent / "shared" / "reference" / "otter_parameters.json"
 SURGE_FORCES = [100.0 + 25.0 * k for k in range(9)]  # 100 … 300 N
 
 
 def _ref() -> dict[str, Any]:
-    path = Path(os.environ.get("SAFEGUARD_OTTER_PARAMETERS", str(PARAMS_FILE)))
-    if not path.is_file():
-        pytest.fail(f"Otter reference parameters not found: {path}", pytrace=False)
-    with path.open() as fh:
-        data: dict[str, Any] = json.load(fh)
-    return data
+    return otter_reference_parameters()
 
 
 # --------------------------------------------------------------------------- hand derivations
