@@ -1,0 +1,315 @@
+"""Speed and accuracy benchmark of the paper's training problem (issue 6).
+
+Composes ``conf/train.yaml`` with the project's defaults (plus any Hydra overrides given on the
+command line) and measures, as medians over ``--repeats`` after one warm-up:
+
+* ``forward_s``: simulate the 81 training scenarios without gradient;
+* ``train_iteration_s``: forward + loss + backward through
+  :func:`safeguard_nn.training.evaluate_loss` with the NeuralSaturation;
+* ``full_training_s``: estimated as start-up (build + compile + first call) + 130 iterations;
+* ``unicycle_10k_s``: 10,000 random unicycle encounters over 60 s, forward;
+* ``peak_rss_mb``: ``resource.getrusage`` ``ru_maxrss`` after the training measurements
+  (``peak_rss_mb_whole_bench``: at the end, incl. the unicycles and the references).
+
+Accuracy against a reference solution (float64): ``max_position_error_m`` at the output times
+over all 81 scenarios (and without the exactly head-on starts, East = 0 m) and ``grad_cosine``
+between the default and the reference gradient of the training loss w.r.t. the network weights.
+The reference is torchdiffeq dopri5 at rtol = atol = 1e-9 if it finishes within
+``--reference-timeout`` seconds, otherwise rk4 at ``--reference-step``; the ``reference`` key
+says which was used.
+
+Usage::
+
+    python benchmarks/bench.py --json                 # defaults
+    python benchmarks/bench.py --json sim.compile=false sim.step_s=0.05   # "before"
+    python benchmarks/bench.py --quick                # smaller, human-readable
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import resource
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import torch
+from hydra import compose, initialize_config_dir
+from omegaconf import DictConfig
+from torch import Tensor
+
+from safeguard_nn.builders import SimulationSetup, build_setup
+from safeguard_nn.config import register_configs
+from safeguard_nn.training import evaluate_loss, loss_weights, run_setup
+
+log = logging.getLogger("bench")
+
+ROOT = Path(__file__).resolve().parents[1]
+CONF = ROOT / "conf"
+#: Paper training iterations (optim=paper).
+ITERATIONS = 130
+#: Starts East = 0 m of the paper training set (index 9·i_force + 4).
+HEAD_ON = tuple(9 * i + 4 for i in range(9))
+
+
+class ReferenceTimeoutError(RuntimeError):
+    """The adaptive reference solver exceeded its time budget."""
+
+
+def compose_cfg(overrides: list[str]) -> DictConfig:
+    """Compose ``conf/train.yaml`` with ``overrides`` (as ``train.py`` would)."""
+    register_configs()
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        return compose(config_name="train", overrides=list(overrides))
+
+
+def timed(fn: Callable[[], Any], repeats: int, warmup: int = 1) -> tuple[float, list[float]]:
+    """Median wall time of ``fn`` over ``repeats`` calls after ``warmup`` warm-up calls."""
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times), times
+
+
+def forward(setup: SimulationSetup) -> Tensor:
+    """Positions (N, S, 2) of a no-grad simulation."""
+    with torch.no_grad():
+        return run_setup(setup).p
+
+
+def train_iteration(setup: SimulationSetup, cfg: DictConfig) -> float:
+    """One forward + loss + backward; returns the loss."""
+    for p in setup.saturation.parameters():
+        p.grad = None
+    _, lb = evaluate_loss(setup, loss_weights(cfg))
+    lb.total.backward()
+    return float(lb.total.detach())
+
+
+def gradient(setup: SimulationSetup, cfg: DictConfig) -> Tensor:
+    """Flattened gradient of the training loss w.r.t. the saturation's parameters."""
+    train_iteration(setup, cfg)
+    return torch.cat(
+        [p.grad.reshape(-1) for p in setup.saturation.parameters() if p.grad is not None]
+    )
+
+
+def with_budget(setup: SimulationSetup, budget_s: float) -> SimulationSetup:
+    """``setup`` whose ODE function raises :class:`ReferenceTimeoutError` after ``budget_s``."""
+    system = setup.system
+    start = time.perf_counter()
+
+    class Budgeted(torch.nn.Module):
+        def __init__(self) -> None:
+            super().__init__()
+            self.inner = system
+
+        def forward(self, t: Tensor, x: Tensor) -> Tensor:
+            if time.perf_counter() - start > budget_s:
+                raise ReferenceTimeoutError(f"dopri5 reference exceeded {budget_s:.0f} s")
+            return system(t, x)
+
+        def trajectory(self, t: Tensor, xs: Tensor) -> Any:
+            return system.trajectory(t, xs)  # type: ignore[operator]
+
+    setup.rhs = Budgeted()
+    return setup
+
+
+def reference_setup(
+    base: list[str], cfg: DictConfig, method: str, step: float | None, compile_: bool
+) -> SimulationSetup:
+    """The default problem with the reference solver (float64, same network weights)."""
+    sim = [f"sim.method={method}", "sim.dtype=float64", f"sim.compile={str(compile_).lower()}"]
+    if method == "dopri5":
+        sim += ["sim.step_s=null", "+sim.rtol=1e-9", "+sim.atol=1e-9"]
+    else:
+        sim += [f"sim.step_s={step}"]
+    rcfg = compose_cfg(_merge(base, sim))
+    return build_setup(rcfg)
+
+
+def _merge(base: list[str], extra: list[str]) -> list[str]:
+    keys = {e.lstrip("+").split("=")[0] for e in extra}
+    kept = [b for b in base if b.lstrip("+").split("=")[0] not in keys]
+    return kept + [e if not _has(e) else e.lstrip("+") for e in extra]
+
+
+def _has(override: str) -> bool:
+    """Whether the key of ``+key=value`` already exists in the schema (then drop the ``+``)."""
+    key = override.lstrip("+").split("=")[0]
+    return key in ("sim.rtol", "sim.atol")
+
+
+def accuracy(
+    cfg: DictConfig, base: list[str], setup: SimulationSetup, args: argparse.Namespace
+) -> dict[str, Any]:
+    """Position error and gradient cosine of ``setup`` against the reference solution."""
+    out: dict[str, Any] = {}
+    p_def = forward(setup).to(torch.float64)
+    g_def = gradient(setup, cfg).to(torch.float64)
+    state = {k: v.detach().clone() for k, v in setup.saturation.state_dict().items()}
+    ref_name, p_ref = None, None
+    if args.reference_timeout > 0:
+        rs = reference_setup(base, cfg, "dopri5", None, False)
+        rs.saturation.load_state_dict(state)
+        try:
+            t0 = time.perf_counter()
+            p_ref = forward(with_budget(rs, args.reference_timeout))
+            ref_name = "dopri5 rtol=atol=1e-9 float64"
+            log.info("dopri5 reference took %.1f s", time.perf_counter() - t0)
+        except ReferenceTimeoutError as err:
+            log.warning("%s; falling back to rk4 h=%g s", err, args.reference_step)
+    if p_ref is None:
+        rs = reference_setup(base, cfg, "rk4", args.reference_step, args.reference_compile)
+        rs.saturation.load_state_dict(state)
+        t0 = time.perf_counter()
+        p_ref = forward(rs)
+        why = "exceeded its budget" if args.reference_timeout > 0 else "not tried"
+        ref_name = f"rk4 h={args.reference_step} s float64 (dopri5 1e-9 {why})"
+        log.info("rk4 reference took %.1f s", time.perf_counter() - t0)
+    err = torch.linalg.vector_norm(p_def - p_ref, dim=-1)  # (N, S)
+    per_s = err.max(dim=0).values
+    keep = [i for i in range(per_s.numel()) if i not in HEAD_ON]
+    out["reference"] = ref_name
+    out["max_position_error_m"] = float(per_s.max())
+    out["max_position_error_m_excluding_head_on"] = float(per_s[keep].max())
+    # Gradient reference: rk4 at a small step through autograd (dopri5 1e-9 backward is too slow).
+    gs = reference_setup(base, cfg, "rk4", args.reference_grad_step, args.reference_compile)
+    gs.saturation.load_state_dict(state)
+    t0 = time.perf_counter()
+    g_ref = gradient(gs, cfg)
+    log.info("gradient reference took %.1f s", time.perf_counter() - t0)
+    out["grad_reference"] = f"rk4 h={args.reference_grad_step} s float64 through autograd"
+    out["grad_cosine"] = float(
+        torch.dot(g_def, g_ref) / (g_def.norm() * g_ref.norm()).clamp_min(1e-300)
+    )
+    out["grad_norm"] = float(g_def.norm())
+    out["grad_norm_reference"] = float(g_ref.norm())
+    return out
+
+
+def unicycle(base: list[str], repeats: int, count: int) -> dict[str, Any]:
+    """Forward time of ``count`` random unicycle encounters over 60 s."""
+    t0 = time.perf_counter()
+    ucfg = compose_cfg(
+        _merge(
+            base,
+            [
+                "scenario=random_encounters",
+                f"scenario.count={count}",
+                "vehicle=unicycle",
+                "sim.horizon_s=60.0",
+                "sim.samples=601",
+            ],
+        )
+    )
+    setup = build_setup(ucfg)
+    build_s = time.perf_counter() - t0
+    med, times = timed(lambda: forward(setup), repeats)
+    return {
+        "unicycle_10k_s" if count == 10_000 else f"unicycle_{count}_s": med,
+        "unicycle_build_s": build_s,
+        "unicycle_times_s": times,
+        "unicycle_step_s": ucfg.sim.step_s,
+        "unicycle_count": count,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark; print a report (or one JSON object with ``--json``)."""
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("overrides", nargs="*", help="Hydra overrides of conf/train.yaml")
+    ap.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--warmup", type=int, default=1, help="warm-up calls before the repeats")
+    ap.add_argument("--quick", action="store_true", help="1 repeat, 1000 unicycles, no dopri5")
+    ap.add_argument(
+        "--threads", type=int, default=None, help="torch.set_num_threads (default: keep)"
+    )
+    ap.add_argument("--full", action="store_true", help="measure full training (not implemented)")
+    ap.add_argument("--no-accuracy", action="store_true")
+    ap.add_argument("--no-unicycle", action="store_true")
+    ap.add_argument("--reference-timeout", type=float, default=30.0, help="dopri5 budget [s]")
+    ap.add_argument("--reference-step", type=float, default=0.005, help="rk4 fallback step [s]")
+    ap.add_argument("--reference-grad-step", type=float, default=0.025)
+    ap.add_argument(
+        "--reference-compile",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="torch.compile the rk4 reference's right-hand side (same maths, faster)",
+    )
+    args = ap.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(asctime)s %(message)s")
+    if args.full:
+        ap.error("--full is not implemented; full_training_s is estimated")
+    if args.quick:
+        args.repeats = 1
+        args.reference_timeout = 0.0
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    base = [*args.overrides, "logger=none"]
+    cfg = compose_cfg(base)
+    torch.manual_seed(int(cfg.seed))
+    res: dict[str, Any] = {
+        "settings": {
+            "method": str(cfg.sim.method),
+            "step_s": cfg.sim.step_s,
+            "horizon_s": float(cfg.sim.horizon_s),
+            "samples": int(cfg.sim.samples),
+            "dtype": str(cfg.sim.dtype),
+            "compile": bool(cfg.sim.get("compile", False)),
+            "adjoint": bool(cfg.sim.adjoint),
+            "threads": torch.get_num_threads(),
+            "torch": torch.__version__,
+            "overrides": list(args.overrides),
+            "repeats": args.repeats,
+            "warmup": args.warmup,
+        }
+    }
+    t0 = time.perf_counter()
+    setup = build_setup(cfg)
+    res["build_s"] = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    train_iteration(setup, cfg)  # first call: compiles forward and backward graphs
+    res["first_iteration_s"] = time.perf_counter() - t1
+    log.info("build %.1f s, first iteration %.1f s", res["build_s"], res["first_iteration_s"])
+    res["forward_s"], res["forward_times_s"] = timed(
+        lambda: forward(setup), args.repeats, args.warmup
+    )
+    log.info("forward %.3f s", res["forward_s"])
+    res["train_iteration_s"], res["train_iteration_times_s"] = timed(
+        lambda: train_iteration(setup, cfg), args.repeats, args.warmup
+    )
+    log.info("train iteration %.3f s", res["train_iteration_s"])
+    startup = res["build_s"] + res["first_iteration_s"]
+    res["full_training_s"] = startup + ITERATIONS * res["train_iteration_s"]
+    res["full_training_estimate"] = "build + first iteration (compile) + 130 x train_iteration_s"
+    res["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    if not args.no_unicycle:
+        res.update(unicycle(base, args.repeats, 1000 if args.quick else 10_000))
+        log.info("unicycle %s", {k: v for k, v in res.items() if k.startswith("unicycle")})
+    if not args.no_accuracy:
+        res.update(accuracy(cfg, base, setup, args))
+    res["peak_rss_mb_whole_bench"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    res["total_bench_s"] = time.perf_counter() - t0
+    if args.json:
+        print(json.dumps(res))
+    else:
+        for k, v in res.items():
+            print(f"{k:42s} {v}")
+    return 0 if all(math.isfinite(v) for v in res.values() if isinstance(v, float)) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
