@@ -30,7 +30,7 @@ import math
 import os
 import sys
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -38,7 +38,6 @@ import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import DictConfig
 
-from safeguard_nn import paths
 from safeguard_nn.builders import build_scenarios, build_setup
 from safeguard_nn.checkpoint import load_saturation
 from safeguard_nn.config import register_configs
@@ -226,7 +225,7 @@ def paper_comparison(
     cfg = comparison_config(speed_mps, overrides)
     sc = build_scenarios(cfg)
     if scenarios is not None:
-        sc = _subset(sc, list(scenarios))
+        sc = sc.subset(list(scenarios))
 
     def clearance(a: float) -> float:
         row = simulate_variant(cfg, sc, TanhSaturation(a), f"tanh a={a:.4g}").row
@@ -249,23 +248,6 @@ def paper_comparison(
         "a_tol_m": a_tol_m,
     }
     return ComparisonResult(speed_mps, a_min, values, history, tanh, learned, meta)
-
-
-def _subset(sc: ScenarioSet, idx: list[int]) -> ScenarioSet:
-    """The scenarios ``idx`` of a set of straight-line encounters (the paper's sets)."""
-    i = torch.tensor(idx)
-    return replace(
-        sc,
-        start=sc.start[i],
-        heading=sc.heading[i],
-        path=paths.line(sc.start[i], sc.heading[i]),
-        theta0=sc.theta0[i],
-        obstacles=sc.obstacles[i],
-        surge_force=sc.surge_force[i],
-        speed=sc.speed[i],
-        current=sc.current[i],
-        labels=tuple(sc.labels[j] for j in idx),
-    )
 
 
 def _fmt(x: Any, spec: str) -> str:

@@ -11,7 +11,7 @@ is the one with that steady speed (:func:`~safeguard_nn.otter.equilibrium.surge_
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
 import torch
@@ -67,6 +67,24 @@ class ScenarioSet:
 
     def __len__(self) -> int:
         return int(self.start.shape[0])
+
+    def subset(self, idx: Sequence[int]) -> ScenarioSet:
+        """The scenarios ``idx`` (in that order), for any kind of path."""
+        i = torch.tensor(list(idx), dtype=torch.long)
+        p = self.path
+        return replace(
+            self,
+            name=f"{self.name}_subset",
+            start=self.start[i],
+            heading=self.heading[i],
+            path=Path(p.start[i], p.origin[i], p.heading[i], p.curvature[i]),
+            theta0=self.theta0[i],
+            obstacles=self.obstacles[i],
+            surge_force=self.surge_force[i],
+            speed=self.speed[i],
+            current=self.current[i],
+            labels=tuple(self.labels[j] for j in idx),
+        )
 
     def to(self, dtype: torch.dtype) -> ScenarioSet:
         """Copy with every tensor converted to ``dtype``."""

@@ -14,7 +14,6 @@ times smaller than the error being checked.
 
 from __future__ import annotations
 
-from dataclasses import replace
 from functools import cache
 from pathlib import Path
 
@@ -22,7 +21,6 @@ import pytest
 import torch
 from torch import Tensor
 
-from safeguard_nn import paths
 from safeguard_nn.builders import build_scenarios, build_setup
 from safeguard_nn.checkpoint import load_saturation
 from safeguard_nn.saturation import Saturation, TanhSaturation
@@ -41,25 +39,6 @@ HEAD_ON = 9 * 4 + 4
 TOLERANCE_M = 0.01
 
 
-def subset(sc: ScenarioSet, idx: tuple[int, ...]) -> ScenarioSet:
-    """The scenarios ``idx`` of ``sc`` (straight paths going North from the starts)."""
-    i = torch.tensor(idx)
-    start = sc.start[i]
-    return replace(
-        sc,
-        name=f"{sc.name}_subset",
-        start=start,
-        heading=sc.heading[i],
-        path=paths.line(start, sc.heading[i]),
-        theta0=sc.theta0[i],
-        obstacles=sc.obstacles[i],
-        surge_force=sc.surge_force[i],
-        speed=sc.speed[i],
-        current=sc.current[i],
-        labels=tuple(sc.labels[j] for j in idx),
-    )
-
-
 @cache
 def _paper_set() -> ScenarioSet:
     return build_scenarios(compose_config("train"))
@@ -72,7 +51,7 @@ def positions(sat: Saturation, idx: tuple[int, ...], step_s: float | None) -> Te
         overrides.append(f"sim.step_s={step_s}")
     cfg = compose_config("train", overrides)
     assert cfg.sim.method == "rk4" and cfg.sim.dtype == "float64"
-    setup = build_setup(cfg, scenarios=subset(_paper_set(), idx), saturation=sat)
+    setup = build_setup(cfg, scenarios=_paper_set().subset(idx), saturation=sat)
     with torch.no_grad():
         return run_setup(setup).p
 
