@@ -11,25 +11,27 @@ docs/encounters.md. Examples::
 
 from __future__ import annotations
 
-import math
-
 import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
 from safeguard_nn.cli import run_cli
 from safeguard_nn.config import register_configs
-from safeguard_nn.evaluation import evaluate
+from safeguard_nn.evaluation import EvaluationResult, evaluate
+from safeguard_nn.sweep import configure_threads, evaluate_objective
 
 register_configs()
 
 
 @hydra.main(config_path="conf", config_name="evaluate", version_base="1.3")
 def main(cfg: DictConfig) -> float:
-    """Run one evaluation; returns the total loss (for Hydra sweepers)."""
-    result = run_cli(lambda: evaluate(cfg, HydraConfig.get().runtime.output_dir))
-    total = result.metrics.get("summary", {}).get("loss_sum", {}).get("total")
-    return float(total) if total is not None else math.nan
+    """Run one evaluation; returns its total loss 𝓛 (eq. 28; for Hydra sweepers, docs/sweeps.md)."""
+
+    def job() -> EvaluationResult:
+        configure_threads(cfg)
+        return evaluate(cfg, HydraConfig.get().runtime.output_dir)
+
+    return evaluate_objective(run_cli(job))
 
 
 if __name__ == "__main__":

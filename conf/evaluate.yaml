@@ -12,12 +12,16 @@ defaults:
   - optional experiment: null
 
 seed: 0
+torch_threads: null  # intra-op threads per job (null: torch's default; docs/sweeps.md)
 checkpoint: pretrained/paper_otter.ckpt
 animate: false
 
 hydra:
   job:
     chdir: false
+  callbacks:
+    job_return:  # multirun: <job dir>/job_return.json with the returned value (docs/sweeps.md)
+      _target_: safeguard_nn.sweep.ReturnRecorder
   run:
     dir: outputs/evaluate/${now:%Y-%m-%d}/${now:%H-%M-%S}
   sweep:

@@ -13,11 +13,15 @@ defaults:
   - optional experiment: null
 
 seed: 0
+torch_threads: null  # intra-op threads per job (null: torch's default; docs/sweeps.md)
 resume: null
 
 hydra:
   job:
     chdir: false
+  callbacks:
+    job_return:  # multirun: <job dir>/job_return.json with the returned value (docs/sweeps.md)
+      _target_: safeguard_nn.sweep.ReturnRecorder
   run:
     dir: outputs/train/${now:%Y-%m-%d}/${now:%H-%M-%S}
   sweep:

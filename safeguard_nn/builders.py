@@ -101,14 +101,26 @@ def build_scenarios(cfg: DictConfig) -> ScenarioSet:
     ``scenario.path``, see docs/encounters.md) or ``random_encounters`` (``scenario.count``,
     ``scenario.seed``, ``scenario.current_speed_max``). Forces and speeds are related through
     the configured Otter's steady state (also for the unicycle, so that both vehicles see the
-    same speeds on the same set).
+    same speeds on the same set). ``curved_train``: obstacles on path bends
+    (:mod:`safeguard_nn.curved`). Then ``scenario.currents`` / ``scenario.randomise_current``
+    (:func:`safeguard_nn.currents.configure_currents`).
     """
+    from safeguard_nn.currents import configure_currents
+
+    return configure_currents(cfg, _base_scenarios(cfg))
+
+
+def _base_scenarios(cfg: DictConfig) -> ScenarioSet:
+    """:func:`build_scenarios` before ``scenario.currents`` / ``scenario.randomise_current``."""
+    from safeguard_nn.curved import curved_training_set
     from safeguard_nn.otter.equilibrium import steady_speed, surge_force_for_speed
 
     sc = cfg.scenario
     otter = _otter(cfg, torch.float64)
     if sc.name == "paper_train":
         return paper_training_set(lambda f: steady_speed(otter, f))
+    if sc.name == "curved_train":
+        return curved_training_set(lambda f: steady_speed(otter, f))
     if sc.name == "paper_eval":
         if sc.speed_mps is None or not float(sc.speed_mps) > 0:
             raise ConfigError(f"scenario.speed_mps must be > 0, got {sc.speed_mps}")
@@ -118,8 +130,8 @@ def build_scenarios(cfg: DictConfig) -> ScenarioSet:
             cfg, lambda f: steady_speed(otter, f), lambda v: surge_force_for_speed(otter, v)
         )
     raise ConfigError(
-        f"scenario.name must be one of paper_train, paper_eval, file, random_encounters; "
-        f"got {sc.name!r}"
+        "scenario.name must be one of paper_train, paper_eval, file, random_encounters, "
+        f"curved_train; got {sc.name!r}"
     )
 
 
@@ -176,11 +188,18 @@ class SimulationSetup:
 def build_setup(
     cfg: DictConfig, scenarios: ScenarioSet | None = None, saturation: Saturation | None = None
 ) -> SimulationSetup:
-    """Closed loop, initial state and solver settings for ``vehicle`` on ``scenario``."""
+    """Closed loop, initial state and solver settings for ``vehicle`` on ``scenario``.
+
+    The scenario set is checked by :func:`safeguard_nn.validation.validate_scenarios` (empty
+    set, non-finite numbers, radii and speeds ≤ 0, starts inside obstacles: ConfigError).
+    """
+    from safeguard_nn.validation import validate_scenarios
+
     dtype = dtype_of(cfg)
     sc = (scenarios if scenarios is not None else build_scenarios(cfg)).to(dtype)
     sat = saturation if saturation is not None else build_saturation(cfg)
     guidance = build_guidance(cfg)
+    validate_scenarios(sc, str(cfg.vehicle.name), guidance.safety_margin_m)
     name = cfg.vehicle.name
     system: nn.Module
     if name == "unicycle":
@@ -224,6 +243,7 @@ def _otter_setup(
     cfg: DictConfig, sc: ScenarioSet, sat: Saturation, guidance: GuidanceParameters
 ) -> tuple[nn.Module, Tensor]:
     from safeguard_nn.closed_loop import OtterClosedLoop
+    from safeguard_nn.currents import start_in_current
     from safeguard_nn.otter.autopilot import CourseAutopilot
     from safeguard_nn.otter.equilibrium import steady_state
 
@@ -235,4 +255,6 @@ def _otter_setup(
         otter, autopilot, sc.path, sc.surge_force, sat, sc.obstacles, guidance, current
     )
     x_otter = steady_state(otter, sc.surge_force, heading=sc.heading, position_ne=sc.start)
+    if current is not None:  # start in the steady state relative to the water
+        x_otter = start_in_current(x_otter, current, sc.heading)
     return loop, loop.initial_state(x_otter, sc.theta0)

@@ -42,6 +42,12 @@ class CheckpointError(RuntimeError):
     """A checkpoint is missing, truncated, foreign, unsafe or does not fit the config."""
 
 
+def _first_line(err: BaseException) -> str:
+    """The first line of an exception's message (its type name if the message is empty)."""
+    lines = str(err).splitlines()
+    return lines[0] if lines else type(err).__name__
+
+
 def save_checkpoint(path: str | os.PathLike[str], state: dict[str, Any]) -> None:
     """Write ``state`` to ``path`` atomically (:func:`safeguard_nn.io.atomic_open`).
 
@@ -62,16 +68,18 @@ def load_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
     p = Path(path)
     if not p.is_file():
         raise CheckpointError(f"checkpoint not found: {p}")
+    if p.stat().st_size == 0:
+        raise CheckpointError(f"checkpoint {p} is truncated or corrupt: the file is empty")
     try:
         state = torch.load(p, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as err:
         raise CheckpointError(
             f"checkpoint {p} was refused: it contains objects other than tensors and plain "
-            f"containers, which safeguard_nn never unpickles ({str(err).splitlines()[0]})"
+            f"containers, which safeguard_nn never unpickles ({_first_line(err)})"
         ) from err
     except (RuntimeError, EOFError, zipfile.BadZipFile, OSError, ValueError) as err:
         raise CheckpointError(
-            f"checkpoint {p} is truncated or corrupt: {str(err).splitlines()[0]}"
+            f"checkpoint {p} is truncated or corrupt: {_first_line(err)}"
         ) from err
     if not isinstance(state, dict) or state.get("format") != FORMAT:
         raise CheckpointError(
@@ -112,7 +120,6 @@ def load_saturation(
         sat.load_state_dict(state["model"])
     except RuntimeError as err:
         raise CheckpointError(
-            f"checkpoint {path}: the network does not fit saturation "
-            f"{spec}: {str(err).splitlines()[0]}"
+            f"checkpoint {path}: the network does not fit saturation {spec}: {_first_line(err)}"
         ) from err
     return sat

@@ -2,8 +2,9 @@
 
 Every YAML file under ``conf/`` is validated against these dataclasses when the config is
 composed: a misspelt key or a value of the wrong type fails at compose time with Hydra's message
-naming the key. Value ranges (e.g. Δ > 0) are checked by :func:`safeguard_nn.builders.validate`
-before any work starts. See ``docs/configuration.md`` for every key.
+naming the key. Value ranges (e.g. Δ > 0) are checked by
+:func:`safeguard_nn.validation.validate_config` before any work starts (docs/reliability.md). See
+``docs/configuration.md`` for every key.
 """
 
 from __future__ import annotations
@@ -15,12 +16,14 @@ from hydra.core.config_store import ConfigStore
 
 __all__ = [
     "AutopilotConfig",
+    "CurrentConfig",
     "EvaluateConfig",
     "GuidanceConfig",
     "LoggerConfig",
     "LossConfig",
     "OptimConfig",
     "PhaseConfig",
+    "RandomCurrentConfig",
     "RunConfig",
     "SaturationConfig",
     "ScenarioConfig",
@@ -56,15 +59,36 @@ class VehicleConfig:
 
 
 @dataclass
+class CurrentConfig:
+    """One constant ocean current: speed [m/s] flowing *towards* ``direction_deg`` [°]."""
+
+    speed_mps: float = 0.0
+    direction_deg: float = 0.0
+
+
+@dataclass
+class RandomCurrentConfig:
+    """Per-iteration random currents (training): speed U(0, max), direction U(−180°, 180°)."""
+
+    max_speed_mps: float = 0.5  # [m/s], > 0
+    seed: int = 0  # draws are a function of (seed, iteration)
+
+
+@dataclass
 class ScenarioConfig:
     """Which scenario set to simulate (``scenario=...``)."""
 
-    name: str = "paper_train"  # paper_train | paper_eval | file | random_encounters
+    # paper_train | paper_eval | file | random_encounters | curved_train
+    name: str = "paper_train"
     speed_mps: float | None = None  # paper_eval: steady surge speed [m/s]
     path: str | None = None  # file: YAML/JSON encounter file
     count: int = 100  # random_encounters: number of encounters
     seed: int = 0  # random_encounters: RNG seed
     current_speed_max: float = 0.0  # random_encounters: max current speed [m/s] (Otter)
+    # Constant currents (Otter): the set is repeated once per entry (one entry: every scenario).
+    currents: list[CurrentConfig] = field(default_factory=list)
+    # Training: a new random current per scenario and iteration (null: off).
+    randomise_current: RandomCurrentConfig | None = None
 
 
 @dataclass
@@ -155,6 +179,7 @@ class RunConfig:
     loss: LossConfig = field(default_factory=LossConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     seed: int = 0
+    torch_threads: int | None = None  # intra-op threads (null: torch's default), docs/sweeps.md
 
 
 @dataclass
@@ -170,7 +195,11 @@ class EvaluateConfig(RunConfig):
     """Primary config of ``evaluate.py``."""
 
     checkpoint: str | None = None  # trained model; null: use `saturation` as configured
-    animate: bool = False
+    animate: bool = False  # write animation.gif (+ .mp4 with ffmpeg), docs/animation.md
+    animate_max: int = 4  # at most this many encounters (the first ones), one subplot each
+    animate_stride: int = 5  # one frame every k output samples (and the last sample)
+    animate_fps: int = 10  # frames per second
+    animate_dpi: int = 80  # resolution [dots per inch] of the 4 in × 4 in subplots
 
 
 def register_configs() -> None:

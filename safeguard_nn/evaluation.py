@@ -47,12 +47,14 @@ from safeguard_nn.evaluation_metrics import (
     scenario_metrics,
     summarize,
 )
+from safeguard_nn.guards import check_metric_rows, check_trajectory
 from safeguard_nn.io import atomic_replace_dir, atomic_write_bytes, atomic_write_text
 from safeguard_nn.plotting import plot_trajectories
 from safeguard_nn.saturation import Saturation
 from safeguard_nn.scenarios import ScenarioSet
 from safeguard_nn.training import loss_weights, run_setup
 from safeguard_nn.trajectory import Trajectory
+from safeguard_nn.validation import validate_config
 
 log = logging.getLogger(__name__)
 
@@ -213,13 +215,22 @@ def _write_tensorboard(run_dir: Path, scalars: dict[str, float], fig: Figure, te
         raise
 
 
+def _remove_outputs(run_dir: Path) -> None:
+    """Remove the outputs of :func:`evaluate` from ``run_dir`` (``metrics.json`` first)."""
+    for name in ("metrics.json", *FILES):
+        (run_dir / name).unlink(missing_ok=True)
+    shutil.rmtree(run_dir / "tensorboard", ignore_errors=True)
+
+
 def _check(cfg: DictConfig) -> None:
     if int(cfg.sim.samples) < 2:
         raise ConfigError(f"sim.samples must be >= 2, got {cfg.sim.samples}")
     if not (math.isfinite(float(cfg.sim.horizon_s)) and float(cfg.sim.horizon_s) > 0):
         raise ConfigError(f"sim.horizon_s must be > 0, got {cfg.sim.horizon_s}")
     if bool(cfg.get("animate", False)):
-        log.warning("animate=true is not implemented yet; no animation is written")
+        from safeguard_nn.animation import check_config
+
+        check_config(cfg)
 
 
 def evaluate(cfg: DictConfig, run_dir: str | Path) -> EvaluationResult:
@@ -232,21 +243,27 @@ def evaluate(cfg: DictConfig, run_dir: str | Path) -> EvaluationResult:
     Returns:
         The :class:`EvaluationResult`; on Ctrl-C ``status == "interrupted"``. Every output file
         is complete or absent at any moment; ``metrics.json`` is written last, so a run dir
-        with a ``metrics.json`` from this run holds all of this run's outputs.
+        with a ``metrics.json`` from this run holds all of this run's outputs. Stale outputs of
+        an earlier run in ``run_dir`` are removed just before the new ones are written, and an
+        interruption or error while writing removes this run's partial set: the outputs are
+        all there or none is (docs/reliability.md).
 
     Raises:
         ConfigError: invalid configuration or encounter file (before any simulation).
         CheckpointError: unusable checkpoint.
+        SimulationError: a run-time guard failed (:mod:`safeguard_nn.guards`); nothing written.
     """
     t0 = time.perf_counter()
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
+    validate_config(cfg)
     _check(cfg)
     weights = loss_weights(cfg)
     torch.manual_seed(int(cfg.seed))
     random.seed(int(cfg.seed))
     sat, variant = build_variant(cfg)
     vehicle = str(cfg.vehicle.name)
+    writing = False
     try:
         setup = build_setup(cfg, saturation=sat)
         log.info(
@@ -258,8 +275,11 @@ def evaluate(cfg: DictConfig, run_dir: str | Path) -> EvaluationResult:
         )
         with torch.no_grad():
             traj = run_setup(setup)
+        sc = setup.scenarios
+        warnings = check_trajectory(traj, sc.obstacles, sc.labels, vehicle)
         arrays = trajectory_arrays(traj, setup.scenarios, vehicle)
         rows = scenario_metrics(arrays, weights)
+        check_metric_rows(rows)
         summary = summarize(rows)
         meta = {
             "variant": variant,
@@ -270,6 +290,7 @@ def evaluate(cfg: DictConfig, run_dir: str | Path) -> EvaluationResult:
             "sample_spacing_s": sample_spacing_s(arrays["t"]),
             "return_threshold_m": RETURN_THRESHOLD_M,
             "loss_weights": OmegaConf.to_container(cfg.loss, resolve=True),
+            "warnings": [w.as_dict() for w in warnings],
         }
         metrics = {"meta": meta, "scenarios": rows, "summary": summary}
         title = f"{variant} — {setup.scenarios.name} ({vehicle})"
@@ -280,14 +301,25 @@ def evaluate(cfg: DictConfig, run_dir: str | Path) -> EvaluationResult:
             "trajectories.pdf": _figure_bytes(fig, "pdf"),
         }
         text = json.dumps(metrics, indent=1, allow_nan=False) + "\n"
+        writing = True
+        _remove_outputs(run_dir)  # stale outputs of an earlier run in this folder
         if bool(cfg.logger.tensorboard):
             _write_tensorboard(run_dir, _scalars(summary), fig, f"{variant}\n\n{title}")
         plt.close(fig)
         for name, data in payload.items():
             atomic_write_bytes(run_dir / name, data)
+        animated: dict[str, Path] = {}
+        if bool(cfg.get("animate", False)):  # docs/animation.md
+            from safeguard_nn.animation import animate_evaluation
+
+            animated = animate_evaluation(cfg, arrays, run_dir, variant)
         atomic_write_text(run_dir / "metrics.json", text)
-    except KeyboardInterrupt:
-        log.warning("interrupted: no (further) evaluation output written to %s", run_dir)
+    except BaseException as err:
+        if writing:  # the outputs are complete or absent: remove this run's partial set
+            _remove_outputs(run_dir)
+        if not isinstance(err, KeyboardInterrupt):
+            raise
+        log.warning("interrupted: no evaluation output written to %s", run_dir)
         return EvaluationResult(run_dir, variant, "interrupted", wall_s=time.perf_counter() - t0)
     s = summary
     log.info(
@@ -298,7 +330,7 @@ def evaluate(cfg: DictConfig, run_dir: str | Path) -> EvaluationResult:
         s["scenarios"],
         s["min_clearance_m"]["min"],
     )
-    files = {name: run_dir / name for name in FILES}
+    files = {name: run_dir / name for name in FILES} | animated
     if bool(cfg.logger.tensorboard):
         files["tensorboard"] = run_dir / "tensorboard"
     return EvaluationResult(

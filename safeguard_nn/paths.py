@@ -150,14 +150,21 @@ def _check_finite(name: str, t: Tensor) -> None:
         raise ValueError(f"path {name} must be finite, got {t.tolist()}")
 
 
+def _check_points(name: str, t: Tensor) -> None:
+    """A batch of S ≥ 1 finite NED points, shape (S, 2)."""
+    if t.dim() != 2 or t.shape[-1] != 2 or t.shape[0] < 1:
+        raise ValueError(f"path {name} must have shape (S >= 1, 2), got {tuple(t.shape)}")
+    _check_finite(name, t)
+
+
 def line(origin: Tensor | Sequence[float], heading: Tensor | float) -> Path:
     """Straight lines through ``origin`` (S, 2) [m] with course ``heading`` (S,) [rad].
 
     θ = 0 at the origin; the line is unbounded in both directions.
     """
     o = _as_batch(origin, 2)
+    _check_points("origin", o)
     h = _as_batch(heading, 1).expand(o.shape[0])
-    _check_finite("origin", o)
     _check_finite("heading", h)
     zeros = torch.zeros_like(h)
     return Path(zeros[:, None], o[:, None, :].clone(), h[:, None].clone(), zeros[:, None])
@@ -178,11 +185,12 @@ def circle(
         start_angle: bearing [rad] from the centre of the point where θ = 0 (0: due North).
     """
     c = _as_batch(center, 2)
+    _check_points("center", c)
     n = c.shape[0]
     r = _as_batch(radius, 1).expand(n)
     cw = torch.as_tensor(clockwise, dtype=torch.bool).reshape(-1).expand(n)
     a = _as_batch(start_angle, 1).expand(n)
-    _check_finite("center", c)
+    _check_finite("start_angle", a)
     if not bool((r > 0).all()) or not bool(torch.isfinite(r).all()):
         raise ValueError(f"circle radius must be positive and finite, got {r.tolist()}")
     sign = torch.where(cw, 1.0, -1.0).to(torch.float64)

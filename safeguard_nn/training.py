@@ -11,6 +11,7 @@ import logging
 import math
 import random
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,12 +21,15 @@ from omegaconf import DictConfig, OmegaConf
 
 from safeguard_nn.builders import ConfigError, SimulationSetup, build_setup
 from safeguard_nn.checkpoint import FORMAT, CheckpointError, load_checkpoint, save_checkpoint
+from safeguard_nn.currents import apply_current, random_currents, randomisation
+from safeguard_nn.guards import SimulationError, check_metrics, check_trajectory
 from safeguard_nn.loss import LossBreakdown, LossWeights, closed_loop_loss
 from safeguard_nn.metrics import min_clearance
 from safeguard_nn.saturation import NeuralSaturation
 from safeguard_nn.simulate import simulate
 from safeguard_nn.tracking import TrainLogger
 from safeguard_nn.trajectory import Trajectory
+from safeguard_nn.validation import validate_config
 
 log = logging.getLogger(__name__)
 
@@ -115,6 +119,16 @@ def _locate_nonfinite(traj: Trajectory) -> str:
     return f"first non-finite state in scenario {s} at t = {float(traj.t[k]):.3f} s"
 
 
+def _guard(it: int, run_dir: Path, check: Callable[..., object], *args: Any, **kw: Any) -> None:
+    """Run a guard of :mod:`safeguard_nn.guards`; its failure stops the training."""
+    try:
+        check(*args, **kw)
+    except SimulationError as err:
+        raise TrainingError(
+            f"iteration {it}: {err}; the last good checkpoint is {run_dir / 'last.ckpt'}"
+        ) from err
+
+
 def _rng_state() -> dict[str, Any]:
     return {"torch": torch.get_rng_state(), "python": random.getstate()}
 
@@ -143,9 +157,11 @@ def train(cfg: DictConfig, run_dir: str | Path) -> TrainResult:
     Raises:
         ConfigError: invalid configuration (before any work).
         CheckpointError: unusable resume checkpoint.
-        TrainingError: non-finite loss or gradient (the last good checkpoint is kept).
+        TrainingError: non-finite state, loss, gradient or metric, or a failed run-time guard
+            (:mod:`safeguard_nn.guards`); the last good checkpoint is kept.
     """
     start_wall = time.perf_counter()
+    validate_config(cfg)
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     if cfg.saturation.kind != "neural":
@@ -158,6 +174,7 @@ def train(cfg: DictConfig, run_dir: str | Path) -> TrainResult:
     torch.manual_seed(seed)
     random.seed(seed)
     setup = build_setup(cfg)
+    randomised = randomisation(cfg)  # scenario.randomise_current: new currents every iteration
     sat = setup.saturation
     assert isinstance(sat, NeuralSaturation)
     optimizer = torch.optim.Adam(sat.parameters(), lr=lrs[0] if lrs else 1e-3)
@@ -198,6 +215,8 @@ def train(cfg: DictConfig, run_dir: str | Path) -> TrainResult:
         )
 
     metrics: dict[str, float] = {}
+    seen: set[str] = set()  # guard warnings already logged at WARNING level
+    guard_args = (setup.scenarios.obstacles, setup.scenarios.labels, str(cfg.vehicle.name))
     status = "completed"
     it = start
     stepped = False
@@ -207,7 +226,11 @@ def train(cfg: DictConfig, run_dir: str | Path) -> TrainResult:
             for group in optimizer.param_groups:
                 group["lr"] = lrs[it]
             optimizer.zero_grad(set_to_none=True)
+            if randomised is not None:
+                n = len(setup.scenarios)
+                apply_current(setup, random_currents(n, *randomised, it, setup.x0.dtype))
             traj, lb = evaluate_loss(setup, weights)
+            _guard(it, run_dir, check_trajectory, traj, *guard_args, seen=seen)
             if not bool(torch.isfinite(lb.total)):
                 raise TrainingError(
                     f"non-finite loss at iteration {it}: {_locate_nonfinite(traj)}; "
@@ -240,6 +263,10 @@ def train(cfg: DictConfig, run_dir: str | Path) -> TrainResult:
                 "train/lr": lrs[it],
                 "train/iteration_s": time.perf_counter() - t0,
             }
+            if randomised is not None:
+                speeds = setup.scenarios.current.norm(dim=-1)
+                metrics["scenario/current_mean_speed_mps"] = float(speeds.mean())
+            _guard(it, run_dir, check_metrics, metrics)
             if metrics["loss/total"] < best:
                 best = metrics["loss/total"]
                 checkpoint("best.ckpt", evaluated, it, metrics)

@@ -23,8 +23,17 @@ SHRINK = [
 ]
 
 
-def compose_config(name: str = "train", overrides: list[str] | None = None) -> DictConfig:
-    """Compose ``conf/<name>.yaml`` with ``overrides`` exactly as the entry point would."""
+def compose_config(
+    name: str = "train", overrides: list[str] | None = None, return_hydra_config: bool = False
+) -> DictConfig:
+    """Compose ``conf/<name>.yaml`` with ``overrides`` exactly as the entry point would.
+
+    ``return_hydra_config=True`` keeps the ``hydra`` node (launcher, sweeper, callbacks).
+    """
     register_configs()
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        return compose(config_name=name, overrides=list(overrides or []))
+        return compose(
+            config_name=name,
+            overrides=list(overrides or []),
+            return_hydra_config=return_hydra_config,
+        )

@@ -328,12 +328,8 @@ def test_interrupted_evaluation_leaves_complete_or_no_outputs(
     names = sorted(p.name for p in tmp_path.iterdir())
     assert "metrics.json" not in names
     assert not [n for n in names if n.endswith(".tmp")]
-    if where == "plot_evaluation":  # interrupted before any output: nothing at all
-        assert names == []
-    else:  # interrupted at the last file: all the others are complete
-        assert names == ["tensorboard", "trajectories.npz", "trajectories.pdf", "trajectories.png"]
-        with np.load(tmp_path / "trajectories.npz") as z:
-            assert z["p"].shape[0] == 3
+    # interrupted before any output, or at the last file: the outputs are all or nothing
+    assert names == []
 
 
 def test_sigint_during_evaluate_py(tmp_path: Path) -> None:
