@@ -7,6 +7,7 @@ command line) and measures, as medians over ``--repeats`` after one warm-up:
 * ``train_iteration_s``: forward + loss + backward through
   :func:`safeguard_nn.training.evaluate_loss` with the NeuralSaturation;
 * ``full_training_s``: estimated as start-up (build + compile + first call) + 130 iterations;
+  with ``--full`` also ``full_training_measured_s``: ``python train.py`` timed end to end;
 * ``unicycle_10k_s``: 10,000 random unicycle encounters over 60 s, forward;
 * ``peak_rss_mb``: ``resource.getrusage`` ``ru_maxrss`` after the training measurements
   (``peak_rss_mb_whole_bench``: at the end, incl. the unicycles and the references).
@@ -28,12 +29,15 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import getpass
 import json
 import logging
 import math
 import resource
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -161,7 +165,7 @@ def accuracy(
     state = {k: v.detach().clone() for k, v in setup.saturation.state_dict().items()}
     ref_name, p_ref = None, None
     if args.reference_timeout > 0:
-        rs = reference_setup(base, cfg, "dopri5", None, False)
+        rs = reference_setup(base, cfg, "dopri5", None, args.reference_compile)
         rs.saturation.load_state_dict(state)
         try:
             t0 = time.perf_counter()
@@ -226,6 +230,37 @@ def unicycle(base: list[str], repeats: int, count: int) -> dict[str, Any]:
     }
 
 
+def full_training(overrides: list[str], threads: int | None) -> dict[str, Any]:
+    """Wall time of ``python train.py`` (default schedule) in a fresh process, start-up included.
+
+    The run goes to a temporary folder with ``logger=none``; Inductor's on-disk compile cache
+    is whatever this machine has (``full_training_cache`` says so), so the first ever run on a
+    machine is slower by the compile time (``first_iteration_s`` of a cold process).
+    """
+    extra = [f"torch_threads={threads}"] if threads else []
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [
+            sys.executable,
+            str(ROOT / "train.py"),
+            *overrides,
+            *extra,
+            "logger=none",
+            f"hydra.run.dir={tmp}",
+        ]
+        t0 = time.perf_counter()
+        done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, check=False)
+        wall = time.perf_counter() - t0
+    if done.returncode != 0:
+        log.error("train.py failed (%d): %s", done.returncode, done.stderr[-2000:])
+        return {"full_training_measured_s": math.nan, "full_training_returncode": done.returncode}
+    cache = Path(tempfile.gettempdir()) / f"torchinductor_{getpass.getuser()}"
+    return {
+        "full_training_measured_s": wall,
+        "full_training_command": " ".join(cmd[1:-1]),
+        "full_training_cache": "warm" if cache.exists() else "cold",
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark; print a report (or one JSON object with ``--json``)."""
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
@@ -237,10 +272,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--threads", type=int, default=None, help="torch.set_num_threads (default: keep)"
     )
-    ap.add_argument("--full", action="store_true", help="measure full training (not implemented)")
+    ap.add_argument(
+        "--full",
+        action="store_true",
+        help="also measure a whole default training run (python train.py in a fresh process)",
+    )
     ap.add_argument("--no-accuracy", action="store_true")
     ap.add_argument("--no-unicycle", action="store_true")
-    ap.add_argument("--reference-timeout", type=float, default=30.0, help="dopri5 budget [s]")
+    ap.add_argument("--reference-timeout", type=float, default=600.0, help="dopri5 budget [s]")
     ap.add_argument("--reference-step", type=float, default=0.005, help="rk4 fallback step [s]")
     ap.add_argument("--reference-grad-step", type=float, default=0.025)
     ap.add_argument(
@@ -251,8 +290,6 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(asctime)s %(message)s")
-    if args.full:
-        ap.error("--full is not implemented; full_training_s is estimated")
     if args.quick:
         args.repeats = 1
         args.reference_timeout = 0.0
@@ -296,6 +333,8 @@ def main(argv: list[str] | None = None) -> int:
     res["full_training_s"] = startup + ITERATIONS * res["train_iteration_s"]
     res["full_training_estimate"] = "build + first iteration (compile) + 130 x train_iteration_s"
     res["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    if args.full:
+        res.update(full_training(args.overrides, args.threads))
     if not args.no_unicycle:
         res.update(unicycle(base, args.repeats, 1000 if args.quick else 10_000))
         log.info("unicycle %s", {k: v for k, v in res.items() if k.startswith("unicycle")})

@@ -75,7 +75,12 @@ def build_guidance(cfg: DictConfig) -> GuidanceParameters:
     """Δ, μ and the guidance margin from the ``guidance`` group."""
     g = cfg.guidance
     try:
-        return GuidanceParameters(float(g.lookahead_m), float(g.mu), float(g.safety_margin_m))
+        return GuidanceParameters(
+            float(g.lookahead_m),
+            float(g.mu),
+            float(g.safety_margin_m),
+            float(g.get("side_tolerance", 1e-4)),
+        )
     except ValueError as err:
         raise ConfigError(str(err)) from err
 

@@ -86,6 +86,7 @@ class GuidanceConfig:
     lookahead_m: float = 20.0  # Δ [m]
     mu: float = 0.5  # μ [1/s]
     safety_margin_m: float = 0.0  # added to obstacle radii for guidance only [m]
+    side_tolerance: float = 1e-4  # tie band of the evasion side in kappa, eq. (14) [-]
 
 
 @dataclass

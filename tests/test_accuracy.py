@@ -1,13 +1,15 @@
-"""The default solver settings agree with a fine reference solution (issue 6).
+"""The default solver settings agree with the reference solution of issue 6.
 
-The defaults (``conf/solver/rk4.yaml``: rk4, step 0.1 s, 90 s horizon, float64) are compared with
-rk4 at a quarter of the step (:data:`REFERENCE_STEP_S` = 0.025 s) on a few non-head-on paper
-training scenarios, for a tanh saturation (a = 6) and for the shipped network
-(``pretrained/paper_otter.ckpt``). The reference is rk4 and not dopri5 at rtol = atol = 1e-9
-because the latter does not finish in minutes here (it crawls on the head-on starts, see
-docs/benchmarks.md), and h = 0.025 s rather than 0.0125 s keeps the test near a minute on one
-core; rk4's global error scales as h⁴, so the reference's own error is (0.1 / 0.025)⁴ = 256
-times smaller than the error being checked.
+The defaults (``conf/solver/rk4.yaml``: rk4, step 0.1 s, 90 s horizon, float64) are compared at
+every output time with torchdiffeq dopri5 at rtol = atol = 1e-9 (float64), the reference the
+issue names, on four paper training scenarios — two of them exactly head-on (East = 0 m) — for
+a tanh saturation (a = 6) and for the shipped network (``pretrained/paper_otter.ckpt``).
+
+The head-on starts are the hard case: the evasion side is decided on sgn's switching surface.
+With the paper's sgn (``guidance.side_tolerance=0``) integrator-stage noise of ~1e-6 flips the
+side inside the first steps, the solution is only first-order in h there (0.1 m error at
+h = 0.1 s) and the adaptive reference stalls; the default tie band δ = 1e-4 removes that (see
+docs/decisions.md and docs/benchmarks.md).
 
 ``sim.compile=false`` keeps the test fast: compilation does not change the arithmetic.
 """
@@ -30,12 +32,11 @@ from tests.hydra_config import compose_config
 
 ROOT = Path(__file__).resolve().parents[1]
 CHECKPOINT = ROOT / "pretrained" / "paper_otter.ckpt"
-#: Reference step [s] of rk4 (the default is 0.1 s).
-REFERENCE_STEP_S = 0.025
-#: Non-head-on paper training scenarios (index = 9·i_force + i_start; East = −8 + 2·i_start).
-SCENARIOS = (2, 30, 50, 78)  # (100 N, −4 m), (175 N, −2 m), (225 N, +2 m), (300 N, +4 m)
-#: An exactly head-on start (East = 0 m) at 200 N.
-HEAD_ON = 9 * 4 + 4
+#: Paper training scenarios (index = 9·i_force + i_start; East = −8 + 2·i_start):
+#: (100 N, −4 m), (200 N, 0 m: head-on), (275 N, 0 m: head-on), (300 N, +4 m).
+SCENARIOS = (2, 40, 67, 78)
+#: dopri5 tolerances of the reference (issue 6).
+REFERENCE_TOL = 1e-9
 TOLERANCE_M = 0.01
 
 
@@ -44,13 +45,15 @@ def _paper_set() -> ScenarioSet:
     return build_scenarios(compose_config("train"))
 
 
-def positions(sat: Saturation, idx: tuple[int, ...], step_s: float | None) -> Tensor:
-    """NED positions (N, S, 2) of the default config on scenarios ``idx`` (``step_s``: override)."""
+def positions(sat: Saturation, idx: tuple[int, ...], reference: bool) -> Tensor:
+    """NED positions (N, S, 2) on scenarios ``idx``: the defaults, or the dopri5 reference."""
     overrides = ["sim.compile=false", "logger=none"]
-    if step_s is not None:
-        overrides.append(f"sim.step_s={step_s}")
+    if reference:
+        tol = f"{REFERENCE_TOL:g}"
+        overrides += ["solver=dopri5", f"sim.rtol={tol}", f"sim.atol={tol}"]
     cfg = compose_config("train", overrides)
-    assert cfg.sim.method == "rk4" and cfg.sim.dtype == "float64"
+    assert cfg.sim.dtype == "float64"
+    assert cfg.sim.method == ("dopri5" if reference else "rk4")
     setup = build_setup(cfg, scenarios=_paper_set().subset(idx), saturation=sat)
     with torch.no_grad():
         return run_setup(setup).p
@@ -58,10 +61,9 @@ def positions(sat: Saturation, idx: tuple[int, ...], step_s: float | None) -> Te
 
 @cache
 def default_and_reference(which: str) -> tuple[Tensor, Tensor]:
-    """Positions (default, reference) on ``SCENARIOS + (HEAD_ON,)`` for one saturation."""
+    """Positions (default, reference) on :data:`SCENARIOS` for one saturation."""
     sat: Saturation = TanhSaturation(6.0) if which == "tanh_a6" else load_saturation(CHECKPOINT)
-    idx = (*SCENARIOS, HEAD_ON)
-    return positions(sat, idx, None), positions(sat, idx, REFERENCE_STEP_S)
+    return positions(sat, SCENARIOS, False), positions(sat, SCENARIOS, True)
 
 
 def test_default_horizon_and_step() -> None:
@@ -73,22 +75,15 @@ def test_default_horizon_and_step() -> None:
 @pytest.mark.parametrize("which", ["tanh_a6", "pretrained"])
 def test_default_solver_within_1cm_of_reference(which: str) -> None:
     p, ref = default_and_reference(which)
-    n = len(SCENARIOS)
-    err = torch.linalg.vector_norm(p[:, :n] - ref[:, :n], dim=-1).max(dim=0).values
+    err = torch.linalg.vector_norm(p - ref, dim=-1).max(dim=0).values
     assert bool((err <= TOLERANCE_M).all()), f"{which}: position errors {err.tolist()} m"
 
 
-def test_head_on_start_is_sensitive_but_evades_to_the_same_side() -> None:
-    """East = 0 m: the barrier's side choice sits on sgn's discontinuity.
-
-    The step size changes the trajectory by more than 1 cm there, but both step sizes pass the
-    obstacle on the same side (port, i.e. West, for a vessel heading North).
-    """
+def test_head_on_starts_evade_to_port() -> None:
+    """Both solutions of the head-on starts pass the obstacle to port (West, heading North)."""
     p_all, ref_all = default_and_reference("tanh_a6")
-    p, ref = p_all[:, -1], ref_all[:, -1]
-    err = float(torch.linalg.vector_norm(p - ref, dim=-1).max())
-    assert err > TOLERANCE_M
     north_obstacle = 20.0
-    for traj in (p, ref):
-        k = int(torch.argmin((traj[:, 0] - north_obstacle).abs()))
-        assert float(traj[k, 1]) < -1.0, f"East at the obstacle: {float(traj[k, 1]):.2f} m"
+    for j in (1, 2):
+        for traj in (p_all[:, j], ref_all[:, j]):
+            k = int(torch.argmin((traj[:, 0] - north_obstacle).abs()))
+            assert float(traj[k, 1]) < -1.0, f"East at the obstacle: {float(traj[k, 1]):.2f} m"

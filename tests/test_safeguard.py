@@ -350,3 +350,28 @@ def test_critical_obstacle_picks_the_largest_barrier() -> None:
     torch.testing.assert_close(B1, barrier(p[0], obstacles[:, 0, :2], obstacles[:, 0, 2]))
     torch.testing.assert_close(z1, obstacle_direction(p[0], obstacles[:, 0, :2]))
     assert bool((i1 == 0).all())
+
+
+def test_kappa_side_tolerance_band() -> None:
+    """With a tie band δ the side is +Sζ for zᵀSζ ∈ [−δ, ∞) and −Sζ below −δ (sin α = −zᵀSζ).
+
+    Both sides keep ζᵀκ = s exactly, which is all Theorem 2 needs.
+    """
+    zeta = f64([[0.6, 0.8]])
+    s = f64([0.3])
+    root = math.sqrt(1 - 0.09)
+    plus_side = 0.3 * zeta + root * S(zeta)
+    minus_side = 0.3 * zeta - root * S(zeta)
+    delta = 1e-4
+    for alpha, expected in (
+        (0.5e-4, plus_side),  # zᵀSζ = −sin(0.5e-4) inside the band → +Sζ
+        (0.99e-4, plus_side),
+        (1.01e-4, minus_side),  # just outside the band → the paper's side
+        (-1e-3, plus_side),
+    ):
+        k = safeguard(_rot(-zeta, f64([alpha])), zeta, s, side_tolerance=delta)
+        torch.testing.assert_close(k, expected, atol=1e-15, rtol=0)
+        torch.testing.assert_close(dot(k, zeta), s, atol=1e-15, rtol=0)
+    # δ = 0 is the paper's sgn: a 1e-9 rad rotation already flips the side
+    k0 = safeguard(_rot(-zeta, f64([1e-9])), zeta, s, side_tolerance=0.0)
+    torch.testing.assert_close(k0, minus_side, atol=1e-15, rtol=0)

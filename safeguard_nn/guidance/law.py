@@ -25,11 +25,16 @@ class GuidanceParameters:
         mu: gradient-feedback gain μ ≥ 0 of the update law (9) [1/s for arc-length paths].
         safety_margin_m: added to every obstacle radius *for guidance only* [m] (scoring
             always uses the true radius).
+        side_tolerance: tie band δ of the evasion side in κ, eq. (14) [-]: the side is +Sζ
+            while κ̄ᵀSz_o ≥ −δ (see :func:`~safeguard_nn.guidance.safeguard.safeguard`).
+            0 is the paper's sgn; the default 1e-4 makes exactly head-on encounters immune to
+            rounding and integrator-stage noise (docs/decisions.md).
     """
 
     lookahead_m: float = 20.0
     mu: float = 0.5
     safety_margin_m: float = 0.0
+    side_tolerance: float = 1e-4
 
     def __post_init__(self) -> None:
         if not self.lookahead_m > 0 or self.lookahead_m != self.lookahead_m:
@@ -38,6 +43,10 @@ class GuidanceParameters:
             raise ValueError(f"guidance.mu must be >= 0, got {self.mu}")
         if not self.safety_margin_m >= 0:
             raise ValueError(f"guidance.safety_margin_m must be >= 0, got {self.safety_margin_m}")
+        if not 0 <= self.side_tolerance < 1:
+            raise ValueError(
+                f"guidance.side_tolerance must be in [0, 1), got {self.side_tolerance}"
+            )
 
 
 @dataclass(frozen=True)
@@ -98,5 +107,5 @@ def safe_guidance(
     axis = nom.course if body_axis is None else body_axis
     y = torch.cat((rotate_T(axis, z_o), body_velocity), dim=-1)
     sigma = saturation(B, y)
-    course = safeguard(nom.course, z_o, sigma)
+    course = safeguard(nom.course, z_o, sigma, params.side_tolerance)
     return SafeGuidance(nom, B, z_o, sigma, course, in_nominal_set(nom.course, z_o, sigma))

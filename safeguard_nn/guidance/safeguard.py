@@ -66,7 +66,7 @@ def critical_obstacle(p: Tensor, obstacles: Tensor) -> tuple[Tensor, Tensor, Ten
     return b, z_o, idx.squeeze(-1)
 
 
-def safeguard(z: Tensor, zeta: Tensor, s: Tensor) -> Tensor:
+def safeguard(z: Tensor, zeta: Tensor, s: Tensor, side_tolerance: float = 0.0) -> Tensor:
     """The safeguarding law κ(z, ζ, s), eq. (14).
 
     κ = z where zᵀζ ≥ s; otherwise κ = sζ + sgn(zᵀSζ)·√(1 − s²)·Sζ, the unit vector whose
@@ -76,6 +76,11 @@ def safeguard(z: Tensor, zeta: Tensor, s: Tensor) -> Tensor:
         z: nominal course, unit vectors (..., 2).
         zeta: obstacle direction z_o, unit vectors (..., 2).
         s: threshold σ(B) ∈ [−1, 1], shape (...).
+        side_tolerance: tie band δ ≥ 0 of the side decision [-]: the side is +Sζ whenever
+            zᵀSζ ≥ −δ (δ = 0 is the paper's sgn with sgn(0) = 1). zᵀSζ is the sine of the angle
+            between z and −ζ, so δ = 1e-4 treats courses within 0.006° of head-on as head-on.
+            Either side satisfies ζᵀκ = s, so Theorem 2 holds for any δ; see
+            docs/decisions.md for why the default closed loops use δ = 1e-4.
 
     Returns:
         The safeguarded course (..., 2), a unit vector.
@@ -88,7 +93,7 @@ def safeguard(z: Tensor, zeta: Tensor, s: Tensor) -> Tensor:
     port, deterministically.
     """
     s_zeta = S(zeta)
-    side = sgn(dot(z, s_zeta))
+    side = sgn(dot(z, s_zeta) + side_tolerance)
     root = safe_sqrt(1.0 - s * s)
     evasive = s.unsqueeze(-1) * zeta + (side * root).unsqueeze(-1) * s_zeta
     keep = dot(z, zeta) >= s

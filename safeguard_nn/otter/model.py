@@ -92,6 +92,17 @@ class OtterState:
         return torch.cat((x[..., OtterState.POS], torch.stack((roll, pitch, yaw), dim=-1)), -1)
 
 
+def matvec(A: Tensor, x: Tensor) -> Tensor:
+    """A x over the last dimension, A (..., m, n), x (..., n) → (..., m), as a broadcast sum.
+
+    Written elementwise rather than with ``@``: for the 3×3 and 6×6 matrices of the model the
+    product is a few dozen multiply-adds that ``torch.compile`` fuses with the surrounding
+    arithmetic, while ``@`` is an external BLAS call per product (measured in
+    docs/benchmarks.md). Same result to rounding.
+    """
+    return (A * x.unsqueeze(-2)).sum(dim=-1)
+
+
 def _broadcast_last(*ts: Tensor) -> list[Tensor]:
     """Broadcast the leading (batch) dimensions of tensors with different last dimensions."""
     shape = torch.broadcast_shapes(*(t.shape[:-1] for t in ts))
@@ -207,12 +218,12 @@ class Otter(nn.Module):
         # (ν₁ + ω × r_g, ω); CRB_CG (·) = (m ω × v_g, ω × I_g ω); Hᵀ(a, b) = (a, r_g × a + b).
         v_g = nu1 + torch.linalg.cross(w, self.r_g.expand_as(w))
         a = self.m_total * torch.linalg.cross(w, v_g)
-        b = torch.linalg.cross(w, w @ self.Ig.T)
+        b = torch.linalg.cross(w, matvec(self.Ig, w))
         crb = torch.cat((a, torch.linalg.cross(self.r_g.expand_as(a), a) + b), dim=-1)
 
         # Added-mass Coriolis CA(ν_r) ν_r, m2c form: t = MA ν_r,
         # CA ν_r = (ω × t₁, ν₁ × t₁ + ω × t₂).
-        t = nu_r @ self.MA_sym.T
+        t = matvec(self.MA_sym, nu_r)
         t1, t2 = t[..., 0:3], t[..., 3:6]
         ca = torch.cat(
             (torch.linalg.cross(w, t1), torch.linalg.cross(nu1, t1) + torch.linalg.cross(w, t2)),
@@ -222,18 +233,18 @@ class Otter(nn.Module):
         # Linear damping plus quadratic yaw damping; cross-flow drag strips.
         r_r = nu_r[..., 5]
         v_r = nu_r[..., 1]
-        damp = -(nu_r @ self.D.T)
+        damp = -matvec(self.D, nu_r)
         flow = v_r[..., None] + self.crossflow_x * r_r[..., None]
         ucf = flow.abs() * flow
         Y_cf = -self.crossflow_coeff * ucf.sum(dim=-1)
-        N_cf = -self.crossflow_coeff * (ucf @ self.crossflow_x)
+        N_cf = -self.crossflow_coeff * (ucf * self.crossflow_x).sum(dim=-1)
         N_extra = N_cf - self.yaw_damping_quadratic * r_r.abs() * r_r
         z = torch.zeros_like(Y_cf)
         extra = torch.stack((z, Y_cf, z, z, z, N_extra), dim=-1)
 
         # Restoring forces on the Euler pose and the payload weight in BODY.
         eta = torch.cat((x[..., OtterState.POS], torch.stack((roll, pitch, yaw), dim=-1)), dim=-1)
-        restoring = eta @ self.G.T
+        restoring = matvec(self.G, eta)
         f_p = self.payload_weight * R[..., 2, :]  # Rᵀ (0, 0, m_p g)
         m_p = torch.linalg.cross(self.r_payload.expand_as(f_p), f_p)
         g0 = torch.cat((f_p, m_p), dim=-1)
@@ -244,7 +255,7 @@ class Otter(nn.Module):
     def nu_dot(self, x: Tensor, tau: Tensor, current_ned: Tensor | None = None) -> Tensor:
         """Body acceleration ν̇ (..., 6) [m/s², rad/s²] for state x (..., 13) and τ (..., 6)."""
         F, dnu_c = self.generalized_force(x, tau, current_ned)
-        return dnu_c + F @ self.M_inv.T
+        return dnu_c + matvec(self.M_inv, F)
 
     def rates(self, x: Tensor, tau: Tensor, current_ned: Tensor | None = None) -> Tensor:
         """State derivative ẋ (..., 13) = (R(q)(u, v, w), q̇, ν̇), paper eq. (23).
@@ -259,10 +270,10 @@ class Otter(nn.Module):
         q = x[..., OtterState.QUAT]
         nu = x[..., OtterState.NU]
         R = rotation_matrix(q)
-        pos_dot = (R @ nu[..., 0:3, None])[..., 0]
+        pos_dot = matvec(R, nu[..., 0:3])
         q_dot = quat_rate(q, nu[..., 3:6], self.quat_gain)
         F, dnu_c = self._forces(x, R, tau, current_ned)
-        nu_dot = dnu_c + F @ self.M_inv.T
+        nu_dot = dnu_c + matvec(self.M_inv, F)
         pos_dot, q_dot, nu_dot = _broadcast_last(pos_dot, q_dot, nu_dot)
         return torch.cat((pos_dot, q_dot, nu_dot), dim=-1)
 
@@ -275,7 +286,7 @@ class Otter(nn.Module):
     def velocity_ned(x: Tensor) -> Tensor:
         """Velocity over ground in NED, R(q)(u, v, w) (..., 3) [m/s]."""
         R = rotation_matrix(x[..., OtterState.QUAT])
-        return (R @ x[..., OtterState.LINEAR, None])[..., 0]
+        return matvec(R, x[..., OtterState.LINEAR])
 
     @staticmethod
     def heading_vector(x: Tensor) -> Tensor:
