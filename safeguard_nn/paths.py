@@ -60,8 +60,20 @@ class Path:
         )
 
     def _piece(self, theta: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
-        """Gather the piece tables at the piece containing θ; θ has shape (..., S)."""
+        """Gather the piece tables at the piece containing θ; θ has shape (..., S).
+
+        A batch of single-piece paths (lines, circles) skips the search: the table is read
+        directly, which keeps the compiled right-hand side free of indirect indexing (and
+        vectorisable, docs/benchmarks.md). Same values either way.
+        """
         shape = theta.shape
+        if self.start.shape[-1] == 1:
+            s_1 = self.start[..., 0]
+            s0 = torch.where(torch.isfinite(s_1), s_1, torch.zeros_like(s_1)).expand(shape)
+            psi0 = self.heading[..., 0].expand(shape)
+            k = self.curvature[..., 0].expand(shape)
+            p0 = self.origin[..., 0, :].expand(*shape, 2)
+            return s0, p0, psi0, k
         start = self.start.expand(*shape, self.start.shape[-1]).contiguous()
         idx = torch.searchsorted(start, theta.detach().unsqueeze(-1).contiguous(), right=True)
         idx = (idx - 1).clamp(min=0)

@@ -56,6 +56,10 @@ def critical_obstacle(p: Tensor, obstacles: Tensor) -> tuple[Tensor, Tensor, Ten
     """
     centers = obstacles[..., :2]
     radii = obstacles[..., 2]
+    if obstacles.shape[-2] == 1:  # one obstacle: no selection (no indirect indexing when compiled)
+        c1 = centers[..., 0, :]
+        b = barrier(p, c1, radii[..., 0])
+        return b, obstacle_direction(p, c1), torch.zeros(b.shape, dtype=torch.long, device=b.device)
     pk = p.unsqueeze(-2)
     b_all = barrier(pk, centers, radii)  # (..., S, K)
     idx = b_all.detach().argmax(dim=-1, keepdim=True)
