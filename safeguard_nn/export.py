@@ -7,10 +7,11 @@ Command line (``key=value`` arguments)::
 
 Keys: ``format`` (``onnx`` | ``torchscript``, required), ``out`` (default ``guidance.onnx`` /
 ``guidance.pt``), ``checkpoint`` (a trained σ_φ), ``saturation`` (``neural`` with a checkpoint,
-or ``tanh`` with ``a`` [m]), ``lookahead_m``, ``mu``, ``safety_margin_m`` (default: the
-checkpoint's ``guidance`` config, else the library defaults). Next to the model a JSON sidecar
-``<out>.json`` records the input/output specification, the baked parameters and the checkpoint's
-SHA-256. Bad arguments or checkpoints print one ``ERROR`` line and exit with status 2.
+or ``tanh`` with ``a`` [m]), ``lookahead_m``, ``mu``, ``safety_margin_m``, ``side_tolerance``
+(default: the checkpoint's ``guidance`` config, else the library defaults). Next to the model a
+JSON sidecar ``<out>.json`` records the input/output specification, the baked parameters and
+the checkpoint's SHA-256. Bad arguments or checkpoints print one ``ERROR`` line and exit with
+status 2.
 """
 
 from __future__ import annotations
@@ -44,7 +45,17 @@ __all__ = ["FORMATS", "ONNX_OPSET", "ExportError", "export_guidance", "main", "s
 
 FORMATS = ("onnx", "torchscript")
 SPEC_FORMAT = "safeguard_nn.export/1"
-_KEYS = ("checkpoint", "format", "out", "saturation", "a", "lookahead_m", "mu", "safety_margin_m")
+_KEYS = (
+    "checkpoint",
+    "format",
+    "out",
+    "saturation",
+    "a",
+    "lookahead_m",
+    "mu",
+    "safety_margin_m",
+    "side_tolerance",
+)
 
 
 def _io(name: str, shape: list[Any], unit: Any, description: str) -> dict[str, Any]:
@@ -93,6 +104,7 @@ def spec(
             "lookahead_m": params.lookahead_m,
             "mu_per_s": params.mu,
             "safety_margin_m": params.safety_margin_m,
+            "side_tolerance": params.side_tolerance,
         },
         "saturation": saturation,
         "checkpoint": checkpoint,
@@ -203,6 +215,9 @@ def run(argv: Sequence[str]) -> Path:
             mu=_number(opts, "mu", defaults.get("mu", base.mu)),
             safety_margin_m=_number(
                 opts, "safety_margin_m", defaults.get("safety_margin_m", base.safety_margin_m)
+            ),
+            side_tolerance=_number(
+                opts, "side_tolerance", defaults.get("side_tolerance", base.side_tolerance)
             ),
         )
     except ValueError as err:

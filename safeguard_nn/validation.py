@@ -105,6 +105,9 @@ def _guidance(g: DictConfig) -> None:
     _positive(g.lookahead_m, "guidance.lookahead_m")
     _non_negative(g.mu, "guidance.mu")
     _non_negative(g.safety_margin_m, "guidance.safety_margin_m")
+    tol = _non_negative(g.side_tolerance, "guidance.side_tolerance")
+    if tol >= 1:
+        raise ConfigError(f"guidance.side_tolerance must be < 1, got {g.side_tolerance}")
 
 
 def _saturation(s: DictConfig) -> None:

@@ -95,6 +95,8 @@ MORE_CASES = [
     (["+vehicle.parameters.nope=1"], r"vehicle\.parameters: unknown OtterParameters field"),
     (["logger.figure_every=-1"], r"logger\.figure_every must be >= 0, got -1"),
     (["guidance.safety_margin_m=-1"], r"guidance\.safety_margin_m must be >= 0, got -1"),
+    (["guidance.side_tolerance=-0.1"], r"guidance\.side_tolerance must be >= 0, got -0\.1"),
+    (["guidance.side_tolerance=1.5"], r"guidance\.side_tolerance must be < 1, got 1\.5"),
     (["scenario=paper_eval_3_5", "scenario.speed_mps=-2"], r"speed_mps must be > 0, got -2"),
     (["scenario=paper_eval_3_5", "scenario.speed_mps=null"], r"scenario\.speed_mps > 0, got null"),
     (["scenario=random_encounters", "scenario.current_speed_max=-1"], r"current_speed_max.*>= 0"),
