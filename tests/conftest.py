@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import signal
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -48,6 +49,16 @@ def single_thread() -> Iterator[None]:
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(before)
+
+
+def default_sigint() -> None:
+    """``preexec_fn`` for subprocesses that a test interrupts with SIGINT.
+
+    A child inherits an *ignored* SIGINT from its parent (and Python then keeps it ignored), and
+    some library that the suite loads leaves SIGINT ignored in the pytest process: without this
+    the child runs to completion and the Ctrl-C tests fail only when run with the whole suite.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def f64(x: object) -> Tensor:

@@ -20,6 +20,7 @@ from safeguard_nn.checkpoint import CheckpointError
 from safeguard_nn.evaluation import evaluate
 from safeguard_nn.io import atomic_open, atomic_replace_dir, atomic_write_bytes, atomic_write_text
 from safeguard_nn.training import train
+from tests.conftest import default_sigint
 from tests.hydra_config import ROOT, SHRINK, compose_config
 
 ENCOUNTERS = """\
@@ -353,6 +354,7 @@ def test_sigint_during_evaluate_py(tmp_path: Path) -> None:
         stderr=subprocess.PIPE,
         text=True,
         env={**os.environ, "HYDRA_FULL_ERROR": "0", "OMP_NUM_THREADS": "1"},
+        preexec_fn=default_sigint,
     )
     assert proc.stdout is not None
     for line in proc.stdout:  # Hydra logs to stdout

@@ -227,29 +227,30 @@ def test_torchscript_head_on(exported: FsPath, cases: dict[str, Case]) -> None:
     assert max(_diffs(_run_torchscript(exported, x), _outputs(g))) < TOL
 
 
-def test_onnx_head_on_differs_only_in_the_side(exported: FsPath, cases: dict[str, Case]) -> None:
-    """Within rounding of the sgn surface onnxruntime may pick the other side of the same κ.
+def test_onnx_head_on_agrees_with_the_tie_band(exported: FsPath, cases: dict[str, Case]) -> None:
+    """Head-on inputs within rounding of the sgn surface: the same side in every runtime.
 
-    Only where |κ̄ᵀSz_o| is at rounding level (the law is discontinuous there, outside Lemma
-    3's continuity set), and then its course is the library's mirrored about z_o. Measured with
-    onnxruntime 1.32: 179 of these 1000 cases took the other side (its sin/cos differ by an ulp).
+    |κ̄ᵀSz_o| < 1e-14 on these cases. With the paper's sgn (δ = 0) onnxruntime, whose sin/cos
+    differ from torch's by an ulp, took the other (equally safe) side in 179 of 1000 of them;
+    the default tie band δ = 1e-4 (``guidance.side_tolerance``) puts them all on +Sz_o.
     """
     x, g = cases["head_on"]
     out, ref = _run_onnx(exported, x), _outputs(g)
-    assert max(_diffs(out[1:], ref[1:])[1:]) < TOL
-    off = _course_diff(out[0], ref[0]) > TOL
     ksz = dot(g.nominal.course, S(g.z_o))
     assert float(ksz.abs().max()) < 1e-14
-    c, z = g.course[off], g.z_o[off]
-    mirrored = angle(2.0 * dot(c, z).unsqueeze(-1) * z - c)
-    assert float(_course_diff(out[0][off], mirrored).max()) < TOL
+    assert max(_diffs(out, ref)) < TOL
 
 
 def test_sidecar(exported: FsPath) -> None:
     spec = json.loads((exported / "g.onnx.json").read_text())
     assert [i["name"] for i in spec["inputs"]] == list(INPUT_NAMES)
     assert spec["checkpoint_sha256"] == hashlib.sha256(CKPT.read_bytes()).hexdigest()
-    assert spec["guidance"] == {"lookahead_m": 20.0, "mu_per_s": 0.5, "safety_margin_m": 0.0}
+    assert spec["guidance"] == {
+        "lookahead_m": 20.0,
+        "mu_per_s": 0.5,
+        "safety_margin_m": 0.0,
+        "side_tolerance": 1e-4,
+    }
     assert spec["model_format"] == "onnx" and spec["dtype"] == "float64"
     sess = ort.InferenceSession(str(exported / "g.onnx"), providers=["CPUExecutionProvider"])
     embedded = sess.get_modelmeta().custom_metadata_map["safeguard_nn.export/1"]

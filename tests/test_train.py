@@ -16,6 +16,7 @@ from tensorboard.backend.event_processing.event_accumulator import EventAccumula
 
 from safeguard_nn.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from safeguard_nn.training import TrainingError, learning_rates, train
+from tests.conftest import default_sigint
 from tests.hydra_config import ROOT, SHRINK, compose_config
 
 TAGS = [
@@ -115,6 +116,7 @@ def test_sigint_writes_a_usable_checkpoint(tmp_path: Path) -> None:
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        preexec_fn=default_sigint,
     )
     deadline = time.time() + 300
     while not (out / "last.ckpt").exists() and time.time() < deadline:
