@@ -79,7 +79,7 @@ def build_guidance(cfg: DictConfig) -> GuidanceParameters:
             float(g.lookahead_m),
             float(g.mu),
             float(g.safety_margin_m),
-            float(g.get("side_tolerance", 1e-4)),
+            float(g.get("side_tolerance", GuidanceParameters.side_tolerance)),
         )
     except ValueError as err:
         raise ConfigError(str(err)) from err

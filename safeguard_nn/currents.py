@@ -31,7 +31,8 @@ from omegaconf import DictConfig
 from torch import Tensor
 
 from safeguard_nn.builders import ConfigError
-from safeguard_nn.paths import Path
+from safeguard_nn.geometry import rotate_T, unit
+from safeguard_nn.paths import concat
 from safeguard_nn.scenarios import ScenarioSet
 
 log = logging.getLogger(__name__)
@@ -74,15 +75,6 @@ def configured_currents(entries: Sequence[Any]) -> list[tuple[float, float]]:
     return out
 
 
-def _tile_path(path: Path, n: int) -> Path:
-    return Path(
-        path.start.repeat(n, 1),
-        path.origin.repeat(n, 1, 1),
-        path.heading.repeat(n, 1),
-        path.curvature.repeat(n, 1),
-    )
-
-
 def with_currents(sc: ScenarioSet, currents: Sequence[tuple[float, float]]) -> ScenarioSet:
     """The set repeated once per current: scenario ``c·S + i`` is scenario i under current c.
 
@@ -106,7 +98,7 @@ def with_currents(sc: ScenarioSet, currents: Sequence[tuple[float, float]]) -> S
         name=f"{sc.name}_currents{n}" if n > 1 else f"{sc.name}_current",
         start=sc.start.repeat(n, 1),
         heading=sc.heading.repeat(n),
-        path=_tile_path(sc.path, n),
+        path=concat([sc.path] * n),
         theta0=sc.theta0.repeat(n),
         obstacles=sc.obstacles.repeat(n, 1, 1),
         surge_force=sc.surge_force.repeat(n),
@@ -141,10 +133,7 @@ def relative_steady_velocity(current: Tensor, heading: Tensor) -> Tensor:
     steady trim θ ≈ −1.5° a surge drift u_c has a vertical component u_c·sin θ, which settles
     within a few seconds; the yaw-only rotation of the model ignores it.)
     """
-    c, s = torch.cos(heading), torch.sin(heading)
-    u_c = current[..., 0] * c + current[..., 1] * s
-    v_c = current[..., 1] * c - current[..., 0] * s
-    return torch.stack((u_c, v_c), dim=-1)
+    return rotate_T(unit(heading), current)
 
 
 def apply_current(setup: Any, current: Tensor) -> None:

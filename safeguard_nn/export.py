@@ -258,7 +258,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         sys.stderr.write(f"ERROR: {err}\n")
         return 2
-    print(f"wrote {path} and {path.name}.json")
+    sys.stdout.write(f"wrote {path} and {path.name}.json\n")
     return 0
 
 

@@ -20,7 +20,7 @@ from torchdiffeq import odeint
 from safeguard_nn import paths
 from safeguard_nn.geometry import S, dot, rotate_T, unit
 from safeguard_nn.guidance import GuidanceParameters, safeguard
-from safeguard_nn.paths import Path
+from safeguard_nn.paths import Path, concat
 from safeguard_nn.saturation import NeuralSaturation, Saturation, TanhSaturation
 from safeguard_nn.simulate import simulate
 from safeguard_nn.unicycle import UnicycleClosedLoop, UnicycleState
@@ -148,12 +148,7 @@ def _barrier(xs: Tensor, obstacles: Tensor) -> Tensor:
 # --------------------------------------------------------------------------- right-hand side
 def _repeat(path: Path, k: int) -> Path:
     """The batch repeated k times (k·S paths)."""
-    return Path(
-        path.start.repeat(k, 1),
-        path.origin.repeat(k, 1, 1),
-        path.heading.repeat(k, 1),
-        path.curvature.repeat(k, 1),
-    )
+    return concat([path] * k)
 
 
 def _random_states(n: int, seed: int) -> tuple[Path, Tensor, Tensor, Tensor]:
