@@ -16,6 +16,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from torch import Tensor, nn
 
+from safeguard_nn.fused_rk4 import FusedRK4
 from safeguard_nn.guidance.law import GuidanceParameters
 from safeguard_nn.saturation import NeuralSaturation, Saturation, TanhSaturation
 from safeguard_nn.scenarios import ScenarioSet, paper_evaluation_set, paper_training_set
@@ -184,6 +185,7 @@ class SimulationSetup:
     atol: float
     adjoint: bool
     rhs: Callable[[Tensor, Tensor], Tensor] | None = None
+    fused: FusedRK4 | None = None
 
     def __post_init__(self) -> None:
         if self.rhs is None:
@@ -218,6 +220,10 @@ def build_setup(
     options = None if step is None else {"step_size": float(step)}
     if step is not None and not (math.isfinite(float(step)) and float(step) > 0):
         raise ConfigError(f"sim.step_s must be > 0, got {step}")
+    compile_ = bool(cfg.sim.get("compile", False))
+    fused = None
+    if compile_ and uses_fused(cfg):
+        fused = FusedRK4(system, float(step))
     return SimulationSetup(
         system=system,
         x0=x0,
@@ -229,8 +235,27 @@ def build_setup(
         rtol=float(cfg.sim.rtol),
         atol=float(cfg.sim.atol),
         adjoint=bool(cfg.sim.adjoint),
-        rhs=_compiled(system) if bool(cfg.sim.get("compile", False)) else system,
+        rhs=_compiled(system) if compile_ and fused is None else system,
+        fused=fused,
     )
+
+
+def uses_fused(cfg: DictConfig) -> bool:
+    """Whether ``sim`` selects the fused integrator (:mod:`safeguard_nn.fused_rk4`).
+
+    ``sim.engine=fused`` applies to ``sim.method=rk4`` with a fixed step, ``sim.adjoint=false``
+    and output times on the step grid; otherwise torchdiffeq runs.
+    """
+    sim = cfg.sim
+    if str(sim.get("engine", "fused")) != "fused" or str(sim.method) != "rk4":
+        return False
+    if sim.step_s is None or bool(sim.adjoint):
+        return False
+    step, horizon, n = float(sim.step_s), float(sim.horizon_s), int(sim.samples)
+    if n < 2:
+        return False
+    spacing = horizon / (n - 1) / step
+    return abs(spacing - round(spacing)) < 1e-6 and round(spacing) >= 1
 
 
 def _compiled(system: nn.Module) -> Callable[[Tensor, Tensor], Tensor]:

@@ -124,7 +124,8 @@ class SimConfig:
     rtol: float = 1e-6  # adaptive methods
     atol: float = 1e-8  # adaptive methods
     adjoint: bool = False  # odeint_adjoint instead of backprop through the solver
-    compile: bool = True  # torch.compile the closed-loop right-hand side (see docs/benchmarks.md)
+    compile: bool = True  # compile f: AOTInductor (engine=fused) or torch.compile (torchdiffeq)
+    engine: str = "fused"  # fused (rk4 + AOT-compiled stages, docs/benchmarks.md) | torchdiffeq
     dtype: str = "float64"  # float64 | float32
 
 

@@ -132,6 +132,7 @@ def _sim(sim: DictConfig) -> None:
     horizon = _positive(sim.horizon_s, "sim.horizon_s")
     _integer(sim.samples, "sim.samples", 2)
     _choice(sim.method, "sim.method", solver_methods())
+    _choice(sim.get("engine", "fused"), "sim.engine", ("fused", "torchdiffeq"))
     if sim.step_s is not None:
         step = _positive(sim.step_s, "sim.step_s")
         if step > horizon:

@@ -11,7 +11,8 @@ side inside the first steps, the solution is only first-order in h there (0.1 m 
 h = 0.1 s) and the adaptive reference stalls; the default tie band δ = 1e-4 removes that (see
 docs/decisions.md and docs/benchmarks.md).
 
-``sim.compile=false`` keeps the test fast: compilation does not change the arithmetic.
+The defaults run the fused integrator (``sim.engine=fused``: rk4 with AOTInductor-compiled
+stages); the reference runs torchdiffeq, uncompiled (compiling dopri5 would not pay off here).
 """
 
 from __future__ import annotations
@@ -47,14 +48,15 @@ def _paper_set() -> ScenarioSet:
 
 def positions(sat: Saturation, idx: tuple[int, ...], reference: bool) -> Tensor:
     """NED positions (N, S, 2) on scenarios ``idx``: the defaults, or the dopri5 reference."""
-    overrides = ["sim.compile=false", "logger=none"]
+    overrides = ["logger=none"]
     if reference:
         tol = f"{REFERENCE_TOL:g}"
-        overrides += ["solver=dopri5", f"sim.rtol={tol}", f"sim.atol={tol}"]
+        overrides += ["solver=dopri5", f"sim.rtol={tol}", f"sim.atol={tol}", "sim.compile=false"]
     cfg = compose_config("train", overrides)
     assert cfg.sim.dtype == "float64"
     assert cfg.sim.method == ("dopri5" if reference else "rk4")
     setup = build_setup(cfg, scenarios=_paper_set().subset(idx), saturation=sat)
+    assert (setup.fused is None) == reference  # the defaults run the fused integrator
     with torch.no_grad():
         return run_setup(setup).p
 

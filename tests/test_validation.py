@@ -56,6 +56,7 @@ CONFIG_CASES = [
     ("evaluate", ["loss.c2=inf"], [r"loss\.c2 must be finite", "inf"]),
     ("train", ["+vehicle.parameters.m_payload=nan"], [r"vehicle\.parameters\.m_payload", "nan"]),
     ("train", ["sim.method=rk5"], [r"sim\.method must be one of .*rk4", "'rk5'"]),
+    ("train", ["sim.engine=jit"], [r"sim\.engine must be one of .*fused", "'jit'"]),
     ("evaluate", ["sim.method=rk5"], [r"sim\.method must be one of", "'rk5'"]),
     ("train", ["vehicle.name=boat"], [r"vehicle\.name must be one of otter, unicycle", "'boat'"]),
     ("evaluate", ["vehicle.name=boat"], [r"vehicle\.name must be one of", "'boat'"]),

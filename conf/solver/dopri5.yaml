@@ -8,4 +8,5 @@ rtol: 1.0e-6
 atol: 1.0e-8
 adjoint: false
 compile: true
+engine: torchdiffeq  # adaptive steps: always torchdiffeq
 dtype: float64

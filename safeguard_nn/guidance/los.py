@@ -33,7 +33,7 @@ def path_errors(p: Tensor, p_r: Tensor, tau: Tensor) -> Tensor:
 
 def los_vector(eps2: Tensor, lookahead: float | Tensor) -> Tensor:
     """Line-of-sight vector z_Δ = (Δ, −ε₂)/√(Δ² + ε₂²), eq. (7); unit vector (..., 2)."""
-    delta = torch.as_tensor(lookahead, dtype=eps2.dtype, device=eps2.device).expand_as(eps2)
+    delta = torch.ones_like(eps2) * lookahead  # a real tensor, not an expanded scalar view
     z = torch.stack((delta, -eps2), dim=-1)
     return z * torch.rsqrt(delta * delta + eps2 * eps2).unsqueeze(-1)
 

@@ -1,0 +1,369 @@
+"""Ahead-of-time compilation of a closed loop's right-hand side and its VJP (AOTInductor).
+
+The fused integrator (:mod:`safeguard_nn.fused_rk4`) calls the right-hand side f(x) 3,600 times
+per training iteration on (81, 15) tensors, where ``torch.compile``'s per-call Python work
+(guards, the Inductor wrapper, AOT autograd) costs more than the arithmetic. Here the two
+functions it needs are compiled once into C++ with AOTInductor and called through its C++ runner:
+
+* ``rhs(x, *tensors) -> f(x)``;
+* ``vjp(x, ct, *tensors) -> (ctᵀ ∂f/∂x, flat ctᵀ ∂f/∂φ)`` for the parameters φ that require grad.
+
+Every tensor the module holds (parameters, buffers, and plain tensor attributes such as the path
+tables, the obstacles and the current, found by :class:`TensorSlots`) is an explicit input, so
+in-place or replaced data (a new current each iteration, new network weights) is always seen;
+nothing but values computed inside ``forward`` is baked in. The closed loops are autonomous, so
+f is traced at t = 0.
+
+Compiled packages are cached on disk under ``$SAFEGUARD_NN_CACHE_DIR`` (default
+``~/.cache/safeguard_nn/aoti``), keyed by the traced graph, every constant in it, the input
+shapes and dtypes and the torch version; a cold compile takes ≈ 25 s (rhs) + 30 s (vjp) on two
+cores for the Otter closed loop, a warm start ≈ 5 s.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+import platform
+import tempfile
+import warnings
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+import torch
+from torch import Tensor, nn
+
+log = logging.getLogger(__name__)
+
+__all__ = ["CompiledFunctions", "TensorSlots", "cache_dir", "compile_functions"]
+
+#: Bump when the traced functions' calling convention changes.
+_CACHE_VERSION = "1"
+#: Inductor options of the VJP: scalar code. Its fused kernels loop over the scenarios with
+#: inner dimensions of 2–21, where 16-lane masked vectors cost more than they save (VJP
+#: 277 → 212 µs per call on the 81 paper scenarios; the right-hand side keeps vectorisation:
+#: 103 vs 118 µs; docs/benchmarks.md).
+VJP_INDUCTOR_OPTIONS: Mapping[str, Any] = MappingProxyType({"cpp.simdlen": 1})
+
+
+@dataclass(frozen=True)
+class _Slot:
+    owner: Any
+    attr: str
+    name: str
+    is_param: bool
+
+
+class TensorSlots:
+    """Every tensor reachable from a module: parameters, buffers and plain tensor attributes.
+
+    Plain attributes are searched in the module tree and, recursively, in the non-module objects
+    it holds (e.g. a :class:`~safeguard_nn.paths.Path`). Tensors held in lists, tuples or dicts
+    cannot be swapped and raise ``TypeError`` (they would be silently baked into the graph).
+    """
+
+    def __init__(self, module: nn.Module) -> None:
+        self.slots: list[_Slot] = []
+        seen: set[int] = set()
+        for mname, mod in module.named_modules():
+            prefix = f"{mname}." if mname else ""
+            for k, p in mod._parameters.items():
+                if p is not None:
+                    self.slots.append(_Slot(mod, k, prefix + k, True))
+            for k, b in mod._buffers.items():
+                if b is not None:
+                    self.slots.append(_Slot(mod, k, prefix + k, False))
+            self._walk(mod, prefix, seen, depth=0, module_level=True)
+
+    def _walk(self, obj: Any, prefix: str, seen: set[int], depth: int, module_level: bool) -> None:
+        if id(obj) in seen or depth > 4:
+            return
+        seen.add(id(obj))
+        for k, v in vars(obj).items():
+            if module_level and k in ("_parameters", "_buffers", "_modules"):
+                continue
+            if isinstance(v, Tensor):
+                self.slots.append(_Slot(obj, k, prefix + k, False))
+            elif isinstance(v, (list, tuple, dict)):
+                values = v.values() if isinstance(v, dict) else v
+                if any(isinstance(e, Tensor) for e in values):
+                    raise TypeError(f"{prefix}{k}: tensors in a container cannot be traced")
+            elif not isinstance(v, (nn.Module, type)) and hasattr(v, "__dict__"):
+                self._walk(v, f"{prefix}{k}.", seen, depth + 1, module_level=False)
+
+    def tensors(self) -> list[Tensor]:
+        """The current tensors, in slot order."""
+        return [self._get(s) for s in self.slots]
+
+    def signature(self) -> tuple[tuple[str, tuple[int, ...], torch.dtype, bool], ...]:
+        """Names, shapes, dtypes and requires_grad: a change needs a new trace."""
+        return tuple(
+            (s.name, tuple(t.shape), t.dtype, t.requires_grad)
+            for s, t in zip(self.slots, self.tensors(), strict=True)
+        )
+
+    def grad_indices(self) -> list[int]:
+        """Slots holding parameters that require grad."""
+        return [i for i, s in enumerate(self.slots) if s.is_param and self._get(s).requires_grad]
+
+    @staticmethod
+    def _get(s: _Slot) -> Tensor:
+        if s.is_param:
+            return s.owner._parameters[s.attr]
+        if isinstance(s.owner, nn.Module) and s.attr in s.owner._buffers:
+            buf = s.owner._buffers[s.attr]
+            assert buf is not None
+            return buf
+        value: Tensor = getattr(s.owner, s.attr)
+        return value
+
+    @staticmethod
+    def _set(s: _Slot, value: Tensor) -> None:
+        if s.is_param:
+            s.owner._parameters[s.attr] = value
+        elif isinstance(s.owner, nn.Module) and s.attr in s.owner._buffers:
+            s.owner._buffers[s.attr] = value
+        else:
+            object.__setattr__(s.owner, s.attr, value)
+
+    @contextmanager
+    def swapped(self, values: Sequence[Tensor]) -> Iterator[None]:
+        """Temporarily put ``values`` into the slots (for tracing)."""
+        old = self.tensors()
+        try:
+            for s, v in zip(self.slots, values, strict=True):
+                self._set(s, v)
+            yield
+        finally:
+            for s, v in zip(self.slots, old, strict=True):
+                self._set(s, v)
+
+
+class CompiledFunctions:
+    """The AOT-compiled right-hand side and (compiled on first use) its VJP, at one shape.
+
+    Only the slots a function reads are passed to it: unused placeholders are pruned from the
+    graphs, so that the runner converts fewer inputs per call.
+    """
+
+    def __init__(self, system: nn.Module, x: Tensor) -> None:
+        self.system, self.x = system, x.detach()
+        slots = TensorSlots(system)
+        self.signature: tuple[Any, ...] = slots.signature()
+        self.grad_indices = slots.grad_indices()
+        values = [t.detach() for t in slots.tensors()]
+        gm = _trace_rhs(system, slots, self.x)
+        self.rhs_inputs = _prune(gm, 1)
+        self._rhs = _aoti(gm, [self.x, *(values[i] for i in self.rhs_inputs)], "rhs")
+        self._vjp: Any = None
+        self.vjp_inputs: list[int] = []
+        self.n_flat = 0
+
+    def _compile_vjp(self) -> None:
+        slots = TensorSlots(self.system)
+        values = [t.detach() for t in slots.tensors()]
+        gm = _trace_vjp(self.system, slots, self.x, self.grad_indices)
+        self.vjp_inputs = _prune(gm, 4)
+        ct, acc = torch.zeros_like(self.x), torch.zeros_like(self.x)
+        self.n_flat = sum(values[i].numel() for i in self.grad_indices)
+        args = [self.x, ct, acc, self.x.new_zeros(self.n_flat)]
+        args += [values[i] for i in self.vjp_inputs]
+        self._vjp = _aoti(gm, args, "vjp", VJP_INDUCTOR_OPTIONS)
+
+    def bind(self, values: Sequence[Tensor]) -> Callable[[Tensor], Tensor]:
+        """``f(y)`` with the slot tensors ``values``."""
+        run, vf = self._rhs.loader.run, [values[i] for i in self.rhs_inputs]
+
+        def f(y: Tensor) -> Tensor:
+            out: Tensor = run([y, *vf])[0]
+            return out
+
+        return f
+
+    def bind_vjp(
+        self, values: Sequence[Tensor]
+    ) -> Callable[[Tensor, Tensor, Tensor, Tensor], list[Tensor]]:
+        """``vjp(y, ct, s, q) -> [g, s + g, q + flat ctᵀ∂f/∂φ]``, g = ctᵀ∂f/∂y, with the slot
+        tensors ``values`` (q has :attr:`n_flat` entries)."""
+        if self._vjp is None:
+            self._compile_vjp()
+        run, vv = self._vjp.loader.run, [values[i] for i in self.vjp_inputs]
+
+        def vjp(y: Tensor, ct: Tensor, s: Tensor, q: Tensor) -> list[Tensor]:
+            out: list[Tensor] = run([y, ct, s, q, *vv])
+            return out
+
+        return vjp
+
+
+def cache_dir() -> Path:
+    """Where compiled packages are kept: ``$SAFEGUARD_NN_CACHE_DIR``, else
+    ``~/.cache/safeguard_nn/aoti``, else (home not writable) a folder in the temp directory."""
+    env = os.environ.get("SAFEGUARD_NN_CACHE_DIR")
+    for path in ([Path(env)] if env else []) + [Path.home() / ".cache" / "safeguard_nn" / "aoti"]:
+        try:
+            path.mkdir(parents=True, exist_ok=True)
+            if os.access(path, os.W_OK):
+                return path
+        except OSError:
+            pass
+    return Path(tempfile.gettempdir()) / f"safeguard_nn_aoti_{os.getuid()}"
+
+
+def _machine() -> str:
+    """What the generated code depends on besides the graph: CPU ISA, threads, torch."""
+    from torch._inductor.cpu_vec_isa import pick_vec_isa
+
+    return f"{platform.machine()}|{pick_vec_isa()}|{torch.get_num_threads()}|{torch.__version__}"
+
+
+def _rhs_fn(system: nn.Module, slots: TensorSlots, x: Tensor) -> Callable[..., Tensor]:
+    t0 = torch.zeros((), dtype=x.dtype, device=x.device)
+
+    def rhs(x: Tensor, *tensors: Tensor) -> Tensor:
+        with slots.swapped(tensors):
+            out: Tensor = system(t0, x)
+        return out
+
+    return rhs
+
+
+def _trace_rhs(system: nn.Module, slots: TensorSlots, x: Tensor) -> torch.fx.GraphModule:
+    """FX graph (aten level) of ``rhs(x, *slot_tensors)``."""
+    from torch.fx.experimental.proxy_tensor import make_fx
+
+    values = [t.detach() for t in slots.tensors()]
+    with torch.no_grad():
+        return make_fx(_rhs_fn(system, slots, x), tracing_mode="fake")(x, *values)
+
+
+def _trace_vjp(
+    system: nn.Module, slots: TensorSlots, x: Tensor, grad_idx: list[int]
+) -> torch.fx.GraphModule:
+    """FX graph of ``vjp(x, ct, s, q, *slot_tensors) -> (g, s + g, q + flat ct ∂f/∂φ)``.
+
+    g = ctᵀ ∂f/∂x; φ are the slots ``grad_idx``; s and q are running sums that the integrator's
+    adjoint sweep would otherwise update with separate (slower, per-call) tensor operations.
+    """
+    from torch.fx.experimental.proxy_tensor import make_fx
+
+    rhs = _rhs_fn(system, slots, x)
+
+    def vjp(
+        x: Tensor, ct: Tensor, s: Tensor, q: Tensor, *tensors: Tensor
+    ) -> tuple[Tensor, Tensor, Tensor]:
+        def f(x: Tensor, *grad_tensors: Tensor) -> Tensor:
+            full = list(tensors)
+            for i, g in zip(grad_idx, grad_tensors, strict=True):
+                full[i] = g
+            return rhs(x, *full)
+
+        _, pull = torch.func.vjp(f, x, *(tensors[i] for i in grad_idx))[:2]
+        grads = pull(ct)
+        flat = [g.reshape(-1) for g in grads[1:]]
+        return grads[0], s + grads[0], (q + torch.cat(flat)) if flat else q.clone()
+
+    values = [t.detach() for t in slots.tensors()]
+    n_flat = sum(values[i].numel() for i in grad_idx)
+    # distinct tensors: make_fx would trace one tensor passed twice as one input
+    ct, acc = torch.zeros_like(x), torch.zeros_like(x)
+    return make_fx(vjp, tracing_mode="fake")(x, ct, acc, x.new_zeros(n_flat), *values)
+
+
+def _prune(gm: torch.fx.GraphModule, leading: int) -> list[int]:
+    """Drop unused slot placeholders (after ``leading`` fixed ones); the kept slot indices."""
+    placeholders = [n for n in gm.graph.nodes if n.op == "placeholder"]
+    keep = []
+    for i, node in enumerate(placeholders[leading:]):
+        if node.users:
+            keep.append(i)
+        else:
+            gm.graph.erase_node(node)
+    gm.graph._codegen = torch.fx.graph.CodeGen()  # plain positional signature
+    gm.recompile()
+    return keep
+
+
+def _key(gm: torch.fx.GraphModule, args: Sequence[Tensor]) -> str:
+    h = hashlib.sha256()
+    h.update(f"{_CACHE_VERSION}|{_machine()}|".encode())
+    h.update(gm.code.encode())
+    for name, buf in sorted({**dict(gm.named_buffers()), **_constants(gm)}.items()):
+        h.update(name.encode())
+        h.update(str((tuple(buf.shape), buf.dtype)).encode())
+        h.update(buf.detach().cpu().contiguous().numpy().tobytes())
+    for a in args:
+        h.update(str((tuple(a.shape), a.dtype, a.device.type)).encode())
+    return h.hexdigest()[:32]
+
+
+def _constants(gm: torch.fx.GraphModule) -> dict[str, Tensor]:
+    out = {}
+    for node in gm.graph.nodes:
+        if node.op == "get_attr":
+            val = getattr(gm, str(node.target))
+            if isinstance(val, Tensor):
+                out[str(node.target)] = val
+    return out
+
+
+class _DropIsaNotice(logging.Filter):
+    """Hide the loader's ISA-mismatch notice for packages compiled without vectorisation."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "INVALID_VEC_ISA" not in record.getMessage()
+
+
+def _aoti(
+    gm: torch.fx.GraphModule,
+    args: Sequence[Tensor],
+    what: str,
+    options: Mapping[str, Any] | None = None,
+) -> Any:
+    """Compile ``gm`` with AOTInductor (Inductor ``options`` patched in), or load it."""
+    opts = dict(options or {})
+    loader_log = logging.getLogger("torch.export.pt2_archive._package")
+    notice = _DropIsaNotice()
+    loader_log.addFilter(notice)
+    try:
+        with warnings.catch_warnings(), torch._inductor.config.patch(opts):
+            # torch-internal deprecation notices of export / packaging
+            warnings.simplefilter("ignore", FutureWarning)
+            warnings.simplefilter("ignore", DeprecationWarning)
+            return _aoti_inner(gm, args, f"{what}{_options_tag(opts)}")
+    finally:
+        loader_log.removeFilter(notice)
+
+
+def _options_tag(opts: dict[str, Any]) -> str:
+    return "".join(f"-{k.split('.')[-1]}{v}" for k, v in sorted(opts.items()))
+
+
+def _aoti_inner(gm: torch.fx.GraphModule, args: Sequence[Tensor], what: str) -> Any:
+    key = _key(gm, args)
+    path = cache_dir() / f"{what}-{key}.pt2"
+    if not path.exists():
+        log.info("AOTInductor: compiling the %s (cached as %s)", what, path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        ep = torch.export.export(gm, tuple(args), strict=False)
+        fd, tmp = tempfile.mkstemp(suffix=".pt2", dir=path.parent)
+        os.close(fd)
+        try:
+            torch._inductor.aoti_compile_and_package(ep, package_path=tmp)
+            os.replace(tmp, path)
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+    else:
+        log.info("AOTInductor: %s loaded from %s", what, path)
+    return torch._inductor.aoti_load_package(str(path))
+
+
+def compile_functions(system: nn.Module, x: Tensor) -> CompiledFunctions:
+    """Trace and AOT-compile the right-hand side of ``system`` at x's shape (VJP on first use)."""
+    return CompiledFunctions(system, x)

@@ -1,0 +1,184 @@
+"""The fused fixed-step integrator: torchdiffeq's rk4 scheme with AOT-compiled stages.
+
+``sim.engine=fused`` (the default with ``sim.method=rk4`` and ``sim.compile=true``) integrates the
+closed loop with the same scheme as torchdiffeq's ``rk4`` — the 3/8-rule Runge–Kutta method
+(Kutta 1901; torchdiffeq's ``rk4_alt_step_func``)::
+
+    k1 = f(y),  k2 = f(y + h k1/3),  k3 = f(y + h (k2 − k1/3)),  k4 = f(y + h (k1 − k2 + k3)),
+    y⁺ = y + h (k1 + 3 k2 + 3 k3 + k4) / 8
+
+but calls f through the AOTInductor-compiled functions of :mod:`safeguard_nn.aoti` and
+differentiates the solution with the **discrete adjoint** of exactly this scheme (reverse sweep
+over the stored stage states, one compiled VJP per stage), so the gradient equals autograd's
+through the same steps to rounding error. It needs output times on the step grid
+(tᵢ = t₀ + kᵢ h) and an autonomous closed loop (both of the package's are); other settings run
+torchdiffeq (:func:`safeguard_nn.simulate.simulate`). docs/benchmarks.md has the figures.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+import math
+from typing import Any
+
+import torch
+from torch import Tensor, nn
+from torchdiffeq import odeint
+
+from safeguard_nn.aoti import CompiledFunctions, TensorSlots, compile_functions
+
+log = logging.getLogger(__name__)
+
+__all__ = ["FusedRK4", "step_indices"]
+
+
+def step_indices(t: Tensor, step: float) -> list[int]:
+    """Step numbers kᵢ with tᵢ = t₀ + kᵢ h; ValueError if an output time is off the grid."""
+    rel = ((t.detach().double() - t.detach().double()[0]) / step).tolist()
+    idx = [round(r) for r in rel]
+    bad = [r for r, k in zip(rel, idx, strict=True) if abs(r - k) > 1e-6]
+    if bad or any(b <= a for a, b in itertools.pairwise(idx)):
+        raise ValueError(
+            f"the fused rk4 needs increasing output times on the step grid (h = {step} s); "
+            "use sim.engine=torchdiffeq for other output times"
+        )
+    return idx
+
+
+class FusedRK4:
+    """3/8-rule rk4 over a closed loop with AOT-compiled f and VJP, and a discrete adjoint.
+
+    Args:
+        system: autonomous closed loop (``forward(t, x)`` ignores t).
+        step_s: fixed step h [s].
+    """
+
+    def __init__(self, system: nn.Module, step_s: float) -> None:
+        if not (math.isfinite(step_s) and step_s > 0):
+            raise ValueError(f"step must be > 0, got {step_s}")
+        self.system = system
+        self.step = float(step_s)
+        self._fns: CompiledFunctions | None = None
+        self.fallback: str | None = None  # why torchdiffeq runs instead, after a failed compile
+
+    def functions(self, x0: Tensor) -> tuple[CompiledFunctions, TensorSlots]:
+        """The compiled functions for the current shapes (re-traced when they change)."""
+        slots = TensorSlots(self.system)
+        sig = (slots.signature(), tuple(x0.shape), x0.dtype)
+        if self._fns is None or self._fns.signature != sig:
+            fns = compile_functions(self.system, x0)
+            fns.signature = sig
+            self._fns = fns
+        return self._fns, slots
+
+    def solve(self, x0: Tensor, t: Tensor) -> Tensor:
+        """Solution (N, S, n) at the output times t (N,) from x0 (S, n)."""
+        idx = step_indices(t, self.step)
+        if self.fallback is None:
+            try:
+                fns, slots = self.functions(x0)
+            except Exception as err:  # no compiler, an unsupported op, ...: stay usable
+                self.fallback = f"{type(err).__name__}: {err}"
+                log.warning(
+                    "fused rk4 unavailable (%s); torchdiffeq rk4 runs instead", self.fallback
+                )
+        if self.fallback is not None:
+            opts = {"step_size": self.step}
+            return odeint(self.system, x0, t, method="rk4", options=opts)
+        current = slots.tensors()
+        values = [v.detach() for v in current]
+        params = [current[i] for i in fns.grad_indices]
+        x0c = x0.contiguous()
+        needs = x0.requires_grad or any(p.requires_grad for p in params)
+        if torch.is_grad_enabled() and needs:
+            out: Tensor = _Solve.apply(self, fns, values, idx, x0c, *params)
+            return out
+        with torch.no_grad():
+            return _forward(fns, values, x0c.detach(), self.step, idx, store=None)
+
+
+def _forward(
+    fns: CompiledFunctions,
+    values: list[Tensor],
+    y: Tensor,
+    h: float,
+    idx: list[int],
+    store: list[tuple[Tensor, Tensor, Tensor, Tensor]] | None,
+) -> Tensor:
+    """The rk4 sweep; appends (y, Y2, Y3, Y4) of each step to ``store`` when given."""
+    f = fns.bind(values)
+    outs: list[Tensor] = []
+    j = 0
+    while j < len(idx) and idx[j] == 0:
+        outs.append(y)
+        j += 1
+    for k in range(1, idx[-1] + 1):
+        k1 = f(y)
+        y2 = torch.add(y, k1, alpha=h / 3)
+        k2 = f(y2)
+        y3 = torch.add(y, torch.add(k2, k1, alpha=-1 / 3), alpha=h)
+        k3 = f(y3)
+        y4 = torch.add(y, k1 - k2 + k3, alpha=h)
+        k4 = f(y4)
+        if store is not None:
+            store.append((y, y2, y3, y4))
+        y = torch.add(y, k1 + 3 * (k2 + k3) + k4, alpha=h * 0.125)
+        while j < len(idx) and idx[j] == k:
+            outs.append(y)
+            j += 1
+    return torch.stack(outs)
+
+
+class _Solve(torch.autograd.Function):
+    """Solution of the fused rk4 with the scheme's discrete adjoint as backward."""
+
+    @staticmethod
+    def forward(
+        ctx: Any,
+        solver: FusedRK4,
+        fns: CompiledFunctions,
+        values: list[Tensor],
+        idx: list[int],
+        x0: Tensor,
+        *params: Tensor,
+    ) -> Tensor:
+        store: list[tuple[Tensor, Tensor, Tensor, Tensor]] = []
+        out = _forward(fns, values, x0.detach(), solver.step, idx, store)
+        ctx.solver, ctx.fns, ctx.values, ctx.idx, ctx.store = solver, fns, values, idx, store
+        ctx.shapes = [p.shape for p in params]
+        return out
+
+    @staticmethod
+    @torch.autograd.function.once_differentiable
+    def backward(ctx: Any, grad_out: Tensor) -> tuple[Tensor | None, ...]:
+        h, idx = ctx.solver.step, ctx.idx
+        vjp = ctx.fns.bind_vjp(ctx.values)
+        store = ctx.store
+        a = torch.zeros_like(grad_out[0])
+        acc = a.new_zeros(ctx.fns.n_flat)
+        j = len(idx) - 1
+        for k in range(idx[-1], 0, -1):  # adjoint of step k-1 → k
+            while j >= 0 and idx[j] == k:
+                a = a + grad_out[j]
+                j -= 1
+            y1, y2, y3, y4 = store[k - 1]
+            c = a * (h * 0.125)  # ā of k1 and k4; k2 and k3 get 3c
+            c3 = 3 * c
+            g4, a, acc = vjp(y4, c, a, acc)  # a and acc collect every stage's share
+            g3, a, acc = vjp(y3, torch.add(c3, g4, alpha=h), a, acc)
+            a2 = torch.add(c3, g3 - g4, alpha=h)
+            g2, a, acc = vjp(y2, a2, a, acc)
+            a1 = torch.add(torch.add(c, g4, alpha=h), g2 - g3, alpha=h / 3)
+            _, a, acc = vjp(y1, a1, a, acc)
+        while j >= 0 and idx[j] == 0:
+            a = a + grad_out[j]
+            j -= 1
+        ctx.store = None
+        grads: list[Tensor | None] = []
+        offset = 0
+        for shape in ctx.shapes:
+            n = math.prod(shape)
+            grads.append(acc[offset : offset + n].view(shape))
+            offset += n
+        return (None, None, None, None, a if ctx.needs_input_grad[4] else None, *grads)

@@ -1,0 +1,150 @@
+"""The fused integrator (``sim.engine=fused``) against independent references.
+
+* a linear ODE dx/dt = A x: the solution against expm(A t) x₀ and the gradient w.r.t. A
+  against autograd through ``torch.linalg.matrix_exp`` (exact answers), and both against
+  torchdiffeq's rk4 through autograd (the same scheme: agreement to rounding error);
+* the Otter closed loop with the shipped network on four paper scenarios: the solution and the
+  training-loss gradient against torchdiffeq rk4 (eager, autograd);
+* the unicycle: data changed in place or replaced between solves is seen (no stale constants);
+* the output-grid rule and the container guard of the tensor discovery.
+
+The first run compiles with AOTInductor (≈ 20–30 s per function on two cores; cached on disk).
+"""
+
+from __future__ import annotations
+
+from functools import cache
+from pathlib import Path
+
+import pytest
+import torch
+from torch import Tensor, nn
+from torchdiffeq import odeint
+
+from safeguard_nn.aoti import TensorSlots
+from safeguard_nn.builders import build_scenarios, build_setup
+from safeguard_nn.checkpoint import load_saturation
+from safeguard_nn.fused_rk4 import FusedRK4, step_indices
+from safeguard_nn.saturation import TanhSaturation
+from safeguard_nn.training import evaluate_loss, loss_weights, run_setup
+from tests.hydra_config import compose_config
+
+ROOT = Path(__file__).resolve().parents[1]
+CHECKPOINT = ROOT / "pretrained" / "paper_otter.ckpt"
+#: The scenarios of tests/test_accuracy.py (same compiled graph).
+SCENARIOS = (2, 40, 67, 78)
+
+
+class Linear(nn.Module):
+    """dx/dt = A x for rows x (S, n)."""
+
+    def __init__(self, a: Tensor) -> None:
+        super().__init__()
+        self.A = nn.Parameter(a)
+
+    def forward(self, t: Tensor, x: Tensor) -> Tensor:
+        return x @ self.A.T
+
+
+def _linear() -> tuple[Linear, Tensor, Tensor]:
+    a = torch.tensor([[-0.3, 1.2, 0.0], [-1.0, -0.2, 0.4], [0.1, 0.0, -0.5]], dtype=torch.float64)
+    x0 = torch.tensor([[1.0, 0.0, -1.0], [0.5, 2.0, 0.3]], dtype=torch.float64)
+    t = torch.linspace(0.0, 2.0, 21, dtype=torch.float64)
+    return Linear(a), x0, t
+
+
+def test_linear_ode_solution_and_gradient_exact() -> None:
+    system, x0, t = _linear()
+    w = torch.tensor([0.7, -1.1, 0.4], dtype=torch.float64)
+    xs = FusedRK4(system, 0.01).solve(x0, t)
+    a = system.A.detach()
+    exact = torch.stack([x0 @ torch.linalg.matrix_exp(a * ti).T for ti in t])
+    assert float((xs.detach() - exact).abs().max()) < 1e-9
+    (xs[-1] @ w).sum().backward()
+    grad = system.A.grad
+    assert grad is not None
+    a_ = a.clone().requires_grad_(True)
+    (x0 @ torch.linalg.matrix_exp(a_ * t[-1]).T @ w).sum().backward()
+    assert a_.grad is not None
+    assert float((grad - a_.grad).abs().max()) < 1e-8
+
+
+def test_linear_ode_matches_torchdiffeq_rk4_to_rounding() -> None:
+    system, x0, t = _linear()
+    x0 = x0.clone().requires_grad_(True)
+    loss = (FusedRK4(system, 0.05).solve(x0, t) ** 2).sum()
+    g_fused = torch.autograd.grad(loss, [x0, system.A])
+    ref = odeint(system, x0, t, method="rk4", options={"step_size": 0.05})
+    g_ref = torch.autograd.grad((ref**2).sum(), [x0, system.A])
+    assert abs(float(loss) - float((ref**2).sum())) < 1e-11 * float(loss)
+    for a, b in zip(g_fused, g_ref, strict=True):
+        assert float((a - b).abs().max()) < 1e-11 * float(b.abs().max())
+
+
+def test_step_indices() -> None:
+    t = torch.linspace(0.0, 90.0, 901, dtype=torch.float64)
+    assert step_indices(t, 0.1) == list(range(901))
+    assert step_indices(t[::10], 0.1) == list(range(0, 901, 10))
+    with pytest.raises(ValueError, match="step grid"):
+        step_indices(torch.tensor([0.0, 0.15]), 0.1)
+    with pytest.raises(ValueError, match="step grid"):
+        step_indices(torch.tensor([0.0, 0.2, 0.2]), 0.1)
+
+
+def test_tensor_slots_refuse_tensors_in_containers() -> None:
+    m = nn.Module()
+    m.table = [torch.zeros(2)]
+    with pytest.raises(TypeError, match="container"):
+        TensorSlots(m)
+
+
+@cache
+def _otter(engine: str, horizon: float) -> tuple[Tensor, Tensor, float]:
+    overrides = [f"sim.horizon_s={horizon}", f"sim.samples={int(horizon * 10) + 1}"]
+    if engine == "torchdiffeq":
+        overrides += ["sim.compile=false"]
+    cfg = compose_config("train", overrides)
+    sc = build_scenarios(cfg).subset(SCENARIOS)
+    setup = build_setup(cfg, scenarios=sc, saturation=load_saturation(CHECKPOINT))
+    assert (setup.fused is not None) == (engine == "fused")
+    traj, lb = evaluate_loss(setup, loss_weights(cfg))
+    lb.total.backward()
+    grad = torch.cat([p.grad.reshape(-1) for p in setup.saturation.parameters()])  # type: ignore[union-attr]
+    return traj.x.detach(), grad, float(lb.total)
+
+
+def test_otter_fused_matches_torchdiffeq_rk4() -> None:
+    x_f, g_f, loss_f = _otter("fused", 20.0)
+    x_t, g_t, loss_t = _otter("torchdiffeq", 20.0)
+    assert float((x_f - x_t).abs().max()) < 1e-9
+    assert abs(loss_f - loss_t) < 1e-9 * abs(loss_t)
+    assert float((g_f - g_t).norm() / g_t.norm()) < 1e-9
+
+
+def test_unicycle_sees_data_changed_in_place_and_replaced() -> None:
+    base = ["vehicle=unicycle", "sim.horizon_s=30.0", "sim.samples=31"]
+    cfg = compose_config("train", [*base, "saturation=tanh"])
+    sc = build_scenarios(cfg).subset((0, 40, 80))
+    fused = build_setup(cfg, scenarios=sc, saturation=TanhSaturation(6.0))
+    eager_cfg = compose_config("train", [*base, "saturation=tanh", "sim.compile=false"])
+    eager = build_setup(eager_cfg, scenarios=sc, saturation=TanhSaturation(6.0))
+    assert fused.fused is not None and eager.fused is None
+
+    def both() -> tuple[Tensor, Tensor]:
+        with torch.no_grad():
+            return run_setup(fused).p, run_setup(eager).p
+
+    p0, r0 = both()
+    assert float((p0 - r0).abs().max()) < 1e-9
+    for s in (fused, eager):  # in place: obstacles 3 m further north
+        s.system.obstacles[..., 0] += 3.0  # type: ignore[index,operator]
+    p1, r1 = both()
+    assert float((p1 - r1).abs().max()) < 1e-9
+    assert float((p1 - p0).abs().max()) > 0.1
+    for s in (fused, eager):  # replaced: a new, larger radius
+        obs = s.system.obstacles.clone()  # type: ignore[operator]
+        obs[..., 2] += 2.0
+        s.system.obstacles = obs
+    p2, r2 = both()
+    assert float((p2 - r2).abs().max()) < 1e-9
+    assert float((p2 - p1).abs().max()) > 0.1
