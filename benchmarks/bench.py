@@ -48,7 +48,8 @@ from hydra import compose, initialize_config_dir
 from omegaconf import DictConfig
 from torch import Tensor
 
-from safeguard_nn.builders import SimulationSetup, build_setup
+from safeguard_nn.aoti import cache_dir
+from safeguard_nn.builders import SimulationSetup, build_setup, uses_fused
 from safeguard_nn.config import register_configs
 from safeguard_nn.training import evaluate_loss, loss_weights, run_setup
 
@@ -238,6 +239,7 @@ def full_training(overrides: list[str], threads: int | None) -> dict[str, Any]:
     machine is slower by the compile time (``first_iteration_s`` of a cold process).
     """
     extra = [f"torch_threads={threads}"] if threads else []
+    aoti_before = len(list(cache_dir().glob("*.pt2")))
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [
             sys.executable,
@@ -258,6 +260,7 @@ def full_training(overrides: list[str], threads: int | None) -> dict[str, Any]:
         "full_training_measured_s": wall,
         "full_training_command": " ".join(cmd[1:-1]),
         "full_training_cache": "warm" if cache.exists() else "cold",
+        "full_training_aoti_cache": f"{aoti_before} packages in {cache_dir()} before the run",
     }
 
 
@@ -306,6 +309,7 @@ def main(argv: list[str] | None = None) -> int:
             "samples": int(cfg.sim.samples),
             "dtype": str(cfg.sim.dtype),
             "compile": bool(cfg.sim.get("compile", False)),
+            "engine": "fused" if uses_fused(cfg) else "torchdiffeq",
             "adjoint": bool(cfg.sim.adjoint),
             "threads": torch.get_num_threads(),
             "torch": torch.__version__,
