@@ -135,7 +135,12 @@ def reference_setup(
     base: list[str], cfg: DictConfig, method: str, step: float | None, compile_: bool
 ) -> SimulationSetup:
     """The default problem with the reference solver (float64, same network weights)."""
-    sim = [f"sim.method={method}", "sim.dtype=float64", f"sim.compile={str(compile_).lower()}"]
+    sim = [
+        f"sim.method={method}",
+        "sim.dtype=float64",
+        f"sim.compile={str(compile_).lower()}",
+        "sim.engine=torchdiffeq",  # the reference does not run the code under test
+    ]
     if method == "dopri5":
         sim += ["sim.step_s=null", "+sim.rtol=1e-9", "+sim.atol=1e-9"]
     else:
