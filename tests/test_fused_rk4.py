@@ -76,7 +76,8 @@ def test_linear_ode_matches_torchdiffeq_rk4_to_rounding() -> None:
     g_fused = torch.autograd.grad(loss, [x0, system.A])
     ref = odeint(system, x0, t, method="rk4", options={"step_size": 0.05})
     g_ref = torch.autograd.grad((ref**2).sum(), [x0, system.A])
-    assert abs(float(loss) - float((ref**2).sum())) < 1e-11 * float(loss)
+    ref_loss = float((ref**2).sum().detach())
+    assert abs(float(loss.detach()) - ref_loss) < 1e-11 * ref_loss
     for a, b in zip(g_fused, g_ref, strict=True):
         assert float((a - b).abs().max()) < 1e-11 * float(b.abs().max())
 
