@@ -6,7 +6,9 @@ per training iteration on (81, 15) tensors, where ``torch.compile``'s per-call P
 functions it needs are compiled once into C++ with AOTInductor and called through its C++ runner:
 
 * ``rhs(x, *tensors) -> f(x)``;
-* ``vjp(x, ct, *tensors) -> (ctᵀ ∂f/∂x, flat ctᵀ ∂f/∂φ)`` for the parameters φ that require grad.
+* ``vjp(x, ct, s, q, *tensors) -> (g, s + g, q + flat ctᵀ ∂f/∂φ)`` with g = ctᵀ ∂f/∂x, for the
+  parameters φ that require grad (s and q: the adjoint sweep's running sums). It recomputes
+  f inside; it is compiled on first use, as scalar code (:data:`VJP_INDUCTOR_OPTIONS`).
 
 Every tensor the module holds (parameters, buffers, and plain tensor attributes such as the path
 tables, the obstacles and the current, found by :class:`TensorSlots`) is an explicit input, so
@@ -16,8 +18,9 @@ f is traced at t = 0.
 
 Compiled packages are cached on disk under ``$SAFEGUARD_NN_CACHE_DIR`` (default
 ``~/.cache/safeguard_nn/aoti``), keyed by the traced graph, every constant in it, the input
-shapes and dtypes and the torch version; a cold compile takes ≈ 25 s (rhs) + 30 s (vjp) on two
-cores for the Otter closed loop, a warm start ≈ 5 s.
+shapes and dtypes, the CPU's vector ISA, the thread count and the torch version; a cold compile
+takes ≈ 18 s (rhs) + 20 s (vjp) on two cores for the Otter closed loop, a warm start (trace +
+load) ≈ 5 s. Delete the folder to reclaim its space (a few MB per shape).
 """
 
 from __future__ import annotations
