@@ -12,9 +12,10 @@ functions it needs are compiled once into C++ with AOTInductor and called throug
 
 Every tensor the module holds (parameters, buffers, and plain tensor attributes such as the path
 tables, the obstacles and the current, found by :class:`TensorSlots`) is an explicit input, so
-in-place or replaced data (a new current each iteration, new network weights) is always seen;
-nothing but values computed inside ``forward`` is baked in. The closed loops are autonomous, so
-f is traced at t = 0.
+in-place or replaced data (a new current each iteration, new network weights) is always seen.
+Python numbers on the modules (autopilot gains, Δ, μ, ...) are baked into the graph, and the
+integrator re-traces when one changes (:meth:`TensorSlots.signature`). The closed loops are
+autonomous, so f is traced at t = 0.
 
 Compiled packages are cached on disk under ``$SAFEGUARD_NN_CACHE_DIR`` (default
 ``~/.cache/safeguard_nn/aoti``), keyed by the traced graph, every constant in it, the input
@@ -65,13 +66,17 @@ class _Slot:
 class TensorSlots:
     """Every tensor reachable from a module: parameters, buffers and plain tensor attributes.
 
-    Plain attributes are searched in the module tree and, recursively, in the non-module objects
-    it holds (e.g. a :class:`~safeguard_nn.paths.Path`). Tensors held in lists, tuples or dicts
-    cannot be swapped and raise ``TypeError`` (they would be silently baked into the graph).
+    Plain attributes are searched in the module tree and, recursively (4 levels), in the
+    non-module objects it holds (e.g. a :class:`~safeguard_nn.paths.Path`). Tensors held in
+    lists, tuples or dicts cannot be swapped and raise ``TypeError`` (they would be silently
+    baked into the graph). Python numbers, strings and booleans found on the way are baked into
+    the traced graph; :meth:`signature` includes their values, so changing one re-traces.
+    Not seen: objects with ``__slots__`` and anything deeper than 4 levels.
     """
 
     def __init__(self, module: nn.Module) -> None:
         self.slots: list[_Slot] = []
+        self.scalars: list[tuple[Any, str, str]] = []  # (owner, attribute, name)
         seen: set[int] = set()
         for mname, mod in module.named_modules():
             prefix = f"{mname}." if mname else ""
@@ -92,10 +97,17 @@ class TensorSlots:
                 continue
             if isinstance(v, Tensor):
                 self.slots.append(_Slot(obj, k, prefix + k, False))
+            elif isinstance(v, (bool, int, float, str)):
+                if not k.startswith("_"):  # not hooks and other private bookkeeping
+                    self.scalars.append((obj, k, prefix + k))
             elif isinstance(v, (list, tuple, dict)):
                 values = v.values() if isinstance(v, dict) else v
                 if any(isinstance(e, Tensor) for e in values):
                     raise TypeError(f"{prefix}{k}: tensors in a container cannot be traced")
+                if not k.startswith("_") and all(
+                    isinstance(e, (bool, int, float, str)) for e in values
+                ):
+                    self.scalars.append((obj, k, prefix + k))
             elif not isinstance(v, (nn.Module, type)) and hasattr(v, "__dict__"):
                 self._walk(v, f"{prefix}{k}.", seen, depth + 1, module_level=False)
 
@@ -103,12 +115,15 @@ class TensorSlots:
         """The current tensors, in slot order."""
         return [self._get(s) for s in self.slots]
 
-    def signature(self) -> tuple[tuple[str, tuple[int, ...], torch.dtype, bool], ...]:
-        """Names, shapes, dtypes and requires_grad: a change needs a new trace."""
-        return tuple(
-            (s.name, tuple(t.shape), t.dtype, t.requires_grad)
+    def signature(self) -> tuple[Any, ...]:
+        """Names, shapes, strides, dtypes, devices and requires_grad of the tensors and the
+        values of the Python scalars: a change needs a new trace."""
+        tensors = tuple(
+            (s.name, tuple(t.shape), t.stride(), t.dtype, t.device, t.requires_grad)
             for s, t in zip(self.slots, self.tensors(), strict=True)
         )
+        scalars = tuple((name, repr(getattr(o, k, None))) for o, k, name in self.scalars)
+        return tensors + scalars
 
     def grad_indices(self) -> list[int]:
         """Slots holding parameters that require grad."""
@@ -167,6 +182,11 @@ class CompiledFunctions:
         self.vjp_inputs: list[int] = []
         self.n_flat = 0
 
+    def ensure_vjp(self) -> None:
+        """Compile the VJP now (else on the first :meth:`bind_vjp`)."""
+        if self._vjp is None:
+            self._compile_vjp()
+
     def _compile_vjp(self) -> None:
         slots = TensorSlots(self.system)
         values = [t.detach() for t in slots.tensors()]
@@ -215,7 +235,11 @@ def cache_dir() -> Path:
                 return path
         except OSError:
             pass
-    return Path(tempfile.gettempdir()) / f"safeguard_nn_aoti_{os.getuid()}"
+    private = Path(tempfile.gettempdir()) / f"safeguard_nn_aoti_{os.getuid()}"
+    private.mkdir(mode=0o700, exist_ok=True)
+    if private.stat().st_uid != os.getuid():
+        raise PermissionError(f"{private} belongs to another user; set SAFEGUARD_NN_CACHE_DIR")
+    return private
 
 
 def _machine() -> str:

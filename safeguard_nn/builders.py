@@ -222,7 +222,7 @@ def build_setup(
         raise ConfigError(f"sim.step_s must be > 0, got {step}")
     compile_ = bool(cfg.sim.get("compile", False))
     fused = None
-    if compile_ and uses_fused(cfg):
+    if uses_fused(cfg):
         fused = FusedRK4(system, float(step))
     return SimulationSetup(
         system=system,
@@ -243,11 +243,13 @@ def build_setup(
 def uses_fused(cfg: DictConfig) -> bool:
     """Whether ``sim`` selects the fused integrator (:mod:`safeguard_nn.fused_rk4`).
 
-    ``sim.engine=fused`` applies to ``sim.method=rk4`` with a fixed step, ``sim.adjoint=false``
-    and output times on the step grid; otherwise torchdiffeq runs.
+    ``sim.engine=fused`` applies to ``sim.method=rk4`` with a fixed step, ``sim.adjoint=false``,
+    ``sim.compile=true`` and output times on the step grid; otherwise torchdiffeq runs.
     """
     sim = cfg.sim
     if str(sim.get("engine", "fused")) != "fused" or str(sim.method) != "rk4":
+        return False
+    if not bool(sim.get("compile", False)):
         return False
     if sim.step_s is None or bool(sim.adjoint):
         return False

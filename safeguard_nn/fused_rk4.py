@@ -11,8 +11,11 @@ but calls f through the AOTInductor-compiled functions of :mod:`safeguard_nn.aot
 differentiates the solution with the **discrete adjoint** of exactly this scheme (reverse sweep
 over the stored stage states, one compiled VJP per stage), so the gradient equals autograd's
 through the same steps to rounding error. It needs output times on the step grid
-(tᵢ = t₀ + kᵢ h) and an autonomous closed loop (both of the package's are); other settings run
-torchdiffeq (:func:`safeguard_nn.simulate.simulate`). docs/benchmarks.md has the figures.
+(tᵢ = t₀ + kᵢ h; :meth:`FusedRK4.solve` raises ValueError otherwise) and an autonomous closed
+loop (both of the package's are); :func:`safeguard_nn.builders.uses_fused` sends every other
+configuration to torchdiffeq (:func:`safeguard_nn.simulate.simulate`). If compiling fails, the
+solver logs a warning and runs torchdiffeq's eager rk4 instead. docs/benchmarks.md has the
+figures.
 """
 
 from __future__ import annotations
@@ -73,25 +76,40 @@ class FusedRK4:
         return self._fns, slots
 
     def solve(self, x0: Tensor, t: Tensor) -> Tensor:
-        """Solution (N, S, n) at the output times t (N,) from x0 (S, n)."""
+        """Solution (N, S, n) at the output times t [s] (N,) from x0 (S, n).
+
+        Raises ValueError for output times off the step grid. If compiling fails (no C++
+        compiler, an unsupported operation), a warning is logged and this solver runs
+        torchdiffeq's eager rk4 from then on (same scheme, same results, slower). Gradients
+        flow to x0 and to the module's parameters; a buffer or plain tensor attribute that
+        requires grad makes this call run torchdiffeq instead.
+        """
         idx = step_indices(t, self.step)
+        grad = torch.is_grad_enabled()
         if self.fallback is None:
             try:
                 fns, slots = self.functions(x0)
+                current = slots.tensors()
+                params = [current[i] for i in fns.grad_indices]
+                needs = grad and (x0.requires_grad or any(p.requires_grad for p in params))
+                if needs:
+                    fns.ensure_vjp()
             except Exception as err:  # no compiler, an unsupported op, ...: stay usable
                 self.fallback = f"{type(err).__name__}: {err}"
                 log.warning(
                     "fused rk4 unavailable (%s); torchdiffeq rk4 runs instead", self.fallback
                 )
-        if self.fallback is not None:
+        if self.fallback is None:
+            grad_set = set(fns.grad_indices)
+            other = [v for i, v in enumerate(current) if i not in grad_set and v.requires_grad]
+            if grad and other:
+                log.info("a non-parameter tensor requires grad: this solve runs torchdiffeq")
+        if self.fallback is not None or (grad and other):
             opts = {"step_size": self.step}
             return odeint(self.system, x0, t, method="rk4", options=opts)
-        current = slots.tensors()
         values = [v.detach() for v in current]
-        params = [current[i] for i in fns.grad_indices]
         x0c = x0.contiguous()
-        needs = x0.requires_grad or any(p.requires_grad for p in params)
-        if torch.is_grad_enabled() and needs:
+        if needs:
             out: Tensor = _Solve.apply(self, fns, values, idx, x0c, *params)
             return out
         with torch.no_grad():
@@ -143,6 +161,7 @@ class _Solve(torch.autograd.Function):
         x0: Tensor,
         *params: Tensor,
     ) -> Tensor:
+        """The rk4 sweep, keeping the stage states for the backward."""
         store: list[tuple[Tensor, Tensor, Tensor, Tensor]] = []
         out = _forward(fns, values, x0.detach(), solver.step, idx, store)
         ctx.solver, ctx.fns, ctx.values, ctx.idx, ctx.store = solver, fns, values, idx, store
@@ -152,6 +171,9 @@ class _Solve(torch.autograd.Function):
     @staticmethod
     @torch.autograd.function.once_differentiable
     def backward(ctx: Any, grad_out: Tensor) -> tuple[Tensor | None, ...]:
+        """Reverse sweep: the adjoint of every step, from the last output to t₀."""
+        if ctx.store is None:
+            raise RuntimeError("the fused rk4 solution was already backpropagated once")
         h, idx = ctx.solver.step, ctx.idx
         vjp = ctx.fns.bind_vjp(ctx.values)
         store = ctx.store

@@ -13,6 +13,7 @@ The first run compiles with AOTInductor (≈ 20–30 s per function on two cores
 
 from __future__ import annotations
 
+from dataclasses import replace
 from functools import cache
 from pathlib import Path
 
@@ -82,6 +83,29 @@ def test_linear_ode_matches_torchdiffeq_rk4_to_rounding() -> None:
         assert float((a - b).abs().max()) < 1e-11 * float(b.abs().max())
 
 
+class Forced(Linear):
+    """dx/dt = A x + b with b a plain tensor attribute (not a parameter)."""
+
+    def __init__(self, a: Tensor, b: Tensor) -> None:
+        super().__init__(a)
+        self.b = b
+
+    def forward(self, t: Tensor, x: Tensor) -> Tensor:
+        return x @ self.A.T + self.b
+
+
+def test_non_parameter_tensor_requiring_grad_gets_its_gradient() -> None:
+    a, x0, t = _linear()
+    b = torch.tensor([0.2, -0.1, 0.3], dtype=torch.float64, requires_grad=True)
+    system = Forced(a.A.detach().clone(), b)
+    loss = FusedRK4(system, 0.05).solve(x0, t)[-1].sum()  # runs torchdiffeq for this solve
+    (g_b,) = torch.autograd.grad(loss, [b])
+    ref = odeint(system, x0, t, method="rk4", options={"step_size": 0.05})[-1].sum()
+    (g_ref,) = torch.autograd.grad(ref, [b])
+    assert float((g_b - g_ref).abs().max()) < 1e-12 * float(g_ref.abs().max())
+    assert float(g_ref.abs().max()) > 0.1
+
+
 def test_step_indices() -> None:
     t = torch.linspace(0.0, 90.0, 901, dtype=torch.float64)
     assert step_indices(t, 0.1) == list(range(901))
@@ -111,7 +135,7 @@ def _otter(engine: str, horizon: float) -> tuple[Tensor, Tensor, float]:
     traj, lb = evaluate_loss(setup, loss_weights(cfg))
     lb.total.backward()
     grad = torch.cat([p.grad.reshape(-1) for p in setup.saturation.parameters()])  # type: ignore[union-attr]
-    return traj.x.detach(), grad, float(lb.total)
+    return traj.x.detach(), grad, float(lb.total.detach())
 
 
 def test_otter_fused_matches_torchdiffeq_rk4() -> None:
@@ -149,3 +173,8 @@ def test_unicycle_sees_data_changed_in_place_and_replaced() -> None:
     p2, r2 = both()
     assert float((p2 - r2).abs().max()) < 1e-9
     assert float((p2 - p1).abs().max()) > 0.1
+    for s in (fused, eager):  # a Python number baked into the graph: Δ 20 → 35 m re-traces
+        s.system.params = replace(s.system.params, lookahead_m=35.0)  # type: ignore[arg-type]
+    p3, r3 = both()
+    assert float((p3 - r3).abs().max()) < 1e-9
+    assert float((p3 - p2).abs().max()) > 0.1

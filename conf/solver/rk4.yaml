@@ -6,5 +6,5 @@ method: rk4
 step_s: 0.1
 adjoint: false
 compile: true
-engine: fused  # rk4 + AOT-compiled stages + discrete adjoint (docs/benchmarks.md); torchdiffeq
+engine: fused  # fused (rk4 + AOT-compiled stages + discrete adjoint, docs/benchmarks.md) | torchdiffeq
 dtype: float64
