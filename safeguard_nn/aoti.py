@@ -44,7 +44,7 @@ from torch import Tensor, nn
 
 log = logging.getLogger(__name__)
 
-__all__ = ["CompiledFunctions", "TensorSlots", "cache_dir", "compile_functions"]
+__all__ = ["CompiledFunctions", "TensorSlots", "cache_dir", "signature"]
 
 #: Bump when the traced functions' calling convention changes.
 _CACHE_VERSION = "1"
@@ -162,6 +162,11 @@ class TensorSlots:
                 self._set(s, v)
 
 
+def signature(slots: TensorSlots, x: Tensor) -> tuple[Any, ...]:
+    """What a compiled pair depends on: the slots' :meth:`TensorSlots.signature` and x."""
+    return (slots.signature(), tuple(x.shape), x.stride(), x.dtype, x.device)
+
+
 class CompiledFunctions:
     """The AOT-compiled right-hand side and (compiled on first use) its VJP, at one shape.
 
@@ -169,33 +174,33 @@ class CompiledFunctions:
     graphs, so that the runner converts fewer inputs per call.
     """
 
-    def __init__(self, system: nn.Module, x: Tensor) -> None:
+    def __init__(self, system: nn.Module, x: Tensor, slots: TensorSlots | None = None) -> None:
         self.system, self.x = system, x.detach()
-        slots = TensorSlots(system)
-        self.signature: tuple[Any, ...] = slots.signature()
-        self.grad_indices = slots.grad_indices()
-        values = [t.detach() for t in slots.tensors()]
-        gm = _trace_rhs(system, slots, self.x)
+        self.slots = slots if slots is not None else TensorSlots(system)
+        self.signature = signature(self.slots, x)
+        self.grad_indices = self.slots.grad_indices()
+        values = [t.detach() for t in self.slots.tensors()]
+        self.n_flat = sum(values[i].numel() for i in self.grad_indices)
+        gm = _trace_rhs(system, self.slots, self.x, values)
         self.rhs_inputs = _prune(gm, 1)
         self._rhs = _aoti(gm, [self.x, *(values[i] for i in self.rhs_inputs)], "rhs")
         self._vjp: Any = None
         self.vjp_inputs: list[int] = []
-        self.n_flat = 0
 
     def ensure_vjp(self) -> None:
         """Compile the VJP now (else on the first :meth:`bind_vjp`)."""
-        if self._vjp is None:
-            self._compile_vjp()
-
-    def _compile_vjp(self) -> None:
-        slots = TensorSlots(self.system)
-        values = [t.detach() for t in slots.tensors()]
-        gm = _trace_vjp(self.system, slots, self.x, self.grad_indices)
+        if self._vjp is not None:
+            return
+        values = [t.detach() for t in self.slots.tensors()]
+        # distinct tensors: make_fx would trace one tensor passed twice as one input
+        ct, acc, q = (
+            torch.zeros_like(self.x),
+            torch.zeros_like(self.x),
+            self.x.new_zeros(self.n_flat),
+        )
+        gm = _trace_vjp(self.system, self.slots, self.grad_indices, [self.x, ct, acc, q], values)
         self.vjp_inputs = _prune(gm, 4)
-        ct, acc = torch.zeros_like(self.x), torch.zeros_like(self.x)
-        self.n_flat = sum(values[i].numel() for i in self.grad_indices)
-        args = [self.x, ct, acc, self.x.new_zeros(self.n_flat)]
-        args += [values[i] for i in self.vjp_inputs]
+        args = [self.x, ct, acc, q, *(values[i] for i in self.vjp_inputs)]
         self._vjp = _aoti(gm, args, "vjp", VJP_INDUCTOR_OPTIONS)
 
     def bind(self, values: Sequence[Tensor]) -> Callable[[Tensor], Tensor]:
@@ -213,8 +218,7 @@ class CompiledFunctions:
     ) -> Callable[[Tensor, Tensor, Tensor, Tensor], list[Tensor]]:
         """``vjp(y, ct, s, q) -> [g, s + g, q + flat ctᵀ∂f/∂φ]``, g = ctᵀ∂f/∂y, with the slot
         tensors ``values`` (q has :attr:`n_flat` entries)."""
-        if self._vjp is None:
-            self._compile_vjp()
+        self.ensure_vjp()
         run, vv = self._vjp.loader.run, [values[i] for i in self.vjp_inputs]
 
         def vjp(y: Tensor, ct: Tensor, s: Tensor, q: Tensor) -> list[Tensor]:
@@ -260,26 +264,32 @@ def _rhs_fn(system: nn.Module, slots: TensorSlots, x: Tensor) -> Callable[..., T
     return rhs
 
 
-def _trace_rhs(system: nn.Module, slots: TensorSlots, x: Tensor) -> torch.fx.GraphModule:
-    """FX graph (aten level) of ``rhs(x, *slot_tensors)``."""
+def _trace_rhs(
+    system: nn.Module, slots: TensorSlots, x: Tensor, values: Sequence[Tensor]
+) -> torch.fx.GraphModule:
+    """FX graph (aten level) of ``rhs(x, *slot_tensors)``, traced at ``values``."""
     from torch.fx.experimental.proxy_tensor import make_fx
 
-    values = [t.detach() for t in slots.tensors()]
     with torch.no_grad():
         return make_fx(_rhs_fn(system, slots, x), tracing_mode="fake")(x, *values)
 
 
 def _trace_vjp(
-    system: nn.Module, slots: TensorSlots, x: Tensor, grad_idx: list[int]
+    system: nn.Module,
+    slots: TensorSlots,
+    grad_idx: list[int],
+    leading: Sequence[Tensor],
+    values: Sequence[Tensor],
 ) -> torch.fx.GraphModule:
-    """FX graph of ``vjp(x, ct, s, q, *slot_tensors) -> (g, s + g, q + flat ct ∂f/∂φ)``.
+    """FX graph of ``vjp(x, ct, s, q, *slot_tensors) -> (g, s + g, q + flat ct ∂f/∂φ)``,
+    traced at ``leading`` = (x, ct, s, q) and ``values``.
 
     g = ctᵀ ∂f/∂x; φ are the slots ``grad_idx``; s and q are running sums that the integrator's
     adjoint sweep would otherwise update with separate (slower, per-call) tensor operations.
     """
     from torch.fx.experimental.proxy_tensor import make_fx
 
-    rhs = _rhs_fn(system, slots, x)
+    rhs = _rhs_fn(system, slots, leading[0])
 
     def vjp(
         x: Tensor, ct: Tensor, s: Tensor, q: Tensor, *tensors: Tensor
@@ -295,11 +305,7 @@ def _trace_vjp(
         flat = [g.reshape(-1) for g in grads[1:]]
         return grads[0], s + grads[0], (q + torch.cat(flat)) if flat else q.clone()
 
-    values = [t.detach() for t in slots.tensors()]
-    n_flat = sum(values[i].numel() for i in grad_idx)
-    # distinct tensors: make_fx would trace one tensor passed twice as one input
-    ct, acc = torch.zeros_like(x), torch.zeros_like(x)
-    return make_fx(vjp, tracing_mode="fake")(x, ct, acc, x.new_zeros(n_flat), *values)
+    return make_fx(vjp, tracing_mode="fake")(*leading, *values)
 
 
 def _prune(gm: torch.fx.GraphModule, leading: int) -> list[int]:
@@ -389,8 +395,3 @@ def _aoti_inner(gm: torch.fx.GraphModule, args: Sequence[Tensor], what: str) -> 
     else:
         log.info("AOTInductor: %s loaded from %s", what, path)
     return torch._inductor.aoti_load_package(str(path))
-
-
-def compile_functions(system: nn.Module, x: Tensor) -> CompiledFunctions:
-    """Trace and AOT-compile the right-hand side of ``system`` at x's shape (VJP on first use)."""
-    return CompiledFunctions(system, x)

@@ -29,7 +29,7 @@ import torch
 from torch import Tensor, nn
 from torchdiffeq import odeint
 
-from safeguard_nn.aoti import CompiledFunctions, TensorSlots, compile_functions
+from safeguard_nn.aoti import CompiledFunctions, TensorSlots, signature
 
 log = logging.getLogger(__name__)
 
@@ -68,11 +68,8 @@ class FusedRK4:
     def functions(self, x0: Tensor) -> tuple[CompiledFunctions, TensorSlots]:
         """The compiled functions for the current shapes (re-traced when they change)."""
         slots = TensorSlots(self.system)
-        sig = (slots.signature(), tuple(x0.shape), x0.dtype)
-        if self._fns is None or self._fns.signature != sig:
-            fns = compile_functions(self.system, x0)
-            fns.signature = sig
-            self._fns = fns
+        if self._fns is None or self._fns.signature != signature(slots, x0):
+            self._fns = CompiledFunctions(self.system, x0, slots)
         return self._fns, slots
 
     def solve(self, x0: Tensor, t: Tensor) -> Tensor:
@@ -86,9 +83,10 @@ class FusedRK4:
         """
         idx = step_indices(t, self.step)
         grad = torch.is_grad_enabled()
+        x0c = x0.contiguous()  # the layout the functions are compiled for
         if self.fallback is None:
             try:
-                fns, slots = self.functions(x0)
+                fns, slots = self.functions(x0c)
                 current = slots.tensors()
                 params = [current[i] for i in fns.grad_indices]
                 needs = grad and (x0.requires_grad or any(p.requires_grad for p in params))
@@ -108,7 +106,6 @@ class FusedRK4:
             opts = {"step_size": self.step}
             return odeint(self.system, x0, t, method="rk4", options=opts)
         values = [v.detach() for v in current]
-        x0c = x0.contiguous()
         if needs:
             out: Tensor = _Solve.apply(self, fns, values, idx, x0c, *params)
             return out
