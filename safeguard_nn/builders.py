@@ -16,7 +16,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from torch import Tensor, nn
 
-from safeguard_nn.fused_rk4 import FusedRK4
+from safeguard_nn.fused_rk4 import FusedRK4, step_indices
 from safeguard_nn.guidance.law import GuidanceParameters
 from safeguard_nn.saturation import NeuralSaturation, Saturation, TanhSaturation
 from safeguard_nn.scenarios import ScenarioSet, paper_evaluation_set, paper_training_set
@@ -253,11 +253,11 @@ def uses_fused(cfg: DictConfig) -> bool:
         return False
     if sim.step_s is None or bool(sim.adjoint):
         return False
-    step, horizon, n = float(sim.step_s), float(sim.horizon_s), int(sim.samples)
-    if n < 2:
+    try:  # the rule the solver itself applies to the output times
+        step_indices(time_grid(cfg), float(sim.step_s))
+    except ValueError:
         return False
-    spacing = horizon / (n - 1) / step
-    return abs(spacing - round(spacing)) < 1e-6 and round(spacing) >= 1
+    return True
 
 
 def _compiled(system: nn.Module) -> Callable[[Tensor, Tensor], Tensor]:

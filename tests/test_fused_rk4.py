@@ -23,7 +23,7 @@ from torch import Tensor, nn
 from torchdiffeq import odeint
 
 from safeguard_nn.aoti import TensorSlots
-from safeguard_nn.builders import build_scenarios, build_setup
+from safeguard_nn.builders import build_scenarios, build_setup, uses_fused
 from safeguard_nn.checkpoint import load_saturation
 from safeguard_nn.fused_rk4 import FusedRK4, step_indices
 from safeguard_nn.saturation import TanhSaturation
@@ -114,6 +114,15 @@ def test_step_indices() -> None:
         step_indices(torch.tensor([0.0, 0.15]), 0.1)
     with pytest.raises(ValueError, match="step grid"):
         step_indices(torch.tensor([0.0, 0.2, 0.2]), 0.1)
+
+
+def test_uses_fused_applies_the_solvers_grid_rule() -> None:
+    assert uses_fused(compose_config("train"))
+    assert not uses_fused(compose_config("train", ["sim.samples=451", "sim.step_s=0.3"]))
+    # a float32 linspace of [0, 90 s] is off the 0.1 s grid by up to 5e-6 s: torchdiffeq runs
+    cfg = compose_config("train", ["sim.dtype=float32"])
+    assert not uses_fused(cfg)
+    assert build_setup(cfg, scenarios=build_scenarios(cfg).subset((0,))).fused is None
 
 
 def test_tensor_slots_refuse_tensors_in_containers() -> None:
