@@ -222,11 +222,8 @@ def _remove_outputs(run_dir: Path) -> None:
     shutil.rmtree(run_dir / "tensorboard", ignore_errors=True)
 
 
-def _check(cfg: DictConfig) -> None:
-    if int(cfg.sim.samples) < 2:
-        raise ConfigError(f"sim.samples must be >= 2, got {cfg.sim.samples}")
-    if not (math.isfinite(float(cfg.sim.horizon_s)) and float(cfg.sim.horizon_s) > 0):
-        raise ConfigError(f"sim.horizon_s must be > 0, got {cfg.sim.horizon_s}")
+def _check_animation(cfg: DictConfig) -> None:
+    """The ``animate_*`` keys (the rest of the config: :func:`validate_config`)."""
     if bool(cfg.get("animate", False)):
         from safeguard_nn.animation import check_config
 
@@ -257,7 +254,7 @@ def evaluate(cfg: DictConfig, run_dir: str | Path) -> EvaluationResult:
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     validate_config(cfg)
-    _check(cfg)
+    _check_animation(cfg)
     weights = loss_weights(cfg)
     torch.manual_seed(int(cfg.seed))
     random.seed(int(cfg.seed))
