@@ -5,10 +5,15 @@ per training iteration on (81, 15) tensors, where ``torch.compile``'s per-call P
 (guards, the Inductor wrapper, AOT autograd) costs more than the arithmetic. Here the two
 functions it needs are compiled once into C++ with AOTInductor and called through its C++ runner:
 
-* ``rhs(x, *tensors) -> f(x)``;
-* ``vjp(x, ct, s, q, *tensors) -> (g, s + g, q + flat ctᵀ ∂f/∂φ)`` with g = ctᵀ ∂f/∂x, for the
-  parameters φ that require grad (s and q: the adjoint sweep's running sums). It recomputes
-  f inside; it is compiled on first use, as scalar code (:data:`VJP_INDUCTOR_OPTIONS`).
+* the **stage** ``stage(y, k₁, k₂, k₃, k₄, w, *tensors) -> (ỹ, f(ỹ))`` with
+  ỹ = y + Σᵢ wᵢ kᵢ: one Runge–Kutta stage, its state combination included (w = 0: f(y));
+* the **stage VJP** ``vjp(x, a, g_A, g_B, g_C, w, s, q, *tensors) -> (g, s + g, q + flat ctᵀ
+  ∂f/∂φ)`` with ct = w₀ a + w₁ g_A + w₂ g_B + w₃ g_C and g = ctᵀ ∂f/∂x, for the parameters φ
+  that require grad (s and q: the adjoint sweep's running sums). It recomputes f inside; it is
+  compiled on first use, as scalar code (:data:`VJP_INDUCTOR_OPTIONS`).
+
+The combinations are inside the graphs so that the integrator's step loop runs no tensor
+operation of its own (they were ≈ 80 ms per forward sweep as separate eager operations).
 
 Every tensor the module holds (parameters, buffers, and plain tensor attributes such as the path
 tables, the obstacles and the current, found by :class:`TensorSlots`) is an explicit input, so
@@ -47,12 +52,19 @@ log = logging.getLogger(__name__)
 __all__ = ["CompiledFunctions", "TensorSlots", "cache_dir", "signature"]
 
 #: Bump when the traced functions' calling convention changes.
-_CACHE_VERSION = "1"
+_CACHE_VERSION = "2"
 #: Inductor options of the VJP: scalar code. Its fused kernels loop over the scenarios with
 #: inner dimensions of 2–21, where 16-lane masked vectors cost more than they save (VJP
 #: 277 → 212 µs per call on the 81 paper scenarios; the right-hand side keeps vectorisation:
 #: 103 vs 118 µs; docs/benchmarks.md).
-VJP_INDUCTOR_OPTIONS: Mapping[str, Any] = MappingProxyType({"cpp.simdlen": 1})
+#: Both graphs also use Inductor's ``memory_planning``: their ~40 (right-hand side) and ~115
+#: (VJP) intermediate buffers come out of one planned pool per call instead of one malloc each
+#: (glibc malloc/free were ≈ 25 % of a call in ``perf``; iteration 1.54 → 1.48 s).
+VJP_INDUCTOR_OPTIONS: Mapping[str, Any] = MappingProxyType(
+    {"cpp.simdlen": 1, "memory_planning": True}
+)
+#: Inductor options of the right-hand side (see :data:`VJP_INDUCTOR_OPTIONS`).
+RHS_INDUCTOR_OPTIONS: Mapping[str, Any] = MappingProxyType({"memory_planning": True})
 
 
 @dataclass(frozen=True)
@@ -168,7 +180,7 @@ def signature(slots: TensorSlots, x: Tensor) -> tuple[Any, ...]:
 
 
 class CompiledFunctions:
-    """The AOT-compiled right-hand side and (compiled on first use) its VJP, at one shape.
+    """The AOT-compiled stage and (compiled on first use) its VJP, at one shape (module doc).
 
     Only the slots a function reads are passed to it: unused placeholders are pruned from the
     graphs, so that the runner converts fewer inputs per call.
@@ -181,9 +193,12 @@ class CompiledFunctions:
         self.grad_indices = self.slots.grad_indices()
         values = [t.detach() for t in self.slots.tensors()]
         self.n_flat = sum(values[i].numel() for i in self.grad_indices)
-        gm = _trace_rhs(system, self.slots, self.x, values)
-        self.rhs_inputs = _prune(gm, 1)
-        self._rhs = _aoti(gm, [self.x, *(values[i] for i in self.rhs_inputs)], "rhs")
+        lead = [*_distinct(self.x, 5), self.x.new_zeros(4)]
+        gm = _trace_stage(system, self.slots, lead, values)
+        self.rhs_inputs = _prune(gm, len(lead))
+        self._rhs = _aoti(
+            gm, [*lead, *(values[i] for i in self.rhs_inputs)], "stage", RHS_INDUCTOR_OPTIONS
+        )
         self._vjp: Any = None
         self.vjp_inputs: list[int] = []
 
@@ -192,37 +207,33 @@ class CompiledFunctions:
         if self._vjp is not None:
             return
         values = [t.detach() for t in self.slots.tensors()]
-        # distinct tensors: make_fx would trace one tensor passed twice as one input
-        ct, acc, q = (
-            torch.zeros_like(self.x),
-            torch.zeros_like(self.x),
-            self.x.new_zeros(self.n_flat),
-        )
-        gm = _trace_vjp(self.system, self.slots, self.grad_indices, [self.x, ct, acc, q], values)
-        self.vjp_inputs = _prune(gm, 4)
-        args = [self.x, ct, acc, q, *(values[i] for i in self.vjp_inputs)]
+        x, a, g_a, g_b, g_c, acc = _distinct(self.x, 6)
+        lead = [x, a, g_a, g_b, g_c, self.x.new_zeros(4), acc, self.x.new_zeros(self.n_flat)]
+        gm = _trace_vjp(self.system, self.slots, self.grad_indices, lead, values)
+        self.vjp_inputs = _prune(gm, len(lead))
+        args = [*lead, *(values[i] for i in self.vjp_inputs)]
         self._vjp = _aoti(gm, args, "vjp", VJP_INDUCTOR_OPTIONS)
 
-    def bind(self, values: Sequence[Tensor]) -> Callable[[Tensor], Tensor]:
-        """``f(y)`` with the slot tensors ``values``."""
+    def bind(self, values: Sequence[Tensor]) -> Callable[..., list[Tensor]]:
+        """``stage(y, k₁, k₂, k₃, k₄, w) -> [ỹ, f(ỹ)]``, ỹ = y + Σ wᵢ kᵢ (w: (4,)), with the
+        slot tensors ``values``."""
         run, vf = self._rhs.loader.run, [values[i] for i in self.rhs_inputs]
 
-        def f(y: Tensor) -> Tensor:
-            out: Tensor = run([y, *vf])[0]
+        def stage(*lead: Tensor) -> list[Tensor]:
+            out: list[Tensor] = run([*lead, *vf])
             return out
 
-        return f
+        return stage
 
-    def bind_vjp(
-        self, values: Sequence[Tensor]
-    ) -> Callable[[Tensor, Tensor, Tensor, Tensor], list[Tensor]]:
-        """``vjp(y, ct, s, q) -> [g, s + g, q + flat ctᵀ∂f/∂φ]``, g = ctᵀ∂f/∂y, with the slot
-        tensors ``values`` (q has :attr:`n_flat` entries)."""
+    def bind_vjp(self, values: Sequence[Tensor]) -> Callable[..., list[Tensor]]:
+        """``vjp(y, a, g_A, g_B, g_C, w, s, q) -> [g, s + g, q + flat ctᵀ∂f/∂φ]`` with
+        ct = w₀a + w₁g_A + w₂g_B + w₃g_C and g = ctᵀ∂f/∂y, with the slot tensors ``values``
+        (q has :attr:`n_flat` entries)."""
         self.ensure_vjp()
         run, vv = self._vjp.loader.run, [values[i] for i in self.vjp_inputs]
 
-        def vjp(y: Tensor, ct: Tensor, s: Tensor, q: Tensor) -> list[Tensor]:
-            out: list[Tensor] = run([y, ct, s, q, *vv])
+        def vjp(*lead: Tensor) -> list[Tensor]:
+            out: list[Tensor] = run([*lead, *vv])
             return out
 
         return vjp
@@ -264,14 +275,36 @@ def _rhs_fn(system: nn.Module, slots: TensorSlots, x: Tensor) -> Callable[..., T
     return rhs
 
 
-def _trace_rhs(
-    system: nn.Module, slots: TensorSlots, x: Tensor, values: Sequence[Tensor]
+def _distinct(x: Tensor, n: int) -> list[Tensor]:
+    """n distinct tensors like x (make_fx would trace one tensor passed twice as one input)."""
+    return [x] + [torch.zeros_like(x) for _ in range(n - 1)]
+
+
+def _combine(w: Tensor, terms: Sequence[Tensor]) -> Tensor:
+    """Σᵢ wᵢ termsᵢ for w (len(terms),)."""
+    out = w[0] * terms[0]
+    for i in range(1, len(terms)):
+        out = out + w[i] * terms[i]
+    return out
+
+
+def _trace_stage(
+    system: nn.Module, slots: TensorSlots, leading: Sequence[Tensor], values: Sequence[Tensor]
 ) -> torch.fx.GraphModule:
-    """FX graph (aten level) of ``rhs(x, *slot_tensors)``, traced at ``values``."""
+    """FX graph (aten level) of ``stage(y, k₁..k₄, w, *slot_tensors) -> (ỹ, f(ỹ))``, traced at
+    ``leading`` and ``values``."""
     from torch.fx.experimental.proxy_tensor import make_fx
 
+    rhs = _rhs_fn(system, slots, leading[0])
+
+    def stage(
+        y: Tensor, k1: Tensor, k2: Tensor, k3: Tensor, k4: Tensor, w: Tensor, *tensors: Tensor
+    ) -> tuple[Tensor, Tensor]:
+        ys = y + _combine(w, (k1, k2, k3, k4))
+        return ys, rhs(ys, *tensors)
+
     with torch.no_grad():
-        return make_fx(_rhs_fn(system, slots, x), tracing_mode="fake")(x, *values)
+        return make_fx(stage, tracing_mode="fake")(*leading, *values)
 
 
 def _trace_vjp(
@@ -281,18 +314,27 @@ def _trace_vjp(
     leading: Sequence[Tensor],
     values: Sequence[Tensor],
 ) -> torch.fx.GraphModule:
-    """FX graph of ``vjp(x, ct, s, q, *slot_tensors) -> (g, s + g, q + flat ct ∂f/∂φ)``,
-    traced at ``leading`` = (x, ct, s, q) and ``values``.
+    """FX graph of ``vjp(x, a, g_A, g_B, g_C, w, s, q, *slot_tensors) -> (g, s + g, q + flat
+    ct ∂f/∂φ)``, traced at ``leading`` = (x, a, g_A, g_B, g_C, w, s, q) and ``values``.
 
-    g = ctᵀ ∂f/∂x; φ are the slots ``grad_idx``; s and q are running sums that the integrator's
-    adjoint sweep would otherwise update with separate (slower, per-call) tensor operations.
+    ct = w₀a + w₁g_A + w₂g_B + w₃g_C; g = ctᵀ ∂f/∂x; φ are the slots ``grad_idx``; s and q are
+    running sums that the integrator's adjoint sweep would otherwise update with separate
+    (slower, per-call) tensor operations.
     """
     from torch.fx.experimental.proxy_tensor import make_fx
 
     rhs = _rhs_fn(system, slots, leading[0])
 
     def vjp(
-        x: Tensor, ct: Tensor, s: Tensor, q: Tensor, *tensors: Tensor
+        x: Tensor,
+        a: Tensor,
+        g_a: Tensor,
+        g_b: Tensor,
+        g_c: Tensor,
+        w: Tensor,
+        s: Tensor,
+        q: Tensor,
+        *tensors: Tensor,
     ) -> tuple[Tensor, Tensor, Tensor]:
         def f(x: Tensor, *grad_tensors: Tensor) -> Tensor:
             full = list(tensors)
@@ -301,7 +343,7 @@ def _trace_vjp(
             return rhs(x, *full)
 
         _, pull = torch.func.vjp(f, x, *(tensors[i] for i in grad_idx))[:2]
-        grads = pull(ct)
+        grads = pull(_combine(w, (a, g_a, g_b, g_c)))
         flat = [g.reshape(-1) for g in grads[1:]]
         return grads[0], s + grads[0], (q + torch.cat(flat)) if flat else q.clone()
 

@@ -15,7 +15,12 @@ import torch
 from torch import Tensor, nn
 
 from safeguard_nn.geometry import angle, safe_norm
-from safeguard_nn.guidance.law import GuidanceParameters, SafeGuidance, safe_guidance
+from safeguard_nn.guidance.law import (
+    GuidanceParameters,
+    SafeGuidance,
+    guide_in_blocks,
+    safe_guidance,
+)
 from safeguard_nn.otter.autopilot import CourseAutopilot
 from safeguard_nn.otter.model import Otter, OtterState
 from safeguard_nn.paths import Path
@@ -118,7 +123,7 @@ class OtterClosedLoop(nn.Module):
 
     def trajectory(self, t: Tensor, xs: Tensor) -> Trajectory:
         """Assemble the :class:`Trajectory` of solver output xs (N, S, 15) at times t (N,)."""
-        g = self.guide(xs)
+        g = guide_in_blocks(self.guide, xs)
         tau, u6, _ = self._inputs(xs, g)
         xo, theta, nu, heading, vel_ned = self._parts(xs)
         return Trajectory(

@@ -113,6 +113,24 @@ class FusedRK4:
             return _forward(fns, values, x0c.detach(), self.step, idx, store=None)
 
 
+def _weights(y: Tensor, h: float) -> dict[str, Tensor]:
+    """The (4,) combination weights of the stages (forward) and of the stage cotangents
+    (adjoint) of the 3/8 rule, for step h (module docstring)."""
+    rows = {
+        "none": (0.0, 0.0, 0.0, 0.0),
+        "y2": (h / 3, 0.0, 0.0, 0.0),  # y + h k1/3
+        "y3": (-h / 3, h, 0.0, 0.0),  # y + h (k2 − k1/3)
+        "y4": (h, -h, h, 0.0),  # y + h (k1 − k2 + k3)
+        "next": (h / 8, 3 * h / 8, 3 * h / 8, h / 8),  # y + h (k1 + 3 k2 + 3 k3 + k4)/8
+        # cotangents of k4, k3, k2, k1 from ā (a) and the stage gradients g4, g3, g2:
+        "ct4": (h / 8, 0.0, 0.0, 0.0),  # ā h/8
+        "ct3": (3 * h / 8, h, 0.0, 0.0),  # ā 3h/8 + h g4
+        "ct2": (3 * h / 8, -h, h, 0.0),  # ā 3h/8 + h (g3 − g4)
+        "ct1": (h / 8, h, -h / 3, h / 3),  # ā h/8 + h g4 + h (g2 − g3)/3
+    }
+    return {k: torch.tensor(v, dtype=y.dtype, device=y.device) for k, v in rows.items()}
+
+
 def _forward(
     fns: CompiledFunctions,
     values: list[Tensor],
@@ -121,24 +139,32 @@ def _forward(
     idx: list[int],
     store: list[tuple[Tensor, Tensor, Tensor, Tensor]] | None,
 ) -> Tensor:
-    """The rk4 sweep; appends (y, Y2, Y3, Y4) of each step to ``store`` when given."""
-    f = fns.bind(values)
+    """The rk4 sweep; appends (y, Y2, Y3, Y4) of each step to ``store`` when given.
+
+    Every stage is one call of the compiled stage function, which also forms the stage state;
+    the next step's start y⁺ comes with its k1 from the same kind of call.
+    """
+    stage = fns.bind(values)
+    w = _weights(y, h)
     outs: list[Tensor] = []
     j = 0
     while j < len(idx) and idx[j] == 0:
         outs.append(y)
         j += 1
-    for k in range(1, idx[-1] + 1):
-        k1 = f(y)
-        y2 = torch.add(y, k1, alpha=h / 3)
-        k2 = f(y2)
-        y3 = torch.add(y, torch.add(k2, k1, alpha=-1 / 3), alpha=h)
-        k3 = f(y3)
-        y4 = torch.add(y, k1 - k2 + k3, alpha=h)
-        k4 = f(y4)
+    last = idx[-1]
+    if last == 0:
+        return torch.stack(outs)
+    y, k1 = stage(y, y, y, y, y, w["none"])
+    for k in range(1, last + 1):
+        y2, k2 = stage(y, k1, y, y, y, w["y2"])
+        y3, k3 = stage(y, k1, k2, y, y, w["y3"])
+        y4, k4 = stage(y, k1, k2, k3, y, w["y4"])
         if store is not None:
             store.append((y, y2, y3, y4))
-        y = torch.add(y, k1 + 3 * (k2 + k3) + k4, alpha=h * 0.125)
+        if k < last:
+            y, k1 = stage(y, k1, k2, k3, k4, w["next"])
+        else:  # the last step: no f at the end point
+            y = torch.add(y, k1 + 3 * (k2 + k3) + k4, alpha=h * 0.125)
         while j < len(idx) and idx[j] == k:
             outs.append(y)
             j += 1
@@ -176,20 +202,18 @@ class _Solve(torch.autograd.Function):
         store = ctx.store
         a = torch.zeros_like(grad_out[0])
         acc = a.new_zeros(ctx.fns.n_flat)
+        w = _weights(a, h)
         j = len(idx) - 1
         for k in range(idx[-1], 0, -1):  # adjoint of step k-1 → k
             while j >= 0 and idx[j] == k:
                 a = a + grad_out[j]
                 j -= 1
             y1, y2, y3, y4 = store[k - 1]
-            c = a * (h * 0.125)  # ā of k1 and k4; k2 and k3 get 3c
-            c3 = 3 * c
-            g4, a, acc = vjp(y4, c, a, acc)  # a and acc collect every stage's share
-            g3, a, acc = vjp(y3, torch.add(c3, g4, alpha=h), a, acc)
-            a2 = torch.add(c3, g3 - g4, alpha=h)
-            g2, a, acc = vjp(y2, a2, a, acc)
-            a1 = torch.add(torch.add(c, g4, alpha=h), g2 - g3, alpha=h / 3)
-            _, a, acc = vjp(y1, a1, a, acc)
+            # s (the new ā) and acc collect every stage's share; ā of this step is a
+            g4, s, acc = vjp(y4, a, a, a, a, w["ct4"], a, acc)
+            g3, s, acc = vjp(y3, a, g4, a, a, w["ct3"], s, acc)
+            g2, s, acc = vjp(y2, a, g4, g3, a, w["ct2"], s, acc)
+            _, a, acc = vjp(y1, a, g4, g3, g2, w["ct1"], s, acc)
         while j >= 0 and idx[j] == 0:
             a = a + grad_out[j]
             j -= 1

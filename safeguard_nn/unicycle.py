@@ -6,7 +6,12 @@ import torch
 from torch import Tensor, nn
 
 from safeguard_nn.geometry import angle
-from safeguard_nn.guidance.law import GuidanceParameters, SafeGuidance, safe_guidance
+from safeguard_nn.guidance.law import (
+    GuidanceParameters,
+    SafeGuidance,
+    guide_in_blocks,
+    safe_guidance,
+)
 from safeguard_nn.paths import Path
 from safeguard_nn.saturation import Saturation, TanhSaturation
 from safeguard_nn.trajectory import Trajectory, central_rate
@@ -81,7 +86,7 @@ class UnicycleClosedLoop(nn.Module):
 
     def trajectory(self, t: Tensor, xs: Tensor) -> Trajectory:
         """Assemble the :class:`Trajectory` of solver output xs (N, S, 3) at times t (N,)."""
-        g = self.guide(xs)
+        g = guide_in_blocks(self.guide, xs)
         course = angle(g.course)
         v = self.speed.to(xs.dtype).expand_as(course)
         return Trajectory(

@@ -216,6 +216,21 @@ def test_course_and_speed_over_ground_by_hand() -> None:
     assert float(Otter.heading(x)) == pytest.approx(psi, abs=1e-14)
 
 
+def test_heading_vector_is_cos_sin_of_the_yaw_also_off_the_unit_sphere() -> None:
+    # roll and pitch do not change the heading (the body x-axis projected on the NED plane
+    # points at ψ for small φ, θ); a scaled quaternion is the same rotation
+    g = torch.Generator().manual_seed(4)
+    psi = (torch.rand(50, generator=g, dtype=F64) * 2 - 1) * math.pi
+    small = (torch.rand(50, 2, generator=g, dtype=F64) - 0.5) * 0.2
+    eta = torch.cat((torch.zeros(50, 3, dtype=F64), small, psi[:, None]), -1)
+    x = OtterState.from_euler(eta, torch.zeros(50, 6, dtype=F64))
+    scale = 0.5 + torch.rand(50, 1, generator=g, dtype=F64)
+    x = torch.cat((x[:, :3], x[:, 3:7] * scale, x[:, 7:]), -1)
+    h = Otter.heading_vector(x)
+    # R(q) e₁ for zyx Euler angles: (cψ cθ, sψ cθ); normalised: (cψ, sψ)
+    torch.testing.assert_close(h, torch.stack((psi.cos(), psi.sin()), -1), atol=1e-14, rtol=0)
+
+
 def test_course_and_speed_gradients_finite_at_rest() -> None:
     eta = torch.tensor([0.0, 0.0, 0.03, 0.0, -0.02, 1.0], dtype=F64)
     x = OtterState.from_euler(eta, torch.zeros(6, dtype=F64)).requires_grad_(True)

@@ -532,3 +532,42 @@ def test_gradient_with_default_float32_network() -> None:
         assert flat.dtype == torch.float32
         assert bool(torch.isfinite(flat).all()) and float(flat.abs().sum()) > 0
     assert np.isfinite(float(traj.B.detach().max()))
+
+
+def test_trajectory_guidance_in_blocks_equals_one_call() -> None:
+    # the trajectory evaluates the guidance over blocks of output times (no gradient): the
+    # same numbers as one call, field by field; with a gradient recorded it is one call
+    from dataclasses import fields
+
+    from safeguard_nn.guidance.law import guide_in_blocks
+
+    path, x, obstacles, v = _random_states(30, seed=7)
+    sat = NeuralSaturation(a_max=6.0, seed=2).double()  # float32 products round by batch size
+    system = UnicycleClosedLoop(path, v, sat, obstacles)
+    g = torch.Generator().manual_seed(8)
+    xs = x + torch.randn(9, *x.shape, generator=g, dtype=F64) * 3  # (N = 9, S = 30, 3)
+
+    def flat(guidance: object) -> dict[str, Tensor]:
+        out: dict[str, Tensor] = {}
+        for f in fields(guidance):  # type: ignore[arg-type]
+            val = getattr(guidance, f.name)
+            out.update(
+                {f"{f.name}.{k}": t for k, t in flat(val).items()}
+                if not isinstance(val, Tensor)
+                else {f.name: val}
+            )
+        return out
+
+    with torch.no_grad():
+        whole = flat(system.guide(xs))
+        blocked = flat(guide_in_blocks(system.guide, xs, rows=60))  # blocks of 2 output times
+        traj = system.trajectory(torch.arange(9.0, dtype=F64), xs)
+    assert whole.keys() == blocked.keys() and len(whole) == 11
+    for k, t in whole.items():
+        assert blocked[k].shape == t.shape, k
+        torch.testing.assert_close(blocked[k], t, atol=1e-13, rtol=0, msg=k)
+    torch.testing.assert_close(traj.sigma, whole["sigma"], atol=1e-13, rtol=0)
+    xs_g = xs.clone().requires_grad_(True)
+    rec = guide_in_blocks(system.guide, xs_g, rows=60)
+    (grad,) = torch.autograd.grad(rec.sigma.sum(), xs_g)
+    assert grad.shape == xs.shape and bool(grad.abs().sum() > 0)

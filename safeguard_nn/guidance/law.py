@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, fields
+from typing import TypeVar
 
 import torch
 from torch import Tensor
@@ -13,7 +15,14 @@ from safeguard_nn.guidance.safeguard import critical_obstacle, in_nominal_set, s
 from safeguard_nn.paths import Path
 from safeguard_nn.saturation import Saturation
 
-__all__ = ["GuidanceParameters", "SafeGuidance", "safe_guidance"]
+__all__ = ["BLOCK_ROWS", "GuidanceParameters", "SafeGuidance", "guide_in_blocks", "safe_guidance"]
+
+#: Rows (output times × scenarios) per block of :func:`guide_in_blocks`: big enough that the
+#: per-operation overhead is amortised, small enough that the intermediates stay in cache
+#: (docs/benchmarks.md, "Trajectory assembly").
+BLOCK_ROWS = 1 << 15
+
+_D = TypeVar("_D")
 
 
 @dataclass(frozen=True)
@@ -109,3 +118,43 @@ def safe_guidance(
     sigma = saturation(B, y)
     course = safeguard(nom.course, z_o, sigma, params.side_tolerance)
     return SafeGuidance(nom, B, z_o, sigma, course, in_nominal_set(nom.course, z_o, sigma))
+
+
+def guide_in_blocks(
+    guide: Callable[[Tensor], SafeGuidance], xs: Tensor, rows: int = BLOCK_ROWS
+) -> SafeGuidance:
+    """``guide(xs)`` for states xs (N, S, n), evaluated over blocks of output times.
+
+    The same numbers as one call (every quantity is per state), but on blocks of about
+    ``rows`` states: on a long horizon × many scenarios one call would build every intermediate
+    (e.g. a (N·S, 30) network activation) at once, which is memory-bound and costs gigabytes.
+    Blocks are used only when no gradient is being recorded (``torch.no_grad()``, or neither xs
+    nor the guide's module parameters require grad): a recorded graph keeps every block's
+    intermediates anyway. Otherwise, and when one block holds everything, it is one call.
+    """
+    n_blocks = max(1, rows // max(1, xs.shape[1])) if xs.dim() >= 3 else xs.shape[0]
+    recording = torch.is_grad_enabled() and (xs.requires_grad or _any_requires_grad(guide))
+    if recording or xs.dim() < 3 or xs.shape[0] <= n_blocks:
+        return guide(xs)
+    return _cat([guide(block) for block in xs.split(n_blocks)])
+
+
+def _any_requires_grad(guide: Callable[[Tensor], SafeGuidance]) -> bool:
+    owner = getattr(guide, "__self__", None)
+    if isinstance(owner, torch.nn.Module):
+        return any(p.requires_grad for p in owner.parameters())
+    return True  # unknown callable: do not risk splitting a recorded graph
+
+
+def _cat(parts: list[_D]) -> _D:
+    """Concatenate dataclasses of tensors (nested) along dim 0."""
+    first = parts[0]
+    values = {
+        f.name: (
+            torch.cat([getattr(p, f.name) for p in parts])
+            if isinstance(getattr(first, f.name), Tensor)
+            else _cat([getattr(p, f.name) for p in parts])
+        )
+        for f in fields(first)  # type: ignore[arg-type]
+    }
+    return type(first)(**values)

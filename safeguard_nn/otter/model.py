@@ -291,8 +291,10 @@ class Otter(nn.Module):
     @staticmethod
     def heading_vector(x: Tensor) -> Tensor:
         """Unit vector (cos ψ, sin ψ) (..., 2) of the heading (BODY x-axis projected on NED)."""
-        R = rotation_matrix(x[..., OtterState.QUAT])
-        h = R[..., 0:2, 0]
+        # first column of R(q) (quaternion.rotation_matrix), north and east rows; the 1/qᵀq
+        # there cancels in the normalisation
+        w, qx, qy, qz = x[..., OtterState.QUAT].unbind(-1)
+        h = torch.stack((w * w + qx * qx - qy * qy - qz * qz, 2.0 * (qx * qy + w * qz)), dim=-1)
         return h / torch.linalg.vector_norm(h, dim=-1, keepdim=True)
 
     @staticmethod
