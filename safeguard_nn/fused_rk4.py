@@ -7,10 +7,12 @@ closed loop with the same scheme as torchdiffeq's ``rk4`` — the 3/8-rule Runge
     k1 = f(y),  k2 = f(y + h k1/3),  k3 = f(y + h (k2 − k1/3)),  k4 = f(y + h (k1 − k2 + k3)),
     y⁺ = y + h (k1 + 3 k2 + 3 k3 + k4) / 8
 
-but calls f through the AOTInductor-compiled functions of :mod:`safeguard_nn.aoti` and
-differentiates the solution with the **discrete adjoint** of exactly this scheme (reverse sweep
-over the stored stage states, one compiled VJP per stage), so the gradient equals autograd's
-through the same steps to rounding error. It needs output times on the step grid
+but calls f through the AOTInductor-compiled functions of :mod:`safeguard_nn.aoti` (each call
+one stage, its state combination y + h Σ aᵢⱼ kⱼ included, so the loop itself runs no tensor
+operation) and differentiates the solution with the **discrete adjoint** of exactly this
+scheme (reverse sweep over the stored stage states, one compiled VJP per stage, its cotangent
+combination included), so the gradient equals autograd's through the same steps to rounding
+error. It needs output times on the step grid
 (tᵢ = t₀ + kᵢ h; :meth:`FusedRK4.solve` raises ValueError otherwise) and an autonomous closed
 loop (both of the package's are); :func:`safeguard_nn.builders.uses_fused` sends every other
 configuration to torchdiffeq (:func:`safeguard_nn.simulate.simulate`). If compiling fails, the
