@@ -25,7 +25,7 @@ autonomous, so f is traced at t = 0.
 Compiled packages are cached on disk under ``$SAFEGUARD_NN_CACHE_DIR`` (default
 ``~/.cache/safeguard_nn/aoti``), keyed by the traced graph, every constant in it, the input
 shapes and dtypes, the CPU's vector ISA, the thread count and the torch version; a cold compile
-takes ≈ 18 s (rhs) + 20 s (vjp) on two cores for the Otter closed loop, a warm start (trace +
+takes ≈ 18 s (stage) + 25 s (VJP) on two cores for the Otter closed loop, a warm start (trace +
 load) ≈ 5 s. Delete the folder to reclaim its space (a few MB per shape).
 """
 
@@ -63,8 +63,8 @@ _CACHE_VERSION = "2"
 VJP_INDUCTOR_OPTIONS: Mapping[str, Any] = MappingProxyType(
     {"cpp.simdlen": 1, "memory_planning": True}
 )
-#: Inductor options of the right-hand side (see :data:`VJP_INDUCTOR_OPTIONS`).
-RHS_INDUCTOR_OPTIONS: Mapping[str, Any] = MappingProxyType({"memory_planning": True})
+#: Inductor options of the stage (see :data:`VJP_INDUCTOR_OPTIONS`).
+STAGE_INDUCTOR_OPTIONS: Mapping[str, Any] = MappingProxyType({"memory_planning": True})
 
 
 @dataclass(frozen=True)
@@ -195,9 +195,9 @@ class CompiledFunctions:
         self.n_flat = sum(values[i].numel() for i in self.grad_indices)
         lead = [*_distinct(self.x, 5), self.x.new_zeros(4)]
         gm = _trace_stage(system, self.slots, lead, values)
-        self.rhs_inputs = _prune(gm, len(lead))
-        self._rhs = _aoti(
-            gm, [*lead, *(values[i] for i in self.rhs_inputs)], "stage", RHS_INDUCTOR_OPTIONS
+        self.stage_inputs = _prune(gm, len(lead))
+        self._stage = _aoti(
+            gm, [*lead, *(values[i] for i in self.stage_inputs)], "stage", STAGE_INDUCTOR_OPTIONS
         )
         self._vjp: Any = None
         self.vjp_inputs: list[int] = []
@@ -217,7 +217,7 @@ class CompiledFunctions:
     def bind(self, values: Sequence[Tensor]) -> Callable[..., list[Tensor]]:
         """``stage(y, k₁, k₂, k₃, k₄, w) -> [ỹ, f(ỹ)]``, ỹ = y + Σ wᵢ kᵢ (w: (4,)), with the
         slot tensors ``values``."""
-        run, vf = self._rhs.loader.run, [values[i] for i in self.rhs_inputs]
+        run, vf = self._stage.loader.run, [values[i] for i in self.stage_inputs]
 
         def stage(*lead: Tensor) -> list[Tensor]:
             out: list[Tensor] = run([*lead, *vf])
