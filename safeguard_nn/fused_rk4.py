@@ -8,7 +8,7 @@ closed loop with the same scheme as torchdiffeq's ``rk4`` — the 3/8-rule Runge
     y⁺ = y + h (k1 + 3 k2 + 3 k3 + k4) / 8
 
 but calls f through the AOTInductor-compiled functions of :mod:`safeguard_nn.aoti` (each call
-one stage, its state combination y + h Σ aᵢⱼ kⱼ included, so the loop itself runs no tensor
+one stage, its state combination y + h Σ aᵢⱼ kⱼ included, so the loop runs no per-stage tensor
 operation) and differentiates the solution with the **discrete adjoint** of exactly this
 scheme (reverse sweep over the stored stage states, one compiled VJP per stage, its cotangent
 combination included), so the gradient equals autograd's through the same steps to rounding
@@ -200,6 +200,9 @@ class _Solve(torch.autograd.Function):
         if ctx.store is None:
             raise RuntimeError("the fused rk4 solution was already backpropagated once")
         h, idx = ctx.solver.step, ctx.idx
+        # the compiled VJP reads its inputs as contiguous (AOTInductor does not check strides):
+        # a cotangent through e.g. xs.transpose(1, 2) arrives with another dense layout
+        grad_out = grad_out.contiguous()
         vjp = ctx.fns.bind_vjp(ctx.values)
         store = ctx.store
         a = torch.zeros_like(grad_out[0])

@@ -83,6 +83,20 @@ def test_linear_ode_matches_torchdiffeq_rk4_to_rounding() -> None:
         assert float((a - b).abs().max()) < 1e-11 * float(b.abs().max())
 
 
+def test_gradient_of_a_transposed_solution_matches_torchdiffeq() -> None:
+    # a loss on xs.transpose(1, 2) sends a cotangent with permuted strides into the adjoint
+    # sweep; the compiled VJP must still read it in its own layout
+    system, x0, t = _linear()
+    w = torch.randn(21, 3, 2, generator=torch.Generator().manual_seed(3), dtype=torch.float64)
+    x0 = x0.clone().requires_grad_(True)
+    xs = FusedRK4(system, 0.05).solve(x0, t)
+    g_fused = torch.autograd.grad((xs.transpose(1, 2) * w).sum(), [x0, system.A])
+    ref = odeint(system, x0, t, method="rk4", options={"step_size": 0.05})
+    g_ref = torch.autograd.grad((ref.transpose(1, 2) * w).sum(), [x0, system.A])
+    for a, b in zip(g_fused, g_ref, strict=True):
+        assert float((a - b).abs().max()) < 1e-11 * float(b.abs().max())
+
+
 class Forced(Linear):
     """dx/dt = A x + b with b a plain tensor attribute (not a parameter)."""
 

@@ -217,8 +217,9 @@ def test_course_and_speed_over_ground_by_hand() -> None:
 
 
 def test_heading_vector_is_cos_sin_of_the_yaw_also_off_the_unit_sphere() -> None:
-    # roll and pitch do not change the heading (the body x-axis projected on the NED plane
-    # points at ψ for small φ, θ); a scaled quaternion is the same rotation
+    # roll and pitch do not change the heading: for zyx Euler angles R e₁ = (cψcθ, sψcθ, −sθ),
+    # so the normalised (north, east) part is (cψ, sψ) for any φ and |θ| < π/2; a scaled
+    # quaternion is the same rotation
     g = torch.Generator().manual_seed(4)
     psi = (torch.rand(50, generator=g, dtype=F64) * 2 - 1) * math.pi
     small = (torch.rand(50, 2, generator=g, dtype=F64) - 0.5) * 0.2

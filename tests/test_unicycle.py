@@ -539,7 +539,7 @@ def test_trajectory_guidance_in_blocks_equals_one_call() -> None:
     # same numbers as one call, field by field; with a gradient recorded it is one call
     from dataclasses import fields
 
-    from safeguard_nn.guidance.law import guide_in_blocks
+    from safeguard_nn.guidance.law import SafeGuidance, guide_in_blocks
 
     path, x, obstacles, v = _random_states(30, seed=7)
     sat = NeuralSaturation(a_max=6.0, seed=2).double()  # float32 products round by batch size
@@ -567,7 +567,18 @@ def test_trajectory_guidance_in_blocks_equals_one_call() -> None:
         assert blocked[k].shape == t.shape, k
         torch.testing.assert_close(blocked[k], t, atol=1e-13, rtol=0, msg=k)
     torch.testing.assert_close(traj.sigma, whole["sigma"], atol=1e-13, rtol=0)
+    calls: list[int] = []
+
+    def counted(x: Tensor) -> SafeGuidance:
+        calls.append(x.shape[0])
+        return system.guide(x)
+
+    with torch.no_grad():
+        guide_in_blocks(counted, xs, rows=60)
+    assert calls == [2, 2, 2, 2, 1]
+    calls.clear()
     xs_g = xs.clone().requires_grad_(True)
-    rec = guide_in_blocks(system.guide, xs_g, rows=60)
+    rec = guide_in_blocks(counted, xs_g, rows=60)
+    assert calls == [9]  # a recorded graph: one call
     (grad,) = torch.autograd.grad(rec.sigma.sum(), xs_g)
     assert grad.shape == xs.shape and bool(grad.abs().sum() > 0)

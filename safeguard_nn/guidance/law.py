@@ -125,18 +125,22 @@ def guide_in_blocks(
 ) -> SafeGuidance:
     """``guide(xs)`` for states xs (N, S, n), evaluated over blocks of output times.
 
-    The same numbers as one call (every quantity is per state), but on blocks of about
-    ``rows`` states: on a long horizon × many scenarios one call would build every intermediate
+    The same numbers as one call to rounding (every quantity is per state; bitwise only where
+    the kernels do not depend on the batch size, e.g. not float32 matrix products), but on
+    blocks of about ``rows`` states: on a long horizon × many scenarios one call would build
+    every intermediate
     (e.g. a (N·S, 30) network activation) at once, which is memory-bound and costs gigabytes.
     Blocks are used only when no gradient is being recorded (``torch.no_grad()``, or neither xs
     nor the guide's module parameters require grad): a recorded graph keeps every block's
     intermediates anyway. Otherwise, and when one block holds everything, it is one call.
     """
-    n_blocks = max(1, rows // max(1, xs.shape[1])) if xs.dim() >= 3 else xs.shape[0]
-    recording = torch.is_grad_enabled() and (xs.requires_grad or _any_requires_grad(guide))
-    if recording or xs.dim() < 3 or xs.shape[0] <= n_blocks:
+    if xs.dim() < 3:
         return guide(xs)
-    return _cat([guide(block) for block in xs.split(n_blocks)])
+    per_block = max(1, rows // max(1, xs.shape[1]))  # output times per block
+    recording = torch.is_grad_enabled() and (xs.requires_grad or _any_requires_grad(guide))
+    if recording or xs.shape[0] <= per_block:
+        return guide(xs)
+    return _cat([guide(block) for block in xs.split(per_block)])
 
 
 def _any_requires_grad(guide: Callable[[Tensor], SafeGuidance]) -> bool:
