@@ -65,6 +65,11 @@ VJP_INDUCTOR_OPTIONS: Mapping[str, Any] = MappingProxyType(
 )
 #: Inductor options of the stage (see :data:`VJP_INDUCTOR_OPTIONS`).
 STAGE_INDUCTOR_OPTIONS: Mapping[str, Any] = MappingProxyType({"memory_planning": True})
+#: Below this many rows (scenarios) the kernels are compiled single-threaded (``cpp.threads =
+#: 1``) whatever torch's thread count: on the 81 paper scenarios an OpenMP region per loop costs
+#: more than it shares (docs/benchmarks.md), while the eager parts around the solver (trajectory,
+#: loss) still use every thread. Larger batches (e.g. 10,000 unicycles) use torch's threads.
+PARALLEL_MIN_ROWS = 1024
 
 
 @dataclass(frozen=True)
@@ -193,11 +198,16 @@ class CompiledFunctions:
         self.grad_indices = self.slots.grad_indices()
         values = [t.detach() for t in self.slots.tensors()]
         self.n_flat = sum(values[i].numel() for i in self.grad_indices)
+        rows = self.x.numel() // max(1, self.x.shape[-1]) if self.x.dim() else 1
+        self._threads: dict[str, Any] = {"cpp.threads": 1} if rows < PARALLEL_MIN_ROWS else {}
         lead = [*_distinct(self.x, 5), self.x.new_zeros(4)]
         gm = _trace_stage(system, self.slots, lead, values)
         self.stage_inputs = _prune(gm, len(lead))
         self._stage = _aoti(
-            gm, [*lead, *(values[i] for i in self.stage_inputs)], "stage", STAGE_INDUCTOR_OPTIONS
+            gm,
+            [*lead, *(values[i] for i in self.stage_inputs)],
+            "stage",
+            {**STAGE_INDUCTOR_OPTIONS, **self._threads},
         )
         self._vjp: Any = None
         self.vjp_inputs: list[int] = []
@@ -212,7 +222,7 @@ class CompiledFunctions:
         gm = _trace_vjp(self.system, self.slots, self.grad_indices, lead, values)
         self.vjp_inputs = _prune(gm, len(lead))
         args = [*lead, *(values[i] for i in self.vjp_inputs)]
-        self._vjp = _aoti(gm, args, "vjp", VJP_INDUCTOR_OPTIONS)
+        self._vjp = _aoti(gm, args, "vjp", {**VJP_INDUCTOR_OPTIONS, **self._threads})
 
     def bind(self, values: Sequence[Tensor]) -> Callable[..., list[Tensor]]:
         """``stage(y, k₁, k₂, k₃, k₄, w) -> [ỹ, f(ỹ)]``, ỹ = y + Σ wᵢ kᵢ (w: (4,)), with the
@@ -258,10 +268,13 @@ def cache_dir() -> Path:
 
 
 def _machine() -> str:
-    """What the generated code depends on besides the graph: CPU ISA, threads, torch."""
+    """What the generated code depends on besides the graph: CPU ISA, the threads its kernels
+    are compiled for (Inductor's ``cpp.threads``, else torch's), torch."""
     from torch._inductor.cpu_vec_isa import pick_vec_isa
 
-    return f"{platform.machine()}|{pick_vec_isa()}|{torch.get_num_threads()}|{torch.__version__}"
+    threads = torch._inductor.config.cpp.threads
+    threads = threads if threads > 0 else torch.get_num_threads()
+    return f"{platform.machine()}|{pick_vec_isa()}|{threads}|{torch.__version__}"
 
 
 def _rhs_fn(system: nn.Module, slots: TensorSlots, x: Tensor) -> Callable[..., Tensor]:
