@@ -201,3 +201,19 @@ def test_unicycle_sees_data_changed_in_place_and_replaced() -> None:
     p3, r3 = both()
     assert float((p3 - r3).abs().max()) < 1e-9
     assert float((p3 - p2).abs().max()) > 0.1
+
+
+def test_small_batches_compile_single_threaded_kernels_and_key_on_it() -> None:
+    # the cache key carries the thread count the kernels are compiled for, not torch's
+    import torch._inductor.config as inductor_config
+
+    from safeguard_nn import aoti
+
+    with inductor_config.patch({"cpp.threads": 1}):
+        one = aoti._machine().split("|")[2]
+    with inductor_config.patch({"cpp.threads": 3}):
+        three = aoti._machine().split("|")[2]
+    assert (one, three) == ("1", "3")
+    system, x0, _ = _linear()
+    fns = aoti.CompiledFunctions(system, x0)  # 2 rows < PARALLEL_MIN_ROWS
+    assert fns._threads == {"cpp.threads": 1}
