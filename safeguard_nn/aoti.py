@@ -437,7 +437,6 @@ def _aoti_inner(gm: torch.fx.GraphModule, args: Sequence[Tensor], what: str) -> 
     path = cache_dir() / f"{what}-{key}.pt2"
     if not path.exists():
         log.info("AOTInductor: compiling the %s (cached as %s)", what, path)
-        path.parent.mkdir(parents=True, exist_ok=True)
         ep = torch.export.export(gm, tuple(args), strict=False)
         fd, tmp = tempfile.mkstemp(suffix=".pt2", dir=path.parent)
         os.close(fd)

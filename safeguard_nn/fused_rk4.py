@@ -31,7 +31,7 @@ import torch
 from torch import Tensor, nn
 from torchdiffeq import odeint
 
-from safeguard_nn.aoti import CompiledFunctions, TensorSlots, signature
+from safeguard_nn.aoti import CompiledFunctions, TensorSlots, _combine, signature
 
 log = logging.getLogger(__name__)
 
@@ -165,8 +165,8 @@ def _forward(
             store.append((y, y2, y3, y4))
         if k < last:
             y, k1 = stage(y, k1, k2, k3, k4, w["next"])
-        else:  # the last step: no f at the end point
-            y = torch.add(y, k1 + 3 * (k2 + k3) + k4, alpha=h * 0.125)
+        else:  # the last step: the same combination, but no f at the end point
+            y = y + _combine(w["next"], (k1, k2, k3, k4))
         while j < len(idx) and idx[j] == k:
             outs.append(y)
             j += 1

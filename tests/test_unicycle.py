@@ -551,11 +551,10 @@ def test_trajectory_guidance_in_blocks_equals_one_call() -> None:
         out: dict[str, Tensor] = {}
         for f in fields(guidance):  # type: ignore[arg-type]
             val = getattr(guidance, f.name)
-            out.update(
-                {f"{f.name}.{k}": t for k, t in flat(val).items()}
-                if not isinstance(val, Tensor)
-                else {f.name: val}
-            )
+            if isinstance(val, Tensor):
+                out[f.name] = val
+            else:  # the nested NominalGuidance
+                out.update({f"{f.name}.{k}": t for k, t in flat(val).items()})
         return out
 
     with torch.no_grad():

@@ -128,8 +128,8 @@ def guide_in_blocks(
     The same numbers as one call to rounding (every quantity is per state; bitwise only where
     the kernels do not depend on the batch size, e.g. not float32 matrix products), but on
     blocks of about ``rows`` states: on a long horizon × many scenarios one call would build
-    every intermediate
-    (e.g. a (N·S, 30) network activation) at once, which is memory-bound and costs gigabytes.
+    every intermediate (e.g. a (N·S, 30) network activation) at once, which is memory-bound
+    and costs gigabytes.
     Blocks are used only when no gradient is being recorded (``torch.no_grad()``, or neither xs
     nor the guide's module parameters require grad): a recorded graph keeps every block's
     intermediates anyway. Otherwise, and when one block holds everything, it is one call.
