@@ -6,7 +6,9 @@ per training iteration on (81, 15) tensors, where ``torch.compile``'s per-call P
 functions it needs are compiled once into C++ with AOTInductor and called through its C++ runner:
 
 * the **stage** ``stage(y, k₁, k₂, k₃, k₄, w, *tensors) -> (ỹ, f(ỹ))`` with
-  ỹ = y + Σᵢ wᵢ kᵢ: one Runge–Kutta stage, its state combination included (w = 0: f(y));
+  ỹ = y + Σᵢ wᵢ kᵢ: one Runge–Kutta stage, its state combination included (w = 0: f(y)); for a
+  closed loop with ``forward_with_record`` also the guidance record at ỹ
+  (:mod:`safeguard_nn.guidance.record`), so that the trajectory needs no second evaluation;
 * the **stage VJP** ``vjp(x, a, g_A, g_B, g_C, w, s, q, *tensors) -> (g, s + g, q + flat ctᵀ
   ∂f/∂φ)`` with ct = w₀ a + w₁ g_A + w₂ g_B + w₃ g_C and g = ctᵀ ∂f/∂x, for the parameters φ
   that require grad (s and q: the adjoint sweep's running sums). It recomputes f inside; it is
@@ -47,12 +49,14 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
+from safeguard_nn.aoti_wrapper import rewriting_wrappers
+
 log = logging.getLogger(__name__)
 
-__all__ = ["CompiledFunctions", "TensorSlots", "cache_dir", "signature"]
+__all__ = ["CompiledFunctions", "TensorSlots", "cache_dir", "has_record", "signature"]
 
 #: Bump when the traced functions' calling convention changes.
-_CACHE_VERSION = "2"
+_CACHE_VERSION = "3"
 #: Inductor options of the VJP: scalar code. Its fused kernels loop over the scenarios with
 #: inner dimensions of 2–21, where 16-lane masked vectors cost more than they save (VJP
 #: 277 → 212 µs per call on the 81 paper scenarios; the right-hand side keeps vectorisation:
@@ -196,6 +200,7 @@ class CompiledFunctions:
         self.slots = slots if slots is not None else TensorSlots(system)
         self.signature = signature(self.slots, x)
         self.grad_indices = self.slots.grad_indices()
+        self.records = has_record(system)  # the stage also returns the guidance record
         values = [t.detach() for t in self.slots.tensors()]
         self.n_flat = sum(values[i].numel() for i in self.grad_indices)
         rows = self.x.numel() // max(1, self.x.shape[-1]) if self.x.dim() else 1
@@ -225,8 +230,8 @@ class CompiledFunctions:
         self._vjp = _aoti(gm, args, "vjp", {**VJP_INDUCTOR_OPTIONS, **self._threads})
 
     def bind(self, values: Sequence[Tensor]) -> Callable[..., list[Tensor]]:
-        """``stage(y, k₁, k₂, k₃, k₄, w) -> [ỹ, f(ỹ)]``, ỹ = y + Σ wᵢ kᵢ (w: (4,)), with the
-        slot tensors ``values``."""
+        """``stage(y, k₁, k₂, k₃, k₄, w) -> [ỹ, f(ỹ)]`` (``[ỹ, f(ỹ), record(ỹ)]`` when
+        :attr:`records`), ỹ = y + Σ wᵢ kᵢ (w: (4,)), with the slot tensors ``values``."""
         run, vf = self._stage.loader.run, [values[i] for i in self.stage_inputs]
 
         def stage(*lead: Tensor) -> list[Tensor]:
@@ -277,6 +282,12 @@ def _machine() -> str:
     return f"{platform.machine()}|{pick_vec_isa()}|{threads}|{torch.__version__}"
 
 
+def has_record(system: nn.Module) -> bool:
+    """Whether ``system`` has ``forward_with_record(t, x) -> (dx/dt, record)``
+    (:mod:`safeguard_nn.guidance.record`): its compiled stage then returns the record too."""
+    return callable(getattr(system, "forward_with_record", None))
+
+
 def _rhs_fn(system: nn.Module, slots: TensorSlots, x: Tensor) -> Callable[..., Tensor]:
     t0 = torch.zeros((), dtype=x.dtype, device=x.device)
 
@@ -304,17 +315,22 @@ def _combine(w: Tensor, terms: Sequence[Tensor]) -> Tensor:
 def _trace_stage(
     system: nn.Module, slots: TensorSlots, leading: Sequence[Tensor], values: Sequence[Tensor]
 ) -> torch.fx.GraphModule:
-    """FX graph (aten level) of ``stage(y, k₁..k₄, w, *slot_tensors) -> (ỹ, f(ỹ))``, traced at
+    """FX graph (aten level) of ``stage(y, k₁..k₄, w, *slot_tensors) -> (ỹ, f(ỹ)[, record])``
+    (the record when the system :func:`has_record`), traced at
     ``leading`` and ``values``."""
     from torch.fx.experimental.proxy_tensor import make_fx
 
-    rhs = _rhs_fn(system, slots, leading[0])
+    t0 = torch.zeros((), dtype=leading[0].dtype, device=leading[0].device)
 
     def stage(
         y: Tensor, k1: Tensor, k2: Tensor, k3: Tensor, k4: Tensor, w: Tensor, *tensors: Tensor
-    ) -> tuple[Tensor, Tensor]:
+    ) -> tuple[Tensor, ...]:
         ys = y + _combine(w, (k1, k2, k3, k4))
-        return ys, rhs(ys, *tensors)
+        with slots.swapped(tensors):
+            if has_record(system):
+                f, rec = system.forward_with_record(t0, ys)  # type: ignore[operator]
+                return ys, f, rec
+            return ys, system(t0, ys)
 
     with torch.no_grad():
         return make_fx(stage, tracing_mode="fake")(*leading, *values)
@@ -441,7 +457,9 @@ def _aoti_inner(gm: torch.fx.GraphModule, args: Sequence[Tensor], what: str) -> 
         fd, tmp = tempfile.mkstemp(suffix=".pt2", dir=path.parent)
         os.close(fd)
         try:
-            torch._inductor.aoti_compile_and_package(ep, package_path=tmp)
+            with rewriting_wrappers() as removed:
+                torch._inductor.aoti_compile_and_package(ep, package_path=tmp)
+            log.debug("AOTInductor: %s tensor handles per call removed from the wrapper", removed)
             os.replace(tmp, path)
         finally:
             if os.path.exists(tmp):

@@ -1,0 +1,116 @@
+"""The handle-free buffer rewrite of AOTInductor wrappers (:mod:`safeguard_nn.aoti_wrapper`).
+
+* on a hand-written ``run_impl`` in the generated code's form: which buffers become pointers
+  (byte offsets into their pool, element offsets of views times the element size), which keep
+  their handles (extern kernels, outputs, the bases of kept views, both names of a move);
+* a compiled graph with concatenations (views) and a matrix product (extern kernel): the
+  rewrite removes handles, and the package computes what eager PyTorch computes.
+"""
+
+from __future__ import annotations
+
+import re
+import tempfile
+from pathlib import Path
+
+import torch
+from torch import Tensor
+from torch.fx.experimental.proxy_tensor import make_fx
+
+from safeguard_nn.aoti_wrapper import rewriting_wrappers, slim_wrapper
+
+RUN_IMPL = """\
+// header: buf9 outside run_impl is left alone
+void AOTInductorModel::run_impl(
+    AtenTensorHandle* input_handles, AtenTensorHandle* output_handles) {
+    auto arg0_1 = std::move(inputs[0]);
+    RAIIAtenTensorHandle pool1(pool1_handle);
+    AtenTensorHandle tmp_tensor_handle_0;
+    AOTI_TORCH_ERROR_CODE_CHECK(aoti_torch__alloc_from_pool(pool1, 0, cached_torch_dtype_float64, 2, int_array_2, int_array_3, &tmp_tensor_handle_0));
+    auto buf0 = RAIIAtenTensorHandle(tmp_tensor_handle_0);
+    auto buf1 = wrap_with_raii_handle_if_needed(reinterpret_tensor_wrapper(buf0, 2, int_array_4, int_array_5, 0L));  // alias
+    auto buf2 = wrap_with_raii_handle_if_needed(reinterpret_tensor_wrapper(buf0, 2, int_array_4, int_array_5, 3L));  // alias
+    AtenTensorHandle tmp_tensor_handle_1;
+    AOTI_TORCH_ERROR_CODE_CHECK(aoti_torch__alloc_from_pool(pool1, 1024L, cached_torch_dtype_float64, 2, int_array_2, int_array_3, &tmp_tensor_handle_1));
+    auto buf3 = RAIIAtenTensorHandle(tmp_tensor_handle_1);
+    auto buf4 = wrap_with_raii_handle_if_needed(reinterpret_tensor_wrapper(buf3, 2, int_array_4, int_array_5, 2L));  // alias
+    AtenTensorHandle tmp_tensor_handle_2;
+    AOTI_TORCH_ERROR_CODE_CHECK(aoti_torch__alloc_from_pool(pool1, 2048L, cached_torch_dtype_float64, 2, int_array_2, int_array_3, &tmp_tensor_handle_2));
+    auto buf5 = RAIIAtenTensorHandle(tmp_tensor_handle_2);
+    AtenTensorHandle tmp_tensor_handle_3;
+    AOTI_TORCH_ERROR_CODE_CHECK(aoti_torch__alloc_from_pool(pool1, 4096L, cached_torch_dtype_float64, 2, int_array_2, int_array_3, &tmp_tensor_handle_3));
+    auto buf6 = RAIIAtenTensorHandle(tmp_tensor_handle_3);
+    cpp_fused_0((const double*)(arg0_1.data_ptr()), (double*)(buf1.data_ptr()), (double*)(buf2.data_ptr()), (double*)(buf4.data_ptr()), (double*)(buf5.data_ptr()));
+    AOTI_TORCH_ERROR_CODE_CHECK(aoti_torch_cpu_mm_out(buf3, buf4, arg0_1));
+    auto buf7 = std::move(buf5);  // reuse
+    cpp_fused_1((const double*)(buf0.data_ptr()), (double*)(buf7.data_ptr()), (double*)(buf6.data_ptr()));
+    buf1.reset(); buf2.reset(); buf4.reset();
+    buf0.reset();
+    buf3.reset();
+    output_handles[0] = buf6.release();
+} // AOTInductorModel::run_impl
+"""  # noqa: E501 (the generated code's own long lines)
+
+
+def _ptr(code: str, name: str) -> str | None:
+    m = re.search(rf"void\* {name}_p = (.*);", code)
+    return m.group(1) if m else None
+
+
+def test_kernel_only_buffers_become_pointers_with_their_offsets() -> None:
+    code, removed = slim_wrapper(RUN_IMPL)
+    # buf0 (pool, offset 0), its views buf1 (+0) and buf2 (+3 doubles), buf5 and its new
+    # name buf7: only data pointers for fused kernels
+    assert removed == 5
+    assert _ptr(code, "buf0") == "static_cast<char*>(pool1.data_ptr()) + 0"
+    assert _ptr(code, "buf1") == "static_cast<char*>(buf0_p) + 0"
+    assert _ptr(code, "buf2") == "static_cast<char*>(buf0_p) + 24"
+    assert _ptr(code, "buf5") == "static_cast<char*>(pool1.data_ptr()) + 2048"
+    assert _ptr(code, "buf7") == "buf5_p"
+    assert "(const double*)(buf0_p)" in code and "(double*)(buf7_p)" in code
+    assert "tmp_tensor_handle_0" not in code and "tmp_tensor_handle_2" not in code
+    assert "buf0.reset()" not in code and "buf1.reset()" not in code
+    assert "buf9 outside run_impl is left alone" in code
+
+
+def test_buffers_of_extern_kernels_and_outputs_keep_their_handles() -> None:
+    code, _ = slim_wrapper(RUN_IMPL)
+    # buf3 is an extern kernel's output, buf4 its input and a view of buf3; buf6 an output
+    for name in ("buf3", "buf4", "buf6"):
+        assert _ptr(code, name) is None
+    assert "auto buf3 = RAIIAtenTensorHandle(tmp_tensor_handle_1);" in code
+    assert "reinterpret_tensor_wrapper(buf3, 2, int_array_4, int_array_5, 2L)" in code
+    assert "(double*)(buf4.data_ptr())" in code
+    assert "output_handles[0] = buf6.release();" in code
+    assert "buf4.reset();" in code and "buf3.reset();" in code
+
+
+def test_code_without_run_impl_or_without_candidates_is_unchanged() -> None:
+    assert slim_wrapper("int main() { return 0; }") == ("int main() { return 0; }", 0)
+    # data pointers handed to something that is not a typed kernel argument: all kept
+    opaque = RUN_IMPL.replace("(double*)(", "f(").replace("(const double*)(", "f(")
+    assert slim_wrapper(opaque) == (opaque, 0)
+
+
+def test_a_rewritten_package_computes_what_eager_pytorch_computes() -> None:
+    def f(x: Tensor, w: Tensor) -> tuple[Tensor, Tensor]:
+        a = torch.stack((x[:, 0] * 2.0, x[:, 1].sin(), x[:, 2] * x[:, 0]), dim=-1)
+        b = torch.cat((a, x[:, 3:] + 1.0), dim=-1)
+        h = torch.tanh(b @ w)
+        return torch.cat((h, b.cos()), dim=-1), b.sum(-1)
+
+    gen = torch.Generator().manual_seed(0)
+    x = torch.randn(7, 5, dtype=torch.float64, generator=gen)
+    w = torch.randn(5, 4, dtype=torch.float64, generator=gen)
+    ep = torch.export.export(make_fx(f)(x, w), (x, w), strict=False)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = str(Path(tmp) / "f.pt2")
+        with rewriting_wrappers() as removed:
+            torch._inductor.aoti_compile_and_package(ep, package_path=path)
+        run = torch._inductor.aoti_load_package(path).loader.run
+        x2 = torch.randn(7, 5, dtype=torch.float64, generator=gen)
+        for xi in (x, x2):
+            got, want = run([xi, w]), f(xi, w)
+            for g, e in zip(got, want, strict=True):
+                assert float((g - e).abs().max()) < 1e-13
+    assert len(removed) == 1 and removed[0] > 0
