@@ -15,12 +15,14 @@ import torch
 from torch import Tensor, nn
 
 from safeguard_nn.geometry import angle, safe_norm
+from safeguard_nn.guidance import record
 from safeguard_nn.guidance.law import (
     GuidanceParameters,
     SafeGuidance,
     guide_in_blocks,
     safe_guidance,
 )
+from safeguard_nn.guidance.los import path_errors_at
 from safeguard_nn.otter.autopilot import CourseAutopilot
 from safeguard_nn.otter.model import Otter, OtterState
 from safeguard_nn.paths import Path
@@ -104,15 +106,26 @@ class OtterClosedLoop(nn.Module):
         tau = torch.stack((u1, zero, zero, zero, zero, u6), dim=-1)
         return tau, u6, integral_dot
 
-    def forward(self, t: Tensor, x: Tensor) -> Tensor:
-        """Right-hand side dx/dt at time t [s] (the closed loop is autonomous)."""
+    def _evaluate(self, x: Tensor) -> tuple[Tensor, SafeGuidance, Tensor]:
+        """dx/dt, the guidance and u₆ at states x."""
         g = self.guide(x)
-        tau, _, integral_dot = self._inputs(x, g)
+        tau, u6, integral_dot = self._inputs(x, g)
         current = None if self.current is None else self.current.to(x.dtype)
         xo_dot = self.otter.rates(x[..., OtterLoopState.OTTER], tau, current)
-        return torch.cat(
+        dx = torch.cat(
             (xo_dot, g.nominal.theta_dot.unsqueeze(-1), integral_dot.unsqueeze(-1)), dim=-1
         )
+        return dx, g, u6
+
+    def forward(self, t: Tensor, x: Tensor) -> Tensor:
+        """Right-hand side dx/dt at time t [s] (the closed loop is autonomous)."""
+        return self._evaluate(x)[0]
+
+    def forward_with_record(self, t: Tensor, x: Tensor) -> tuple[Tensor, Tensor]:
+        """dx/dt and the guidance record (..., S, 13) of this evaluation
+        (:mod:`safeguard_nn.guidance.record`; extra column: u₆ [N·m])."""
+        dx, g, u6 = self._evaluate(x)
+        return dx, record.pack(g, (u6,))
 
     def initial_state(self, x_otter: Tensor, theta0: Tensor | None = None) -> Tensor:
         """x₀ from Otter states (S, 13); θ₀ defaults to the closest point of the path."""
@@ -121,26 +134,43 @@ class OtterClosedLoop(nn.Module):
         zero = torch.zeros_like(th)
         return torch.cat((x_otter, th.unsqueeze(-1).to(x_otter.dtype), zero.unsqueeze(-1)), -1)
 
-    def trajectory(self, t: Tensor, xs: Tensor) -> Trajectory:
-        """Assemble the :class:`Trajectory` of solver output xs (N, S, 15) at times t (N,)."""
-        g = guide_in_blocks(self.guide, xs)
-        tau, u6, _ = self._inputs(xs, g)
+    def trajectory(self, t: Tensor, xs: Tensor, rec: Tensor | None = None) -> Trajectory:
+        """Assemble the :class:`Trajectory` of solver output xs (N, S, 15) at times t (N,).
+
+        ``rec`` (N, S, 13): the guidance records of the solver's own evaluations at xs
+        (:meth:`forward_with_record`), used instead of evaluating the guidance again. They
+        carry no gradient: under a recorded graph ε is then re-evaluated from (p, θ) (eq. 5),
+        so every field that is a function of the state alone (x, p, θ, ε, course, heading,
+        turn rate, speed) stays differentiable, while the guidance outputs (course command,
+        κ̄, B, σ, z_o, θ̇, u₆) are constants of the graph.
+        """
         xo, theta, nu, heading, vel_ned = self._parts(xs)
+        p = xo[..., OtterState.NE]
+        if rec is None:
+            g = guide_in_blocks(self.guide, xs)
+            u6 = self._inputs(xs, g)[1]
+            r = record.from_guidance(g, (u6,))
+        else:
+            r = record.unpack(rec)
+        eps = r.eps
+        if rec is not None and torch.is_grad_enabled() and xs.requires_grad:
+            eps = path_errors_at(self.path, p, theta)
+        u1 = self.surge_force.to(xs.dtype).expand_as(theta)
         return Trajectory(
             t=t,
             x=xs,
-            p=xo[..., OtterState.NE],
+            p=p,
             theta=theta,
-            course_cmd=g.course,
-            nominal_course=g.nominal.course,
-            B=g.B,
-            sigma=g.sigma,
-            nominal=g.nominal_active,
-            eps=g.nominal.eps,
+            course_cmd=r.course,
+            nominal_course=r.nominal_course,
+            B=r.B,
+            sigma=r.sigma,
+            nominal=r.nominal_active,
+            eps=eps,
             course=angle(vel_ned),
             heading=angle(heading),
             turn_rate=nu[..., 5],
             speed=safe_norm(vel_ned),
-            inputs=torch.stack((tau[..., 0], u6), dim=-1),
-            diagnostics={"theta_dot": g.nominal.theta_dot, "z_o": g.z_o, "nu": nu},
+            inputs=torch.stack((u1, r.extra[..., 0]), dim=-1),
+            diagnostics={"theta_dot": r.theta_dot, "z_o": r.z_o, "nu": nu},
         )

@@ -77,6 +77,15 @@ class FusedRK4:
     def solve(self, x0: Tensor, t: Tensor) -> Tensor:
         """Solution (N, S, n) at the output times t [s] (N,) from x0 (S, n).
 
+        See :meth:`solve_with_record`, of which this is the solution.
+        """
+        return self.solve_with_record(x0, t)[0]
+
+    def solve_with_record(self, x0: Tensor, t: Tensor) -> tuple[Tensor, Tensor | None]:
+        """Solution (N, S, n) at the output times t [s] (N,) from x0 (S, n), and the guidance
+        records (N, S, m) of the closed loop's evaluations at those states (None if the
+        system has no ``forward_with_record``, or torchdiffeq ran; never differentiable).
+
         Raises ValueError for output times off the step grid. If compiling fails (no C++
         compiler, an unsupported operation), a warning is logged and this solver runs
         torchdiffeq's eager rk4 from then on (same scheme, same results, slower). Gradients
@@ -106,11 +115,11 @@ class FusedRK4:
                 log.info("a non-parameter tensor requires grad: this solve runs torchdiffeq")
         if self.fallback is not None or (grad and other):
             opts = {"step_size": self.step}
-            return odeint(self.system, x0, t, method="rk4", options=opts)
+            return odeint(self.system, x0, t, method="rk4", options=opts), None
         values = [v.detach() for v in current]
         if needs:
-            out: Tensor = _Solve.apply(self, fns, values, idx, x0c, *params)
-            return out
+            out, rec = _Solve.apply(self, fns, values, idx, x0c, *params)
+            return out, (rec if fns.records else None)
         with torch.no_grad():
             return _forward(fns, values, x0c.detach(), self.step, idx, store=None)
 
@@ -140,37 +149,38 @@ def _forward(
     h: float,
     idx: list[int],
     store: list[tuple[Tensor, Tensor, Tensor, Tensor]] | None,
-) -> Tensor:
-    """The rk4 sweep; appends (y, Y2, Y3, Y4) of each step to ``store`` when given.
+) -> tuple[Tensor, Tensor | None]:
+    """The rk4 sweep: the solution at the output steps ``idx`` and, when the stage returns
+    them, the guidance records there; appends (y, Y2, Y3, Y4) of each step to ``store``.
 
     Every stage is one call of the compiled stage function, which also forms the stage state;
-    the next step's start y⁺ comes with its k1 from the same kind of call.
+    the next step's start y⁺ comes with its k1 (and its record) from the same kind of call.
     """
     stage = fns.bind(values)
     w = _weights(y, h)
     outs: list[Tensor] = []
-    j = 0
+    recs: list[Tensor] = []
+    j, last = 0, idx[-1]
+    y, k1, *rec = stage(y, y, y, y, y, w["none"])
     while j < len(idx) and idx[j] == 0:
         outs.append(y)
+        recs += rec
         j += 1
-    last = idx[-1]
-    if last == 0:
-        return torch.stack(outs)
-    y, k1 = stage(y, y, y, y, y, w["none"])
     for k in range(1, last + 1):
-        y2, k2 = stage(y, k1, y, y, y, w["y2"])
-        y3, k3 = stage(y, k1, k2, y, y, w["y3"])
-        y4, k4 = stage(y, k1, k2, k3, y, w["y4"])
+        y2, k2, *_ = stage(y, k1, y, y, y, w["y2"])
+        y3, k3, *_ = stage(y, k1, k2, y, y, w["y3"])
+        y4, k4, *_ = stage(y, k1, k2, k3, y, w["y4"])
         if store is not None:
             store.append((y, y2, y3, y4))
-        if k < last:
-            y, k1 = stage(y, k1, k2, k3, k4, w["next"])
+        if k < last or fns.records:  # the record at the end point needs its evaluation
+            y, k1, *rec = stage(y, k1, k2, k3, k4, w["next"])
         else:  # the last step: the same combination, but no f at the end point
             y = y + _combine(w["next"], (k1, k2, k3, k4))
         while j < len(idx) and idx[j] == k:
             outs.append(y)
+            recs += rec
             j += 1
-    return torch.stack(outs)
+    return torch.stack(outs), (torch.stack(recs) if recs else None)
 
 
 class _Solve(torch.autograd.Function):
@@ -185,17 +195,20 @@ class _Solve(torch.autograd.Function):
         idx: list[int],
         x0: Tensor,
         *params: Tensor,
-    ) -> Tensor:
-        """The rk4 sweep, keeping the stage states for the backward."""
+    ) -> tuple[Tensor, Tensor]:
+        """The rk4 sweep, keeping the stage states for the backward; the solution and the
+        records (an empty tensor without), which are not differentiable."""
         store: list[tuple[Tensor, Tensor, Tensor, Tensor]] = []
-        out = _forward(fns, values, x0.detach(), solver.step, idx, store)
+        out, rec = _forward(fns, values, x0.detach(), solver.step, idx, store)
         ctx.solver, ctx.fns, ctx.values, ctx.idx, ctx.store = solver, fns, values, idx, store
         ctx.shapes = [p.shape for p in params]
-        return out
+        rec = rec if rec is not None else out.new_zeros(0)
+        ctx.mark_non_differentiable(rec)
+        return out, rec
 
     @staticmethod
     @torch.autograd.function.once_differentiable
-    def backward(ctx: Any, grad_out: Tensor) -> tuple[Tensor | None, ...]:
+    def backward(ctx: Any, grad_out: Tensor, _grad_rec: Tensor | None) -> tuple[Tensor | None, ...]:
         """Reverse sweep: the adjoint of every step, from the last output to t₀."""
         if ctx.store is None:
             raise RuntimeError("the fused rk4 solution was already backpropagated once")

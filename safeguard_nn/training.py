@@ -94,8 +94,8 @@ def loss_weights(cfg: DictConfig) -> LossWeights:
 def run_setup(setup: SimulationSetup) -> Trajectory:
     """Simulate a :class:`SimulationSetup` (with its fused integrator when it has one)."""
     if setup.fused is not None:
-        xs = setup.fused.solve(setup.x0, setup.t)
-        return setup.system.trajectory(setup.t, xs)  # type: ignore[operator]
+        xs, rec = setup.fused.solve_with_record(setup.x0, setup.t)
+        return setup.system.trajectory(setup.t, xs, rec)  # type: ignore[operator]
     return simulate(
         setup.rhs,  # type: ignore[arg-type]
         setup.x0,

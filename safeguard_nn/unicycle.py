@@ -6,6 +6,7 @@ import torch
 from torch import Tensor, nn
 
 from safeguard_nn.geometry import angle
+from safeguard_nn.guidance import record
 from safeguard_nn.guidance.law import (
     GuidanceParameters,
     SafeGuidance,
@@ -74,7 +75,15 @@ class UnicycleClosedLoop(nn.Module):
 
     def forward(self, t: Tensor, x: Tensor) -> Tensor:
         """Right-hand side dx/dt of (17) at time t [s] (unused: the system is autonomous)."""
+        return self._rates(x, self.guide(x))
+
+    def forward_with_record(self, t: Tensor, x: Tensor) -> tuple[Tensor, Tensor]:
+        """dx/dt and the guidance record (..., S, 12) of this evaluation
+        (:mod:`safeguard_nn.guidance.record`)."""
         g = self.guide(x)
+        return self._rates(x, g), record.pack(g)
+
+    def _rates(self, x: Tensor, g: SafeGuidance) -> Tensor:
         v = self.speed.to(x.dtype)
         return UnicycleState.pack(v.unsqueeze(-1) * g.course, g.nominal.theta_dot)
 
@@ -84,25 +93,34 @@ class UnicycleClosedLoop(nn.Module):
         th = self.path.project(p0) if theta0 is None else theta0.to(p0.dtype)
         return UnicycleState.pack(p0, th)
 
-    def trajectory(self, t: Tensor, xs: Tensor) -> Trajectory:
-        """Assemble the :class:`Trajectory` of solver output xs (N, S, 3) at times t (N,)."""
-        g = guide_in_blocks(self.guide, xs)
-        course = angle(g.course)
+    def trajectory(self, t: Tensor, xs: Tensor, rec: Tensor | None = None) -> Trajectory:
+        """Assemble the :class:`Trajectory` of solver output xs (N, S, 3) at times t (N,).
+
+        ``rec`` (N, S, 12): the guidance records of the solver's own evaluations at xs
+        (:meth:`forward_with_record`), used instead of evaluating the guidance again when no
+        gradient is recorded. Under a recorded graph the guidance is evaluated here, so that
+        the course and its rate (the loss's turn rate) are differentiable.
+        """
+        if rec is None or (torch.is_grad_enabled() and xs.requires_grad):
+            r = record.from_guidance(guide_in_blocks(self.guide, xs))
+        else:
+            r = record.unpack(rec)
+        course = angle(r.course)
         v = self.speed.to(xs.dtype).expand_as(course)
         return Trajectory(
             t=t,
             x=xs,
             p=xs[..., UnicycleState.P],
             theta=xs[..., UnicycleState.THETA],
-            course_cmd=g.course,
-            nominal_course=g.nominal.course,
-            B=g.B,
-            sigma=g.sigma,
-            nominal=g.nominal_active,
-            eps=g.nominal.eps,
+            course_cmd=r.course,
+            nominal_course=r.nominal_course,
+            B=r.B,
+            sigma=r.sigma,
+            nominal=r.nominal_active,
+            eps=r.eps,
             course=course,
             heading=course,
             turn_rate=central_rate(t, course),
             speed=v,
-            diagnostics={"theta_dot": g.nominal.theta_dot, "z_o": g.z_o},
+            diagnostics={"theta_dot": r.theta_dot, "z_o": r.z_o},
         )

@@ -13,7 +13,7 @@ The first run compiles with AOTInductor (≈ 20–30 s per function on two cores
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import fields, replace
 from functools import cache
 from pathlib import Path
 
@@ -28,6 +28,7 @@ from safeguard_nn.checkpoint import load_saturation
 from safeguard_nn.fused_rk4 import FusedRK4, step_indices
 from safeguard_nn.saturation import TanhSaturation
 from safeguard_nn.training import evaluate_loss, loss_weights, run_setup
+from safeguard_nn.trajectory import Trajectory
 from tests.hydra_config import compose_config
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -147,7 +148,7 @@ def test_tensor_slots_refuse_tensors_in_containers() -> None:
 
 
 @cache
-def _otter(engine: str, horizon: float) -> tuple[Tensor, Tensor, float]:
+def _otter(engine: str, horizon: float) -> tuple[Tensor, Tensor, float, Trajectory]:
     overrides = [f"sim.horizon_s={horizon}", f"sim.samples={int(horizon * 10) + 1}"]
     if engine == "torchdiffeq":
         overrides += ["sim.compile=false"]
@@ -158,15 +159,41 @@ def _otter(engine: str, horizon: float) -> tuple[Tensor, Tensor, float]:
     traj, lb = evaluate_loss(setup, loss_weights(cfg))
     lb.total.backward()
     grad = torch.cat([p.grad.reshape(-1) for p in setup.saturation.parameters()])  # type: ignore[union-attr]
-    return traj.x.detach(), grad, float(lb.total.detach())
+    return traj.x.detach(), grad, float(lb.total.detach()), traj.detach()
+
+
+def _fields_agree(a: Trajectory, b: Trajectory, tol: float) -> None:
+    """Every tensor field (and diagnostic) of a and b agrees within tol."""
+    pairs = [(f.name, getattr(a, f.name), getattr(b, f.name)) for f in fields(a)]
+    pairs += [(k, v, b.diagnostics[k]) for k, v in a.diagnostics.items()]
+    assert set(a.diagnostics) == set(b.diagnostics)
+    for name, u, v in pairs:
+        if isinstance(u, Tensor):
+            assert u.shape == v.shape, name
+            assert float((u.double() - v.double()).abs().max()) < tol, name
 
 
 def test_otter_fused_matches_torchdiffeq_rk4() -> None:
-    x_f, g_f, loss_f = _otter("fused", 20.0)
-    x_t, g_t, loss_t = _otter("torchdiffeq", 20.0)
+    x_f, g_f, loss_f, _ = _otter("fused", 20.0)
+    x_t, g_t, loss_t, _ = _otter("torchdiffeq", 20.0)
     assert float((x_f - x_t).abs().max()) < 1e-9
     assert abs(loss_f - loss_t) < 1e-9 * abs(loss_t)
     assert float((g_f - g_t).norm() / g_t.norm()) < 1e-9
+
+
+def test_otter_trajectory_from_the_solver_records_equals_the_recomputed_one() -> None:
+    # fused: the guidance fields come from the compiled stage's records and ε is re-evaluated
+    # under the loss's graph; torchdiffeq: trajectory() evaluates the guidance law itself
+    traj_f, traj_t = _otter("fused", 20.0)[3], _otter("torchdiffeq", 20.0)[3]
+    _fields_agree(traj_f, traj_t, 1e-8)
+    assert bool((~traj_f.nominal).any()) and bool(traj_f.nominal.any())  # both sides seen
+
+
+def test_records_only_for_closed_loops_that_have_them() -> None:
+    system, x0, t = _linear()
+    with torch.no_grad():
+        xs, rec = FusedRK4(system, 0.05).solve_with_record(x0, t)
+    assert rec is None and xs.shape == (21, 2, 3)
 
 
 def test_unicycle_sees_data_changed_in_place_and_replaced() -> None:
@@ -184,6 +211,10 @@ def test_unicycle_sees_data_changed_in_place_and_replaced() -> None:
 
     p0, r0 = both()
     assert float((p0 - r0).abs().max()) < 1e-9
+    with torch.no_grad():  # the fused trajectory's guidance fields come from its records
+        _, rec = fused.fused.solve_with_record(fused.x0, fused.t)
+        assert rec is not None and rec.shape == (31, 3, 12)
+        _fields_agree(run_setup(fused), run_setup(eager), 1e-9)
     for s in (fused, eager):  # in place: obstacles 3 m further north
         s.system.obstacles[..., 0] += 3.0  # type: ignore[index,operator]
     p1, r1 = both()

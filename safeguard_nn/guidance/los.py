@@ -21,6 +21,7 @@ __all__ = [
     "los_vector",
     "nominal_guidance",
     "path_errors",
+    "path_errors_at",
     "path_speed",
     "theta_rate",
 ]
@@ -29,6 +30,18 @@ __all__ = [
 def path_errors(p: Tensor, p_r: Tensor, tau: Tensor) -> Tensor:
     """Along- and cross-track errors ε = R(τ)ᵀ (p − p_r), eq. (5); shape (..., 2) [m]."""
     return rotate_T(tau, p - p_r)
+
+
+def path_errors_at(path: Path, p: Tensor, theta: Tensor) -> Tensor:
+    """ε of eq. (5) at positions p (..., S, 2) [m] and path parameters θ (..., S) of ``path``."""
+    p_r, _, tau = _path_frame(path, theta)
+    return path_errors(p, p_r, tau)
+
+
+def _path_frame(path: Path, theta: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+    """p_r(θ), p_r'(θ) and the unit tangent τ(θ) of eq. (2)."""
+    p_r, dp_r = path.evaluate(theta)
+    return p_r, dp_r, dp_r / dp_r.norm(dim=-1, keepdim=True)
 
 
 def los_vector(eps2: Tensor, lookahead: float | Tensor) -> Tensor:
@@ -94,8 +107,7 @@ def nominal_guidance(
         lookahead: Δ > 0 [m].
         mu: gradient-feedback gain μ ≥ 0.
     """
-    p_r, dp_r = path.evaluate(theta)
-    tau = dp_r / dp_r.norm(dim=-1, keepdim=True)
+    p_r, dp_r, tau = _path_frame(path, theta)
     eps = path_errors(p, p_r, tau)
     z_delta = los_vector(eps[..., 1], lookahead)
     course = los_course(z_delta, tau)
