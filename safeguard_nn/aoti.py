@@ -49,6 +49,7 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
+from safeguard_nn import aoti_wrapper
 from safeguard_nn.aoti_wrapper import rewriting_wrappers
 
 log = logging.getLogger(__name__)
@@ -395,7 +396,7 @@ def _prune(gm: torch.fx.GraphModule, leading: int) -> list[int]:
 
 def _key(gm: torch.fx.GraphModule, args: Sequence[Tensor]) -> str:
     h = hashlib.sha256()
-    h.update(f"{_CACHE_VERSION}|{_machine()}|".encode())
+    h.update(f"{_CACHE_VERSION}|{aoti_wrapper.VERSION}|{_machine()}|".encode())
     h.update(gm.code.encode())
     for name, buf in sorted({**dict(gm.named_buffers()), **_constants(gm)}.items()):
         h.update(name.encode())
@@ -457,9 +458,13 @@ def _aoti_inner(gm: torch.fx.GraphModule, args: Sequence[Tensor], what: str) -> 
         fd, tmp = tempfile.mkstemp(suffix=".pt2", dir=path.parent)
         os.close(fd)
         try:
-            with rewriting_wrappers() as removed:
+            try:
+                with rewriting_wrappers() as removed:
+                    torch._inductor.aoti_compile_and_package(ep, package_path=tmp)
+                log.debug("AOTInductor: %s tensor handles per call removed", removed)
+            except Exception as err:  # the rewrite is an optimisation: never the reason to fail
+                log.warning("AOTInductor: rewritten wrapper failed (%s); compiling it as is", err)
                 torch._inductor.aoti_compile_and_package(ep, package_path=tmp)
-            log.debug("AOTInductor: %s tensor handles per call removed from the wrapper", removed)
             os.replace(tmp, path)
         finally:
             if os.path.exists(tmp):

@@ -134,27 +134,36 @@ class OtterClosedLoop(nn.Module):
         zero = torch.zeros_like(th)
         return torch.cat((x_otter, th.unsqueeze(-1).to(x_otter.dtype), zero.unsqueeze(-1)), -1)
 
-    def trajectory(self, t: Tensor, xs: Tensor, rec: Tensor | None = None) -> Trajectory:
+    def trajectory(
+        self, t: Tensor, xs: Tensor, rec: Tensor | None = None, constant_guidance: bool = False
+    ) -> Trajectory:
         """Assemble the :class:`Trajectory` of solver output xs (N, S, 15) at times t (N,).
 
-        ``rec`` (N, S, 13): the guidance records of the solver's own evaluations at xs
-        (:meth:`forward_with_record`), used instead of evaluating the guidance again. They
-        carry no gradient: under a recorded graph ε is then re-evaluated from (p, θ) (eq. 5),
-        so every field that is a function of the state alone (x, p, θ, ε, course, heading,
-        turn rate, speed) stays differentiable, while the guidance outputs (course command,
-        κ̄, B, σ, z_o, θ̇, u₆) are constants of the graph.
+        Args:
+            t: output times [s], (N,).
+            xs: solver output (N, S, 15).
+            rec: the guidance records (N, S, 13) of the solver's own evaluations at xs
+                (:meth:`forward_with_record`), used instead of evaluating the guidance law
+                again when no gradient is recorded. Under a recorded graph the guidance is
+                evaluated here (every field differentiable), unless ``constant_guidance``.
+            constant_guidance: under a recorded graph, take the guidance outputs (course
+                command, κ̄, B, σ, 𝒩, z_o, θ̇, u₆) from ``rec`` as constants of the graph and
+                re-evaluate only ε from (p, θ) (eq. 5): the fields that are functions of the
+                state (x, p, θ, ε, course, heading, turn rate, speed) keep their gradients.
+                The training loss (25)–(28) needs no more
+                (:func:`~safeguard_nn.training.evaluate_loss`).
         """
         xo, theta, nu, heading, vel_ned = self._parts(xs)
         p = xo[..., OtterState.NE]
-        if rec is None:
+        recording = torch.is_grad_enabled() and xs.requires_grad
+        if rec is None or (recording and not constant_guidance):
             g = guide_in_blocks(self.guide, xs)
             u6 = self._inputs(xs, g)[1]
             r = record.from_guidance(g, (u6,))
+            eps = r.eps
         else:
             r = record.unpack(rec)
-        eps = r.eps
-        if rec is not None and torch.is_grad_enabled() and xs.requires_grad:
-            eps = path_errors_at(self.path, p, theta)
+            eps = path_errors_at(self.path, p, theta) if recording else r.eps
         u1 = self.surge_force.to(xs.dtype).expand_as(theta)
         return Trajectory(
             t=t,

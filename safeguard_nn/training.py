@@ -91,11 +91,18 @@ def loss_weights(cfg: DictConfig) -> LossWeights:
         raise ConfigError(str(err)) from err
 
 
-def run_setup(setup: SimulationSetup) -> Trajectory:
-    """Simulate a :class:`SimulationSetup` (with its fused integrator when it has one)."""
+def run_setup(setup: SimulationSetup, constant_guidance: bool = False) -> Trajectory:
+    """Simulate a :class:`SimulationSetup` (with its fused integrator when it has one).
+
+    ``constant_guidance``: with the fused integrator and a recorded graph, the trajectory's
+    guidance outputs are the solver's records, without gradient (the closed loop's
+    ``trajectory``); the default differentiates every field.
+    """
     if setup.fused is not None:
         xs, rec = setup.fused.solve_with_record(setup.x0, setup.t)
-        return setup.system.trajectory(setup.t, xs, rec)  # type: ignore[operator]
+        return setup.system.trajectory(  # type: ignore[operator]
+            setup.t, xs, rec, constant_guidance=constant_guidance
+        )
     return simulate(
         setup.rhs,  # type: ignore[arg-type]
         setup.x0,
@@ -109,8 +116,14 @@ def run_setup(setup: SimulationSetup) -> Trajectory:
 
 
 def evaluate_loss(setup: SimulationSetup, weights: LossWeights) -> tuple[Trajectory, LossBreakdown]:
-    """Simulate and evaluate the loss (28) (with gradients if the saturation has parameters)."""
-    traj = run_setup(setup)
+    """Simulate and evaluate the loss (28) (with gradients if the saturation has parameters).
+
+    The loss differentiates only ε, ω and p (and reads the membership of 𝒩), so the
+    trajectory is assembled with ``constant_guidance=True``: with the fused integrator its
+    guidance outputs (course command, σ, B, u₆, ...) carry no gradient. For a loss of your own
+    on those fields use :func:`run_setup`.
+    """
+    traj = run_setup(setup, constant_guidance=True)
     return traj, closed_loop_loss(traj, weights, setup.scenarios.obstacles)
 
 

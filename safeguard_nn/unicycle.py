@@ -93,13 +93,16 @@ class UnicycleClosedLoop(nn.Module):
         th = self.path.project(p0) if theta0 is None else theta0.to(p0.dtype)
         return UnicycleState.pack(p0, th)
 
-    def trajectory(self, t: Tensor, xs: Tensor, rec: Tensor | None = None) -> Trajectory:
+    def trajectory(
+        self, t: Tensor, xs: Tensor, rec: Tensor | None = None, constant_guidance: bool = False
+    ) -> Trajectory:
         """Assemble the :class:`Trajectory` of solver output xs (N, S, 3) at times t (N,).
 
         ``rec`` (N, S, 12): the guidance records of the solver's own evaluations at xs
         (:meth:`forward_with_record`), used instead of evaluating the guidance again when no
-        gradient is recorded. Under a recorded graph the guidance is evaluated here, so that
-        the course and its rate (the loss's turn rate) are differentiable.
+        gradient is recorded. Under a recorded graph the guidance is always evaluated here
+        (``constant_guidance`` has no effect): the unicycle's course and its rate, the loss's
+        turn rate, are outputs of the guidance law.
         """
         if rec is None or (torch.is_grad_enabled() and xs.requires_grad):
             r = record.from_guidance(guide_in_blocks(self.guide, xs))

@@ -2,9 +2,11 @@
 
 * on a hand-written ``run_impl`` in the generated code's form: which buffers become pointers
   (byte offsets into their pool, element offsets of views times the element size), which keep
-  their handles (extern kernels, outputs, the bases of kept views, both names of a move);
-* a compiled graph with concatenations (views) and a matrix product (extern kernel): the
-  rewrite removes handles, and the package computes what eager PyTorch computes.
+  their handles (extern kernels, outputs, the bases of kept views, both names of a move,
+  anything not in pool memory, views of unknown element size);
+* a compiled graph with concatenations (views) and matrix products (extern kernels), with and
+  without memory planning: the rewrite removes handles (only with planning: pointers go only
+  into pools), and the package computes what eager PyTorch computes.
 """
 
 from __future__ import annotations
@@ -13,7 +15,9 @@ import re
 import tempfile
 from pathlib import Path
 
+import pytest
 import torch
+import torch._inductor.config as inductor_config
 from torch import Tensor
 from torch.fx.experimental.proxy_tensor import make_fx
 
@@ -85,6 +89,34 @@ def test_buffers_of_extern_kernels_and_outputs_keep_their_handles() -> None:
     assert "buf4.reset();" in code and "buf3.reset();" in code
 
 
+EDGES = """\
+void AOTInductorModel::run_impl(AtenTensorHandle* input_handles) {
+    auto buf1 = std::move(buf0);  // reuse
+    auto buf2 = wrap_with_raii_handle_if_needed(reinterpret_tensor_wrapper(arg0_1, 2, int_array_4, int_array_5, 0L));  // alias
+    AtenTensorHandle tmp_tensor_handle_0;
+    AOTI_TORCH_ERROR_CODE_CHECK(aoti_torch__alloc_from_pool(pool1, 64L, cached_torch_dtype_float32, 2, int_array_2, int_array_3, &tmp_tensor_handle_0));
+    auto buf3 = RAIIAtenTensorHandle(tmp_tensor_handle_0);
+    auto buf4 = wrap_with_raii_handle_if_needed(reinterpret_tensor_wrapper(buf3, 2, int_array_4, int_array_5, 5L));  // alias
+    auto buf5 = wrap_with_raii_handle_if_needed(reinterpret_tensor_wrapper(buf3, 2, int_array_4, int_array_5, 2L));  // alias
+    auto buf6 = wrap_with_raii_handle_if_needed(reinterpret_tensor_wrapper(buf5, 1, int_array_4, int_array_5, 1L));  // alias
+    cpp_fused_0((float*)(buf1.data_ptr()), (float*)(buf2.data_ptr()), (float*)(buf5.data_ptr()), (const float*)(buf6.data_ptr()));
+    buf5.reset();
+} // AOTInductorModel::run_impl
+"""  # noqa: E501
+
+
+def test_pointers_only_into_pool_memory_and_only_with_known_element_sizes() -> None:
+    code, removed = slim_wrapper(EDGES)
+    # buf1: a move of a buffer that is not from a pool; buf2: a view of an input; buf4: an
+    # element offset without a typed use (size unknown); buf3 is its base, so kept too
+    for name in ("buf1", "buf2", "buf3", "buf4"):
+        assert _ptr(code, name) is None, name
+    assert removed == 2  # buf5 (float: 2 × 4 bytes) and buf6, a view of a view
+    assert _ptr(code, "buf5") == "static_cast<char*>(buf3.data_ptr()) + 8"
+    assert _ptr(code, "buf6") == "static_cast<char*>(buf5_p) + 4"
+    assert "buf5.reset();" not in code and "\n    \n" not in code
+
+
 def test_code_without_run_impl_or_without_candidates_is_unchanged() -> None:
     assert slim_wrapper("int main() { return 0; }") == ("int main() { return 0; }", 0)
     # data pointers handed to something that is not a typed kernel argument: all kept
@@ -92,11 +124,13 @@ def test_code_without_run_impl_or_without_candidates_is_unchanged() -> None:
     assert slim_wrapper(opaque) == (opaque, 0)
 
 
-def test_a_rewritten_package_computes_what_eager_pytorch_computes() -> None:
+@pytest.mark.parametrize("planning", [True, False])
+def test_a_rewritten_package_computes_what_eager_pytorch_computes(planning: bool) -> None:
     def f(x: Tensor, w: Tensor) -> tuple[Tensor, Tensor]:
         a = torch.stack((x[:, 0] * 2.0, x[:, 1].sin(), x[:, 2] * x[:, 0]), dim=-1)
         b = torch.cat((a, x[:, 3:] + 1.0), dim=-1)
-        h = torch.tanh(b @ w)
+        h = torch.sigmoid(b @ w) * (b @ w)  # matrix products (extern kernels) and reuses
+        h = torch.tanh(torch.addmm(x[:, :4], h, w[:4])) + h
         return torch.cat((h, b.cos()), dim=-1), b.sum(-1)
 
     gen = torch.Generator().manual_seed(0)
@@ -105,7 +139,7 @@ def test_a_rewritten_package_computes_what_eager_pytorch_computes() -> None:
     ep = torch.export.export(make_fx(f)(x, w), (x, w), strict=False)
     with tempfile.TemporaryDirectory() as tmp:
         path = str(Path(tmp) / "f.pt2")
-        with rewriting_wrappers() as removed:
+        with rewriting_wrappers() as removed, inductor_config.patch(memory_planning=planning):
             torch._inductor.aoti_compile_and_package(ep, package_path=path)
         run = torch._inductor.aoti_load_package(path).loader.run
         x2 = torch.randn(7, 5, dtype=torch.float64, generator=gen)
@@ -113,4 +147,4 @@ def test_a_rewritten_package_computes_what_eager_pytorch_computes() -> None:
             got, want = run([xi, w]), f(xi, w)
             for g, e in zip(got, want, strict=True):
                 assert float((g - e).abs().max()) < 1e-13
-    assert len(removed) == 1 and removed[0] > 0
+    assert len(removed) == 1 and (removed[0] > 0) == planning  # pointers only into pools
