@@ -121,8 +121,8 @@ def test_metric_checks() -> None:
 def _patched(monkeypatch: pytest.MonkeyPatch, module: object, edit: object) -> None:
     real = training.run_setup
 
-    def run(setup: object) -> Trajectory:
-        traj = real(setup)  # type: ignore[arg-type]
+    def run(setup: object, **kw: bool) -> Trajectory:
+        traj = real(setup, **kw)  # type: ignore[arg-type]
         edit(traj)  # type: ignore[operator]
         return traj
 
