@@ -32,6 +32,7 @@ __all__ = [
     "quat_multiply",
     "quat_normalize",
     "quat_rate",
+    "rotate_vector",
     "rotation_matrix",
 ]
 
@@ -105,6 +106,25 @@ def rotation_matrix(q: Tensor) -> Tensor:
         torch.stack((2.0 * (xz - wy), 2.0 * (yz + wx), ww - xx - yy + zz), dim=-1),
     )
     return torch.stack(rows, dim=-2) / n[..., None, None]
+
+
+def rotate_vector(q: Tensor, v: Tensor) -> Tensor:
+    """R(q) v (..., 3) for quaternions q (..., 4) and vectors v (..., 3), BODY → NED.
+
+    The same numbers as ``rotation_matrix(q) @ v`` (the same homogeneous form divided by
+    ``qᵀq``) without building the (..., 3, 3) matrix: on a whole trajectory (73,000 states) the
+    matrix and its product are the larger part of the work.
+    """
+    w, x, y, z = q.unbind(-1)
+    a, b, c = v.unbind(-1)
+    ww, xx, yy, zz = w * w, x * x, y * y, z * z
+    n = ww + xx + yy + zz
+    wx, wy, wz = w * x, w * y, w * z
+    xy, xz, yz = x * y, x * z, y * z
+    north = (ww + xx - yy - zz) * a + 2.0 * (xy - wz) * b + 2.0 * (xz + wy) * c
+    east = 2.0 * (xy + wz) * a + (ww - xx + yy - zz) * b + 2.0 * (yz - wx) * c
+    down = 2.0 * (xz - wy) * a + 2.0 * (yz + wx) * b + (ww - xx - yy + zz) * c
+    return torch.stack((north, east, down), dim=-1) / n.unsqueeze(-1)
 
 
 def euler_from_rotation_matrix(R: Tensor) -> tuple[Tensor, Tensor, Tensor]:

@@ -20,6 +20,7 @@ from safeguard_nn.quaternion import (
     quat_multiply,
     quat_normalize,
     quat_rate,
+    rotate_vector,
     rotation_matrix,
 )
 
@@ -179,3 +180,23 @@ def test_norm_preserved_over_100s_autopilot_zigzag() -> None:
     assert ss[..., OtterState.R].abs().max() > 0.1
     norm_err = (ss[..., OtterState.QUAT].norm(dim=-1) - 1.0).abs().max()
     assert norm_err < 1e-9, f"max | |q| - 1 | = {float(norm_err):.3g}"
+
+
+def test_rotate_vector_is_the_quaternion_sandwich_also_off_the_unit_sphere() -> None:
+    # independent reference: v' = q ⊗ (0, v) ⊗ q* / |q|² (the Hamilton-product form of a
+    # rotation, valid for any non-zero q), against the matrix-free R(q) v of rotate_vector
+    g = torch.Generator().manual_seed(11)
+    q = torch.randn(64, 4, generator=g, dtype=torch.float64)
+    q = (
+        q
+        / q.norm(dim=-1, keepdim=True)
+        * (0.5 + torch.rand(64, 1, generator=g, dtype=torch.float64))
+    )
+    v = torch.randn(64, 3, generator=g, dtype=torch.float64)
+    pure = torch.cat((torch.zeros(64, 1, dtype=torch.float64), v), dim=-1)
+    ref = quat_multiply(quat_multiply(q, pure), quat_conjugate(q))[:, 1:] / (q * q).sum(
+        -1, keepdim=True
+    )
+    torch.testing.assert_close(rotate_vector(q, v), ref, atol=1e-13, rtol=0)
+    by_matrix = (rotation_matrix(q) @ v.unsqueeze(-1)).squeeze(-1)
+    torch.testing.assert_close(rotate_vector(q, v), by_matrix, atol=1e-13, rtol=0)

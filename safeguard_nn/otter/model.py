@@ -42,6 +42,7 @@ from safeguard_nn.quaternion import (
     euler_from_rotation_matrix,
     quat_from_euler,
     quat_rate,
+    rotate_vector,
     rotation_matrix,
 )
 
@@ -285,8 +286,7 @@ class Otter(nn.Module):
     @staticmethod
     def velocity_ned(x: Tensor) -> Tensor:
         """Velocity over ground in NED, R(q)(u, v, w) (..., 3) [m/s]."""
-        R = rotation_matrix(x[..., OtterState.QUAT])
-        return matvec(R, x[..., OtterState.LINEAR])
+        return rotate_vector(x[..., OtterState.QUAT], x[..., OtterState.LINEAR])
 
     @staticmethod
     def heading_vector(x: Tensor) -> Tensor:
