@@ -148,7 +148,7 @@ def test_tensor_slots_refuse_tensors_in_containers() -> None:
 
 
 @cache
-def _otter(engine: str, horizon: float) -> tuple[Tensor, Tensor, float, Trajectory]:
+def _otter(engine: str, horizon: float) -> tuple[Tensor, Tensor, float, Trajectory, Trajectory]:
     overrides = [f"sim.horizon_s={horizon}", f"sim.samples={int(horizon * 10) + 1}"]
     if engine == "torchdiffeq":
         overrides += ["sim.compile=false"]
@@ -159,7 +159,9 @@ def _otter(engine: str, horizon: float) -> tuple[Tensor, Tensor, float, Trajecto
     traj, lb = evaluate_loss(setup, loss_weights(cfg))
     lb.total.backward()
     grad = torch.cat([p.grad.reshape(-1) for p in setup.saturation.parameters()])  # type: ignore[union-attr]
-    return traj.x.detach(), grad, float(lb.total.detach()), traj.detach()
+    with torch.no_grad():  # fused: every guidance field from the records, ε included
+        plain = run_setup(setup)
+    return traj.x.detach(), grad, float(lb.total.detach()), traj.detach(), plain
 
 
 def _fields_agree(a: Trajectory, b: Trajectory, tol: float) -> None:
@@ -174,19 +176,21 @@ def _fields_agree(a: Trajectory, b: Trajectory, tol: float) -> None:
 
 
 def test_otter_fused_matches_torchdiffeq_rk4() -> None:
-    x_f, g_f, loss_f, _ = _otter("fused", 20.0)
-    x_t, g_t, loss_t, _ = _otter("torchdiffeq", 20.0)
+    x_f, g_f, loss_f, *_ = _otter("fused", 20.0)
+    x_t, g_t, loss_t, *_ = _otter("torchdiffeq", 20.0)
     assert float((x_f - x_t).abs().max()) < 1e-9
     assert abs(loss_f - loss_t) < 1e-9 * abs(loss_t)
     assert float((g_f - g_t).norm() / g_t.norm()) < 1e-9
 
 
 def test_otter_trajectory_from_the_solver_records_equals_the_recomputed_one() -> None:
-    # fused: the guidance fields come from the compiled stage's records and ε is re-evaluated
-    # under the loss's graph; torchdiffeq: trajectory() evaluates the guidance law itself
-    traj_f, traj_t = _otter("fused", 20.0)[3], _otter("torchdiffeq", 20.0)[3]
-    _fields_agree(traj_f, traj_t, 1e-8)
-    assert bool((~traj_f.nominal).any()) and bool(traj_f.nominal.any())  # both sides seen
+    # fused: under the loss's graph (constant_guidance) the guidance fields come from the
+    # compiled stage's records and ε is re-evaluated; without a graph every field comes from
+    # the records. torchdiffeq: trajectory() evaluates the guidance law itself
+    fused, eager = _otter("fused", 20.0), _otter("torchdiffeq", 20.0)
+    for traj_f, traj_t in ((fused[3], eager[3]), (fused[4], eager[4])):
+        _fields_agree(traj_f, traj_t, 1e-8)
+        assert bool((~traj_f.nominal).any()) and bool(traj_f.nominal.any())  # both sides
 
 
 def test_records_only_for_closed_loops_that_have_them() -> None:
