@@ -27,7 +27,7 @@ autonomous, so f is traced at t = 0.
 Compiled packages are cached on disk under ``$SAFEGUARD_NN_CACHE_DIR`` (default
 ``~/.cache/safeguard_nn/aoti``), keyed by the traced graph, every constant in it, the input
 shapes and dtypes, the CPU's vector ISA, the thread count and the torch version; a cold compile
-takes ≈ 18 s (stage) + 25 s (VJP) on two cores for the Otter closed loop, a warm start (trace +
+takes ≈ 17 s (stage) + 23 s (VJP) on two cores for the Otter closed loop, a warm start (trace +
 load) ≈ 5 s. Delete the folder to reclaim its space (a few MB per shape).
 """
 
