@@ -350,12 +350,20 @@ def _aoti_inner(gm: torch.fx.GraphModule, args: Sequence[Tensor], what: str) -> 
         fd, tmp = tempfile.mkstemp(suffix=".pt2", dir=path.parent)
         os.close(fd)
         try:
+            removed: list[int] = []
             try:
                 with rewriting_wrappers() as removed:
                     torch._inductor.aoti_compile_and_package(ep, package_path=tmp)
                 log.debug("AOTInductor: %s tensor handles per call removed", removed)
             except Exception as err:  # the rewrite is an optimisation: never the reason to fail
-                log.warning("AOTInductor: rewritten wrapper failed (%s); compiling it as is", err)
+                if not any(removed):
+                    raise  # nothing was rewritten: the rewrite is not the cause
+                log.warning(
+                    "AOTInductor: the rewritten wrapper failed (%s); %s is compiled and cached "
+                    "as generated (slower; delete it to retry)",
+                    err,
+                    path.name,
+                )
                 torch._inductor.aoti_compile_and_package(ep, package_path=tmp)
             os.replace(tmp, path)
         finally:

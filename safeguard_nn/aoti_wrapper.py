@@ -4,8 +4,8 @@ AOTInductor's CPU wrapper represents every intermediate buffer as a tensor handl
 buffer taken from a memory-planning pool (``aoti_torch__alloc_from_pool``) and one per view of
 a concatenation or reused buffer (``reinterpret_tensor_wrapper``), each a heap-allocated
 ``TensorImpl`` that is created and destroyed on every call. The fused kernels only read the
-handle's data pointer, so for the closed loop's right-hand side (≈ 150 handles) and its VJP
-(≈ 225) this bookkeeping was ≈ 0.2 µs per handle, a third of a call (docs/benchmarks.md).
+handle's data pointer, so for the closed loop's stage (166 handles) and its VJP (234) this
+bookkeeping was ≈ 0.2 µs per handle, about a third of a call (docs/benchmarks.md).
 
 :func:`slim_wrapper` rewrites the generated ``run_impl`` so that every buffer whose only uses
 are data pointers handed to fused kernels becomes a raw pointer into its pool (or into the

@@ -111,9 +111,10 @@ def rotation_matrix(q: Tensor) -> Tensor:
 def rotate_vector(q: Tensor, v: Tensor) -> Tensor:
     """R(q) v (..., 3) for quaternions q (..., 4) and vectors v (..., 3), BODY → NED.
 
-    The same numbers as ``rotation_matrix(q) @ v`` (the same homogeneous form divided by
-    ``qᵀq``) without building the (..., 3, 3) matrix: on a whole trajectory (73,000 states) the
-    matrix and its product are the larger part of the work.
+    ``rotation_matrix(q) @ v`` to rounding (the same homogeneous form, divided by ``qᵀq``
+    after the sum instead of entry by entry) without building the (..., 3, 3) matrix: on a
+    whole trajectory (73,000 states) the matrix and its product are the larger part of the
+    work.
     """
     w, x, y, z = q.unbind(-1)
     a, b, c = v.unbind(-1)

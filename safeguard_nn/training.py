@@ -94,9 +94,10 @@ def loss_weights(cfg: DictConfig) -> LossWeights:
 def run_setup(setup: SimulationSetup, constant_guidance: bool = False) -> Trajectory:
     """Simulate a :class:`SimulationSetup` (with its fused integrator when it has one).
 
-    ``constant_guidance``: with the fused integrator and a recorded graph, the trajectory's
-    guidance outputs are the solver's records, without gradient (the closed loop's
-    ``trajectory``); the default differentiates every field.
+    ``constant_guidance``: with the fused integrator and a recorded graph, the Otter
+    trajectory's guidance outputs are the solver's records, without gradient (the closed
+    loop's ``trajectory``; the unicycle always re-evaluates them); the default differentiates
+    every field.
     """
     if setup.fused is not None:
         xs, rec = setup.fused.solve_with_record(setup.x0, setup.t)
@@ -119,9 +120,10 @@ def evaluate_loss(setup: SimulationSetup, weights: LossWeights) -> tuple[Traject
     """Simulate and evaluate the loss (28) (with gradients if the saturation has parameters).
 
     The loss differentiates only ε, ω and p (and reads the membership of 𝒩), so the
-    trajectory is assembled with ``constant_guidance=True``: with the fused integrator its
-    guidance outputs (course command, σ, B, u₆, ...) carry no gradient. For a loss of your own
-    on those fields use :func:`run_setup`.
+    trajectory is assembled with ``constant_guidance=True``: with the fused integrator the
+    Otter's guidance outputs (course command, σ, B, u₆, ...) carry no gradient (the unicycle's
+    course and turn rate are guidance outputs, so it re-evaluates them). For a loss of your
+    own on those fields use :func:`run_setup`.
     """
     traj = run_setup(setup, constant_guidance=True)
     return traj, closed_loop_loss(traj, weights, setup.scenarios.obstacles)

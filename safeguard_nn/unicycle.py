@@ -98,11 +98,15 @@ class UnicycleClosedLoop(nn.Module):
     ) -> Trajectory:
         """Assemble the :class:`Trajectory` of solver output xs (N, S, 3) at times t (N,).
 
-        ``rec`` (N, S, 12): the guidance records of the solver's own evaluations at xs
-        (:meth:`forward_with_record`), used instead of evaluating the guidance again when no
-        gradient is recorded. Under a recorded graph the guidance is always evaluated here
-        (``constant_guidance`` has no effect): the unicycle's course and its rate, the loss's
-        turn rate, are outputs of the guidance law.
+        Args:
+            t: output times [s], (N,).
+            xs: solver output (N, S, 3): positions [m] and θ.
+            rec: the guidance records (N, S, 12) of the solver's own evaluations at xs
+                (:meth:`forward_with_record`), used instead of evaluating the guidance again
+                when no gradient is recorded.
+            constant_guidance: no effect: under a recorded graph the guidance is always
+                evaluated here, because the unicycle's course and its rate (the loss's turn
+                rate) are outputs of the guidance law.
         """
         if rec is None or (torch.is_grad_enabled() and xs.requires_grad):
             r = record.from_guidance(guide_in_blocks(self.guide, xs))

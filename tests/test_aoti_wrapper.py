@@ -4,6 +4,7 @@
   (byte offsets into their pool, element offsets of views times the element size), which keep
   their handles (extern kernels, outputs, the bases of kept views, both names of a move,
   anything not in pool memory, views of unknown element size);
+* the compile falls back to the generated wrapper only when the rewrite changed something;
 * a compiled graph with concatenations (views) and matrix products (extern kernels), with and
   without memory planning: the rewrite removes handles (only with planning: pointers go only
   into pools), and the package computes what eager PyTorch computes.
@@ -13,6 +14,8 @@ from __future__ import annotations
 
 import re
 import tempfile
+from collections.abc import Callable, Iterator
+from contextlib import AbstractContextManager, contextmanager
 from pathlib import Path
 
 import pytest
@@ -148,3 +151,39 @@ def test_a_rewritten_package_computes_what_eager_pytorch_computes(planning: bool
             for g, e in zip(got, want, strict=True):
                 assert float((g - e).abs().max()) < 1e-13
     assert len(removed) == 1 and (removed[0] > 0) == planning  # pointers only into pools
+
+
+def test_a_failing_rewritten_compile_is_retried_as_generated_only_if_it_rewrote(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    from safeguard_nn import aoti
+
+    calls: list[int] = []
+
+    def compile_and_package(ep: object, package_path: str) -> None:
+        calls.append(1)
+        if len(calls) == 1:
+            raise RuntimeError("g++ failed")
+        Path(package_path).write_text("package")
+
+    def rewriting(n: int) -> Callable[[], AbstractContextManager[list[int]]]:
+        @contextmanager
+        def ctx() -> Iterator[list[int]]:
+            yield [n]  # the handles "removed" by the rewrite
+
+        return ctx
+
+    monkeypatch.setenv("SAFEGUARD_NN_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(torch._inductor, "aoti_compile_and_package", compile_and_package)
+    monkeypatch.setattr(torch._inductor, "aoti_load_package", lambda path: path)
+    monkeypatch.setattr(torch.export, "export", lambda *a, **k: None)
+    gm = make_fx(lambda x: x * 2.0)(torch.ones(3))
+    monkeypatch.setattr(aoti, "rewriting_wrappers", rewriting(0))  # nothing rewritten: raise
+    with pytest.raises(RuntimeError, match="g\\+\\+ failed"):
+        aoti._aoti_inner(gm, [torch.ones(3)], "t1")
+    calls.clear()
+    monkeypatch.setattr(aoti, "rewriting_wrappers", rewriting(7))  # rewritten: compiled as is
+    with caplog.at_level("WARNING", logger="safeguard_nn.aoti"):
+        out = aoti._aoti_inner(gm, [torch.ones(3)], "t2")
+    assert len(calls) == 2 and Path(out).read_text() == "package"
+    assert "compiled and cached as generated" in caplog.text
