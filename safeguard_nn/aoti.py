@@ -181,13 +181,18 @@ def has_record(system: nn.Module) -> bool:
     return callable(getattr(system, "forward_with_record", None))
 
 
-def _rhs_fn(system: nn.Module, slots: TensorSlots, x: Tensor) -> Callable[..., Tensor]:
+def _rhs_fn(
+    system: nn.Module, slots: TensorSlots, x: Tensor, record: bool = False
+) -> Callable[..., tuple[Tensor, ...]]:
+    """``rhs(x, *slot_tensors) -> (f(x),)``, or ``(f(x), record(x))`` with ``record``, at t = 0."""
     t0 = torch.zeros((), dtype=x.dtype, device=x.device)
 
-    def rhs(x: Tensor, *tensors: Tensor) -> Tensor:
+    def rhs(x: Tensor, *tensors: Tensor) -> tuple[Tensor, ...]:
         with slots.swapped(tensors):
-            out: Tensor = system(t0, x)
-        return out
+            if record:
+                f, rec = system.forward_with_record(t0, x)  # type: ignore[operator]
+                return f, rec
+            return (system(t0, x),)
 
     return rhs
 
@@ -213,17 +218,13 @@ def _trace_stage(
     ``leading`` and ``values``."""
     from torch.fx.experimental.proxy_tensor import make_fx
 
-    t0 = torch.zeros((), dtype=leading[0].dtype, device=leading[0].device)
+    rhs = _rhs_fn(system, slots, leading[0], record=has_record(system))
 
     def stage(
         y: Tensor, k1: Tensor, k2: Tensor, k3: Tensor, k4: Tensor, w: Tensor, *tensors: Tensor
     ) -> tuple[Tensor, ...]:
         ys = y + _combine(w, (k1, k2, k3, k4))
-        with slots.swapped(tensors):
-            if has_record(system):
-                f, rec = system.forward_with_record(t0, ys)  # type: ignore[operator]
-                return ys, f, rec
-            return ys, system(t0, ys)
+        return (ys, *rhs(ys, *tensors))
 
     with torch.no_grad():
         return make_fx(stage, tracing_mode="fake")(*leading, *values)
@@ -262,7 +263,7 @@ def _trace_vjp(
             full = list(tensors)
             for i, g in zip(grad_idx, grad_tensors, strict=True):
                 full[i] = g
-            return rhs(x, *full)
+            return rhs(x, *full)[0]
 
         _, pull = torch.func.vjp(f, x, *(tensors[i] for i in grad_idx))[:2]
         grads = pull(_combine(w, (a, g_a, g_b, g_c)))

@@ -159,10 +159,11 @@ class OtterClosedLoop(nn.Module):
         if rec is None or (recording and not constant_guidance):
             g = guide_in_blocks(self.guide, xs)
             u6 = self._inputs(xs, g)[1]
-            r = record.from_guidance(g, (u6,))
+            r = record.from_guidance(g)
             eps = r.eps
         else:
             r = record.unpack(rec)
+            u6 = r.extra[..., 0]
             eps = path_errors_at(self.path, p, theta) if recording else r.eps
         u1 = self.surge_force.to(xs.dtype).expand_as(theta)
         return Trajectory(
@@ -180,6 +181,6 @@ class OtterClosedLoop(nn.Module):
             heading=angle(heading),
             turn_rate=nu[..., 5],
             speed=safe_norm(vel_ned),
-            inputs=torch.stack((u1, r.extra[..., 0]), dim=-1),
+            inputs=torch.stack((u1, u6), dim=-1),
             diagnostics={"theta_dot": r.theta_dot, "z_o": r.z_o, "nu": nu},
         )

@@ -56,9 +56,9 @@ def pack(g: SafeGuidance, extra: Sequence[Tensor] = ()) -> Tensor:
     return torch.cat(columns, dim=-1)
 
 
-def from_guidance(g: SafeGuidance, extra: Sequence[Tensor] = ()) -> GuidanceRecord:
-    """The fields of :func:`pack` taken from ``g`` directly (no copies, gradients kept)."""
-    cols = [e.unsqueeze(-1) for e in extra]
+def from_guidance(g: SafeGuidance) -> GuidanceRecord:
+    """The guidance fields of :func:`pack` taken from ``g`` directly (no copies, gradients
+    kept; no extra columns)."""
     return GuidanceRecord(
         course=g.course,
         nominal_course=g.nominal.course,
@@ -68,7 +68,7 @@ def from_guidance(g: SafeGuidance, extra: Sequence[Tensor] = ()) -> GuidanceReco
         eps=g.nominal.eps,
         theta_dot=g.nominal.theta_dot,
         z_o=g.z_o,
-        extra=torch.cat(cols, dim=-1) if cols else g.sigma.new_zeros((*g.sigma.shape, 0)),
+        extra=g.sigma.new_zeros((*g.sigma.shape, 0)),
     )
 
 
