@@ -1,6 +1,6 @@
 """Evaluate a guidance variant on a scenario set: ``python evaluate.py [hydra overrides]``.
 
-A thin entry point over :func:`safeguard_nn.evaluation.evaluate`; see docs/configuration.md and
+A thin entry point over :func:`safeguard_nn.evaluation.evaluator.evaluate`; see docs/configuration.md and
 docs/encounters.md. Examples::
 
     python evaluate.py                                          # the shipped model
@@ -15,10 +15,10 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from safeguard_nn.cli import run_cli
-from safeguard_nn.config import register_configs
-from safeguard_nn.evaluation import EvaluationResult, evaluate
-from safeguard_nn.sweep import configure_threads, evaluate_objective
+from safeguard_nn.cli.run import run_cli
+from safeguard_nn.cli.sweep import configure_threads, evaluate_objective
+from safeguard_nn.config.schema import register_configs
+from safeguard_nn.evaluation.evaluator import EvaluationResult, evaluate
 
 register_configs()
 

@@ -1,6 +1,6 @@
 """Train the neural saturation a_φ: ``python train.py [hydra overrides]``.
 
-A thin entry point over :func:`safeguard_nn.training.train`; see docs/configuration.md and, for
+A thin entry point over :func:`safeguard_nn.training.trainer.train`; see docs/configuration.md and, for
 sweeps (``-m``, joblib, SLURM, Optuna), docs/sweeps.md.
 """
 
@@ -13,10 +13,10 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from safeguard_nn.cli import run_cli
-from safeguard_nn.config import register_configs
-from safeguard_nn.sweep import configure_threads, train_objective
-from safeguard_nn.training import TrainingError, TrainResult, train
+from safeguard_nn.cli.run import run_cli
+from safeguard_nn.cli.sweep import configure_threads, train_objective
+from safeguard_nn.config.schema import register_configs
+from safeguard_nn.training.trainer import TrainingError, TrainResult, train
 
 register_configs()
 log = logging.getLogger("safeguard_nn")

@@ -30,9 +30,9 @@ from pathlib import Path
 import torch
 from torch import Tensor
 
-import safeguard_nn.builders as builders_module
-import safeguard_nn.fused_rk4 as fused_module
-from safeguard_nn.builders import build_setup
+import safeguard_nn.config.build as builders_module
+import safeguard_nn.sim._fused.rk4 as fused_module
+from safeguard_nn.config.build import build_setup
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench import compose_cfg, unicycle_overrides  # the bench beside this file

@@ -24,11 +24,11 @@ import pytest
 import torch
 from torch import Tensor
 
-from safeguard_nn.builders import build_scenarios, build_setup
-from safeguard_nn.checkpoint import load_saturation
-from safeguard_nn.saturation import Saturation, TanhSaturation
-from safeguard_nn.scenarios import ScenarioSet
-from safeguard_nn.training import run_setup
+from safeguard_nn.config.build import build_scenarios, build_setup
+from safeguard_nn.saturation.checkpoint import load_saturation
+from safeguard_nn.saturation.laws import Saturation, TanhSaturation
+from safeguard_nn.scenarios.sets import ScenarioSet
+from safeguard_nn.training.trainer import run_setup
 from tests.hydra_config import compose_config
 
 ROOT = Path(__file__).resolve().parents[1]

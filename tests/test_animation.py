@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from safeguard_nn.animation import hull_outline
-from safeguard_nn.builders import ConfigError
-from safeguard_nn.evaluation import evaluate
+from safeguard_nn.config.build import ConfigError
+from safeguard_nn.evaluation.animation import hull_outline
+from safeguard_nn.evaluation.evaluator import evaluate
 from tests.hydra_config import compose_config
 
 # Two mirrored head-on encounters: nominal at t = 0 (8.5° off the obstacle's centre, 20 m away),

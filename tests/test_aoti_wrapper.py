@@ -1,4 +1,4 @@
-"""The handle-free buffer rewrite of AOTInductor wrappers (:mod:`safeguard_nn.aoti_wrapper`).
+"""The handle-free buffer rewrite of AOTInductor wrappers (:mod:`safeguard_nn.sim._fused.wrapper_rewrite`).
 
 * on a hand-written ``run_impl`` in the generated code's form: which buffers become pointers
   (byte offsets into their pool, element offsets of views times the element size), which keep
@@ -24,7 +24,7 @@ import torch._inductor.config as inductor_config
 from torch import Tensor
 from torch.fx.experimental.proxy_tensor import make_fx
 
-from safeguard_nn.aoti_wrapper import rewriting_wrappers, slim_wrapper
+from safeguard_nn.sim._fused.wrapper_rewrite import rewriting_wrappers, slim_wrapper
 
 RUN_IMPL = """\
 // header: buf9 outside run_impl is left alone
@@ -156,7 +156,7 @@ def test_a_rewritten_package_computes_what_eager_pytorch_computes(planning: bool
 def test_a_failing_rewritten_compile_is_retried_as_generated_only_if_it_rewrote(
     monkeypatch: pytest.MonkeyPatch, tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
-    from safeguard_nn import aoti
+    from safeguard_nn.sim._fused import aoti
 
     calls: list[int] = []
 
@@ -183,7 +183,7 @@ def test_a_failing_rewritten_compile_is_retried_as_generated_only_if_it_rewrote(
         aoti._aoti_inner(gm, [torch.ones(3)], "t1")
     calls.clear()
     monkeypatch.setattr(aoti, "rewriting_wrappers", rewriting(7))  # rewritten: compiled as is
-    with caplog.at_level("WARNING", logger="safeguard_nn.aoti"):
+    with caplog.at_level("WARNING", logger="safeguard_nn.sim._fused.aoti"):
         out = aoti._aoti_inner(gm, [torch.ones(3)], "t2")
     assert len(calls) == 2 and Path(out).read_text() == "package"
     assert "compiled and cached as generated" in caplog.text

@@ -13,10 +13,14 @@ import pytest
 import torch
 from torchdiffeq import odeint
 
-from safeguard_nn.geometry import unit
-from safeguard_nn.otter.autopilot import CourseAutopilot, max_yaw_moment, pole_placement_gains
-from safeguard_nn.otter.equilibrium import steady_state
-from safeguard_nn.otter.model import Otter, OtterState
+from safeguard_nn.geometry.plane import unit
+from safeguard_nn.vehicles.otter.autopilot import (
+    CourseAutopilot,
+    max_yaw_moment,
+    pole_placement_gains,
+)
+from safeguard_nn.vehicles.otter.equilibrium import steady_state
+from safeguard_nn.vehicles.otter.model import Otter, OtterState
 from tests.conftest import otter_reference_parameters
 
 F64 = torch.float64
@@ -25,7 +29,7 @@ SURGE_FORCES = [100.0 + 25.0 * k for k in range(9)]  # 100 … 300 N
 STEP_DEG = 30.0
 MAX_OVERSHOOT_DEG = 5.0
 SETTLE_BAND_DEG = 1.0
-SETTLING_TIME_S = 8.0  # documented in safeguard_nn.otter.autopilot
+SETTLING_TIME_S = 8.0  # documented in safeguard_nn.vehicles.otter.autopilot
 
 
 def _ref() -> dict[str, Any]:

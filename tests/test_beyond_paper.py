@@ -11,15 +11,15 @@ import pytest
 import torch
 from torch import Tensor
 
-from safeguard_nn.beyond_paper import bend_comparison, current_comparison, markdown
-from safeguard_nn.builders import ConfigError, build_scenarios, build_setup
-from safeguard_nn.checkpoint import load_checkpoint
-from safeguard_nn.closed_loop import OtterClosedLoop
-from safeguard_nn.currents import apply_current, random_currents
-from safeguard_nn.curved import CIRCLE_RADIUS_M
-from safeguard_nn.otter.model import OtterState
-from safeguard_nn.paths import Path as RefPath
-from safeguard_nn.training import train
+from safeguard_nn.config.build import ConfigError, build_scenarios, build_setup
+from safeguard_nn.geometry.paths import Path as RefPath
+from safeguard_nn.saturation.checkpoint import load_checkpoint
+from safeguard_nn.scenarios.currents import apply_current, random_currents
+from safeguard_nn.scenarios.curved import CIRCLE_RADIUS_M
+from safeguard_nn.studies.currents_and_bends import bend_comparison, current_comparison, markdown
+from safeguard_nn.training.trainer import train
+from safeguard_nn.vehicles.otter.model import OtterState
+from safeguard_nn.vehicles.otter_closed_loop import OtterClosedLoop
 from tests.hydra_config import SHRINK, compose_config
 
 F64 = torch.float64

@@ -7,16 +7,16 @@ import math
 import pytest
 import torch
 
-from safeguard_nn.builders import build_guidance, build_scenarios, build_setup
-from safeguard_nn.closed_loop import OtterClosedLoop, OtterLoopState
-from safeguard_nn.metrics import min_clearance
-from safeguard_nn.otter.autopilot import CourseAutopilot
-from safeguard_nn.otter.equilibrium import steady_state
-from safeguard_nn.otter.model import Otter
-from safeguard_nn.saturation import NeuralSaturation, TanhSaturation
-from safeguard_nn.scenarios import PAPER_OBSTACLE, PAPER_STARTS_EAST_M, PAPER_SURGE_FORCES_N
-from safeguard_nn.simulate import simulate
-from safeguard_nn.training import run_setup
+from safeguard_nn.config.build import build_guidance, build_scenarios, build_setup
+from safeguard_nn.geometry.clearance import min_clearance
+from safeguard_nn.saturation.laws import NeuralSaturation, TanhSaturation
+from safeguard_nn.scenarios.sets import PAPER_OBSTACLE, PAPER_STARTS_EAST_M, PAPER_SURGE_FORCES_N
+from safeguard_nn.sim.solve import simulate
+from safeguard_nn.training.trainer import run_setup
+from safeguard_nn.vehicles.otter.autopilot import CourseAutopilot
+from safeguard_nn.vehicles.otter.equilibrium import steady_state
+from safeguard_nn.vehicles.otter.model import Otter
+from safeguard_nn.vehicles.otter_closed_loop import OtterClosedLoop, OtterLoopState
 from tests.hydra_config import compose_config
 
 F64 = torch.float64

@@ -8,7 +8,7 @@ import pytest
 from hydra.errors import ConfigCompositionException
 from omegaconf.errors import ValidationError
 
-from safeguard_nn.builders import build_saturation, build_scenarios, build_setup
+from safeguard_nn.config.build import build_saturation, build_scenarios, build_setup
 from tests.hydra_config import CONF, SHRINK, compose_config
 
 GROUPS = ["vehicle", "scenario", "saturation", "guidance", "solver", "loss", "optim", "logger"]

@@ -13,14 +13,14 @@ import numpy as np
 import pytest
 import torch
 
-from safeguard_nn.builders import ConfigError, build_scenarios, build_setup
-from safeguard_nn.encounters import load_encounters
-from safeguard_nn.otter.equilibrium import steady_speed
-from safeguard_nn.otter.model import Otter
-from safeguard_nn.otter.parameters import OtterParameters
-from safeguard_nn.random_encounters import MIN_GAP_M, random_encounters
-from safeguard_nn.scenarios import ScenarioSet
-from safeguard_nn.training import run_setup
+from safeguard_nn.config.build import ConfigError, build_scenarios, build_setup
+from safeguard_nn.scenarios.files import load_encounters
+from safeguard_nn.scenarios.random import MIN_GAP_M, random_encounters
+from safeguard_nn.scenarios.sets import ScenarioSet
+from safeguard_nn.training.trainer import run_setup
+from safeguard_nn.vehicles.otter.equilibrium import steady_speed
+from safeguard_nn.vehicles.otter.model import Otter
+from safeguard_nn.vehicles.otter.parameters import OtterParameters
 from tests.hydra_config import ROOT, SHRINK, compose_config
 
 EXAMPLE = ROOT / "conf" / "encounters" / "example.yaml"

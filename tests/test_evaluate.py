@@ -15,11 +15,16 @@ import numpy as np
 import pytest
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-from safeguard_nn.builders import ConfigError
-from safeguard_nn.checkpoint import CheckpointError
-from safeguard_nn.evaluation import evaluate
-from safeguard_nn.io import atomic_open, atomic_replace_dir, atomic_write_bytes, atomic_write_text
-from safeguard_nn.training import train
+from safeguard_nn.common.files import (
+    atomic_open,
+    atomic_replace_dir,
+    atomic_write_bytes,
+    atomic_write_text,
+)
+from safeguard_nn.config.build import ConfigError
+from safeguard_nn.evaluation.evaluator import evaluate
+from safeguard_nn.saturation.checkpoint import CheckpointError
+from safeguard_nn.training.trainer import train
 from tests.conftest import default_sigint
 from tests.hydra_config import ROOT, SHRINK, compose_config
 
@@ -322,7 +327,7 @@ def test_interrupted_evaluation_leaves_complete_or_no_outputs(
     def interrupt(*args: object, **kwargs: object) -> None:
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(f"safeguard_nn.evaluation.{where}", interrupt)
+    monkeypatch.setattr(f"safeguard_nn.evaluation.evaluator.{where}", interrupt)
     cfg = compose_config("evaluate", [*SMALL, "saturation=tanh", "checkpoint=null"])
     result = evaluate(cfg, tmp_path)
     assert result.status == "interrupted"

@@ -1,7 +1,7 @@
 """Export of the guidance law (issue 8.1): ONNX (onnxruntime) and TorchScript against the library.
 
 The reference is :func:`safeguard_nn.guidance.law.safe_guidance` called directly on library paths
-(``line``, ``circle``, ``waypoints``), independent of :mod:`safeguard_nn.export_function`. The
+(``line``, ``circle``, ``waypoints``), independent of :mod:`safeguard_nn.export.function`. The
 inputs are seeded random encounters plus points built to lie exactly on the law's switching
 surfaces: head-on (κ̄ᵀSz_o = 0, zᵀζ = −1), the obstacle boundary B = 0, p = p_o, v = 0, moving
 straight away, and θ exactly at a joint of two path pieces.
@@ -21,13 +21,13 @@ import pytest
 import torch
 from torch import Tensor
 
-from safeguard_nn import paths
-from safeguard_nn.checkpoint import load_saturation
-from safeguard_nn.export import main
-from safeguard_nn.export_function import INPUT_NAMES, atan2, path_table
-from safeguard_nn.geometry import S, angle, dot, unit
+from safeguard_nn.export.artifacts import main
+from safeguard_nn.export.function import INPUT_NAMES, atan2, path_table
+from safeguard_nn.geometry import paths
+from safeguard_nn.geometry.plane import S, angle, dot, unit
 from safeguard_nn.guidance.law import GuidanceParameters, SafeGuidance, safe_guidance
-from safeguard_nn.saturation import Saturation, TanhSaturation
+from safeguard_nn.saturation.checkpoint import load_saturation
+from safeguard_nn.saturation.laws import Saturation, TanhSaturation
 
 ort = pytest.importorskip("onnxruntime")
 pytestmark = pytest.mark.filterwarnings("ignore:`torch.jit:DeprecationWarning")
@@ -253,7 +253,7 @@ def test_sidecar(exported: FsPath) -> None:
     }
     assert spec["model_format"] == "onnx" and spec["dtype"] == "float64"
     sess = ort.InferenceSession(str(exported / "g.onnx"), providers=["CPUExecutionProvider"])
-    embedded = sess.get_modelmeta().custom_metadata_map["safeguard_nn.export/1"]
+    embedded = sess.get_modelmeta().custom_metadata_map["safeguard_nn.export.artifacts/1"]
     assert json.loads(embedded) == spec
     files = {"spec.json": ""}
     torch.jit.load(str(exported / "g.pt"), _extra_files=files)
@@ -302,7 +302,13 @@ def test_cli_rejects_bad_arguments(args: list[str], capsys: pytest.CaptureFixtur
 
 def test_cli_exit_status(tmp_path: FsPath) -> None:
     proc = subprocess.run(
-        [sys.executable, "-m", "safeguard_nn.export", "format=tflite", f"out={tmp_path / 'x'}"],
+        [
+            sys.executable,
+            "-m",
+            "safeguard_nn.export.artifacts",
+            "format=tflite",
+            f"out={tmp_path / 'x'}",
+        ],
         capture_output=True,
         text=True,
         timeout=120,

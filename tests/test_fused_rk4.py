@@ -22,13 +22,13 @@ import torch
 from torch import Tensor, nn
 from torchdiffeq import odeint
 
-from safeguard_nn.aoti import TensorSlots
-from safeguard_nn.builders import build_scenarios, build_setup, uses_fused
-from safeguard_nn.checkpoint import load_saturation
-from safeguard_nn.fused_rk4 import FusedRK4, step_indices
-from safeguard_nn.saturation import TanhSaturation
-from safeguard_nn.training import evaluate_loss, loss_weights, run_setup
-from safeguard_nn.trajectory import Trajectory
+from safeguard_nn.config.build import build_scenarios, build_setup, uses_fused
+from safeguard_nn.saturation.checkpoint import load_saturation
+from safeguard_nn.saturation.laws import TanhSaturation
+from safeguard_nn.sim._fused.aoti import TensorSlots
+from safeguard_nn.sim._fused.rk4 import FusedRK4, step_indices
+from safeguard_nn.training.trainer import evaluate_loss, loss_weights, run_setup
+from safeguard_nn.vehicles.trajectory import Trajectory
 from tests.hydra_config import compose_config
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -242,7 +242,7 @@ def test_small_batches_compile_single_threaded_kernels_and_key_on_it() -> None:
     # the cache key carries the thread count the kernels are compiled for, not torch's
     import torch._inductor.config as inductor_config
 
-    from safeguard_nn import aoti
+    from safeguard_nn.sim._fused import aoti
 
     with inductor_config.patch({"cpp.threads": 1}):
         one = aoti._machine().split("|")[2]
@@ -257,9 +257,13 @@ def test_small_batches_compile_single_threaded_kernels_and_key_on_it() -> None:
 def test_stage_options_by_batch_size_and_closed_loop() -> None:
     """Small batches compile single-threaded; from PARALLEL_MIN_ROWS rows on a closed loop's
     own large-batch options apply (the unicycle's vectorises the strided loops)."""
-    from safeguard_nn import paths
-    from safeguard_nn.aoti import PARALLEL_MIN_ROWS, STAGE_INDUCTOR_OPTIONS, stage_options
-    from safeguard_nn.unicycle import UnicycleClosedLoop
+    from safeguard_nn.geometry import paths
+    from safeguard_nn.sim._fused.aoti import (
+        PARALLEL_MIN_ROWS,
+        STAGE_INDUCTOR_OPTIONS,
+        stage_options,
+    )
+    from safeguard_nn.vehicles.unicycle import UnicycleClosedLoop
 
     plain = torch.nn.Linear(2, 2)
     uni = UnicycleClosedLoop(paths.line(torch.zeros(1, 2, dtype=torch.float64), 0.0), 1.0)

@@ -10,7 +10,7 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from safeguard_nn.geometry import (
+from safeguard_nn.geometry.plane import (
     R,
     S,
     angle,

@@ -10,14 +10,15 @@ from pathlib import Path
 import pytest
 import torch
 
-from safeguard_nn import evaluation, training
-from safeguard_nn.guards import (
+from safeguard_nn.evaluation import evaluator as evaluation
+from safeguard_nn.sim.guards import (
     SimulationError,
     check_metric_rows,
     check_metrics,
     check_trajectory,
 )
-from safeguard_nn.trajectory import Trajectory
+from safeguard_nn.training import trainer as training
+from safeguard_nn.vehicles.trajectory import Trajectory
 from tests.entry_points import FAST, run_inprocess
 from tests.hydra_config import compose_config
 
@@ -92,7 +93,7 @@ def test_entering_and_low_speed_are_logged_warnings(caplog: pytest.LogCaptureFix
     traj.speed[0, 2] = 0.0  # at t = 0: not reported
     traj.speed[4:, 2] = 0.01
     seen: set[str] = set()
-    with caplog.at_level(logging.DEBUG, logger="safeguard_nn.guards"):
+    with caplog.at_level(logging.DEBUG, logger="safeguard_nn.sim.guards"):
         found = check_trajectory(traj, OBSTACLES, LABELS, "otter", seen=seen)
     kinds = {(f.kind, f.scenario, round(f.time_s, 3)) for f in found}
     assert kinds == {("entered", 0, 0.3), ("low_speed", 2, 0.4)}
@@ -103,7 +104,7 @@ def test_entering_and_low_speed_are_logged_warnings(caplog: pytest.LogCaptureFix
     assert "0 at t = 0.30 s (a)" in warnings[0].getMessage()
     assert "2 at t = 0.40 s (c)" in warnings[1].getMessage()
     caplog.clear()
-    with caplog.at_level(logging.DEBUG, logger="safeguard_nn.guards"):
+    with caplog.at_level(logging.DEBUG, logger="safeguard_nn.sim.guards"):
         check_trajectory(traj, OBSTACLES, LABELS, "otter", seen=seen)
     assert [r.levelno for r in caplog.records] == [logging.DEBUG, logging.DEBUG]
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from safeguard_nn import paths
+from safeguard_nn.geometry import paths
 from safeguard_nn.guidance import (
     los_course,
     los_vector,

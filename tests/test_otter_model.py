@@ -17,10 +17,10 @@ import pytest
 import torch
 from torchdiffeq import odeint
 
-from safeguard_nn.otter.equilibrium import hydrostatic_equilibrium, steady_state
-from safeguard_nn.otter.model import Otter, OtterODE, OtterState
-from safeguard_nn.otter.parameters import OtterParameters
-from safeguard_nn.quaternion import quat_from_euler
+from safeguard_nn.vehicles.otter.equilibrium import hydrostatic_equilibrium, steady_state
+from safeguard_nn.vehicles.otter.model import Otter, OtterODE, OtterState
+from safeguard_nn.vehicles.otter.parameters import OtterParameters
+from safeguard_nn.vehicles.quaternion import quat_from_euler
 from tests.conftest import otter_reference_parameters
 
 F64 = torch.float64

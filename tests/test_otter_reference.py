@@ -19,10 +19,10 @@ from typing import Any
 import pytest
 import torch
 
-from safeguard_nn.otter.matrices import otter_matrices
-from safeguard_nn.otter.model import Otter, OtterState
-from safeguard_nn.otter.parameters import OtterParameters
-from safeguard_nn.quaternion import euler_from_quat, quat_from_euler, quat_rate
+from safeguard_nn.vehicles.otter.matrices import otter_matrices
+from safeguard_nn.vehicles.otter.model import Otter, OtterState
+from safeguard_nn.vehicles.otter.parameters import OtterParameters
+from safeguard_nn.vehicles.quaternion import euler_from_quat, quat_from_euler, quat_rate
 
 F64 = torch.float64
 REPO_ROOT = Path(__file__).resolve().parents[1]

@@ -10,9 +10,10 @@ import pytest
 import torch
 from matplotlib.figure import Figure
 
-from safeguard_nn.builders import build_scenarios, build_setup
-from safeguard_nn.metrics import min_clearance
-from safeguard_nn.paper_comparison import (
+from safeguard_nn.config.build import build_scenarios, build_setup
+from safeguard_nn.geometry.clearance import min_clearance
+from safeguard_nn.saturation.laws import TanhSaturation
+from safeguard_nn.studies.paper_comparison import (
     ComparisonResult,
     a_values,
     comparison_config,
@@ -21,8 +22,7 @@ from safeguard_nn.paper_comparison import (
     paper_comparison,
     save_comparison,
 )
-from safeguard_nn.saturation import TanhSaturation
-from safeguard_nn.training import run_setup
+from safeguard_nn.training.trainer import run_setup
 
 TINY = ["sim.horizon_s=8.0", "sim.samples=81"]
 SUBSET = [3, 5]  # starts E = -2 m and +2 m
@@ -88,8 +88,8 @@ def test_table_and_files(tiny: ComparisonResult, tmp_path: Path) -> None:
 def test_figures_return_figures() -> None:
     import matplotlib.pyplot as plt
 
-    from safeguard_nn.checkpoint import load_saturation
-    from safeguard_nn.figures import figure_1, figure_2, figure_3, figure_4
+    from safeguard_nn.saturation.checkpoint import load_saturation
+    from safeguard_nn.studies.figures import figure_1, figure_2, figure_3, figure_4
 
     for fig in (
         figure_1(),

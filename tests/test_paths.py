@@ -10,8 +10,8 @@ import pytest
 import torch
 from torch import Tensor
 
-from safeguard_nn import paths
-from safeguard_nn.paths import Path
+from safeguard_nn.geometry import paths
+from safeguard_nn.geometry.paths import Path
 from tests.conftest import f64, generator, uniform
 
 pytestmark = pytest.mark.usefixtures("single_thread")

@@ -9,11 +9,11 @@ import pytest
 import torch
 from torchdiffeq import odeint
 
-from safeguard_nn.geometry import unit
-from safeguard_nn.otter.autopilot import CourseAutopilot
-from safeguard_nn.otter.equilibrium import steady_state
-from safeguard_nn.otter.model import Otter, OtterODE, OtterState
-from safeguard_nn.quaternion import (
+from safeguard_nn.geometry.plane import unit
+from safeguard_nn.vehicles.otter.autopilot import CourseAutopilot
+from safeguard_nn.vehicles.otter.equilibrium import steady_state
+from safeguard_nn.vehicles.otter.model import Otter, OtterODE, OtterState
+from safeguard_nn.vehicles.quaternion import (
     euler_from_quat,
     quat_conjugate,
     quat_from_euler,

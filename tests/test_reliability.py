@@ -15,9 +15,14 @@ import numpy as np
 import pytest
 import torch
 
-from safeguard_nn import evaluation
-from safeguard_nn.checkpoint import FORMAT, CheckpointError, load_checkpoint, save_checkpoint
-from safeguard_nn.training import train
+from safeguard_nn.evaluation import evaluator as evaluation
+from safeguard_nn.saturation.checkpoint import (
+    FORMAT,
+    CheckpointError,
+    load_checkpoint,
+    save_checkpoint,
+)
+from safeguard_nn.training.trainer import train
 from tests.entry_points import FAST
 from tests.hydra_config import ROOT, compose_config
 

@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from torch import Tensor
 
-from safeguard_nn.geometry import S, dot
+from safeguard_nn.geometry.plane import S, dot
 from safeguard_nn.guidance import (
     barrier,
     critical_obstacle,
@@ -23,7 +23,7 @@ from safeguard_nn.guidance import (
 from tests.conftest import f64, generator, uniform, unit_batch
 
 # the module (the package re-exports its function of the same name)
-safeguard_module = importlib.import_module("safeguard_nn.guidance.safeguard")
+safeguard_module = importlib.import_module("safeguard_nn.guidance.kappa")
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 

@@ -14,16 +14,17 @@ import numpy as np
 import pytest
 import torch
 
-from safeguard_nn.builders import build_scenarios, build_setup
-from safeguard_nn.safety import (
+from safeguard_nn.config.build import build_scenarios, build_setup
+from safeguard_nn.saturation.laws import TanhSaturation
+from safeguard_nn.studies.safety import (
     ENTRY_TOLERANCE_M,
     count_entries,
     find_margin,
     simulate_clearance,
     with_overrides,
 )
-from safeguard_nn.safety_render import FILES, markdown_report, save_report
-from safeguard_nn.safety_report import (
+from safeguard_nn.studies.safety_render import FILES, markdown_report, save_report
+from safeguard_nn.studies.safety_report import (
     QUICK,
     ReportSettings,
     main,
@@ -31,8 +32,7 @@ from safeguard_nn.safety_report import (
     safety_report,
     unicycle_section,
 )
-from safeguard_nn.saturation import TanhSaturation
-from safeguard_nn.training import run_setup
+from safeguard_nn.training.trainer import run_setup
 from tests.hydra_config import ROOT, compose_config
 
 #: One obstacle (centre 30 m North, radius 5 m) ahead of three starts on northbound lines.

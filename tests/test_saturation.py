@@ -10,7 +10,7 @@ import torch
 from torch import Tensor, nn
 from torch.func import functional_call
 
-from safeguard_nn.saturation import NeuralSaturation, TanhSaturation, log_cosh
+from safeguard_nn.saturation.laws import NeuralSaturation, TanhSaturation, log_cosh
 from tests.conftest import generator, uniform
 
 pytestmark = pytest.mark.usefixtures("single_thread")

@@ -12,8 +12,8 @@ from pathlib import Path
 import pytest
 from hydra.utils import instantiate
 
-from safeguard_nn.checkpoint import load_checkpoint
-from safeguard_nn.sweep import RETURN_FILE, collect_returns
+from safeguard_nn.cli.sweep import RETURN_FILE, collect_returns
+from safeguard_nn.saturation.checkpoint import load_checkpoint
 from tests.hydra_config import ROOT, SHRINK, compose_config
 
 
@@ -81,4 +81,4 @@ def test_sweep_experiment_selects_joblib_and_its_grid() -> None:
     assert cfg.hydra.launcher.n_jobs == 2
     assert set(cfg.hydra.sweeper.params) == {"loss.c1", "loss.c2"}
     assert cfg.torch_threads == 1
-    assert cfg.hydra.callbacks.job_return._target_ == "safeguard_nn.sweep.ReturnRecorder"
+    assert cfg.hydra.callbacks.job_return._target_ == "safeguard_nn.cli.sweep.ReturnRecorder"

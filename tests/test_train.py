@@ -14,8 +14,8 @@ import pytest
 import torch
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-from safeguard_nn.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from safeguard_nn.training import TrainingError, learning_rates, train
+from safeguard_nn.saturation.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from safeguard_nn.training.trainer import TrainingError, learning_rates, train
 from tests.conftest import default_sigint
 from tests.hydra_config import ROOT, SHRINK, compose_config
 
@@ -150,7 +150,7 @@ class _Exploit:
 def test_pickle_that_runs_code_is_refused(tmp_path: Path) -> None:
     marker = tmp_path / "pwned"
     bad = tmp_path / "evil.ckpt"
-    torch.save({"format": "safeguard_nn.checkpoint/1", "model": _Exploit(marker)}, bad)
+    torch.save({"format": "safeguard_nn.saturation.checkpoint/1", "model": _Exploit(marker)}, bad)
     with pytest.raises(CheckpointError, match="refused"):
         load_checkpoint(bad)
     assert not marker.exists()
@@ -168,7 +168,9 @@ def test_pickle_that_runs_code_is_refused(tmp_path: Path) -> None:
 
 def test_truncated_and_foreign_checkpoints(tmp_path: Path) -> None:
     good = tmp_path / "good.ckpt"
-    save_checkpoint(good, {"format": "safeguard_nn.checkpoint/1", "model": {}, "iteration": 0})
+    save_checkpoint(
+        good, {"format": "safeguard_nn.saturation.checkpoint/1", "model": {}, "iteration": 0}
+    )
     data = good.read_bytes()
     (tmp_path / "trunc.ckpt").write_bytes(data[: len(data) // 2])
     with pytest.raises(CheckpointError, match="truncated"):
@@ -195,16 +197,16 @@ def test_non_finite_loss_stops_with_location(tmp_path: Path) -> None:
 
 
 def test_comparison_scores_learned_and_tanh(tmp_path: Path) -> None:
-    from safeguard_nn.comparison import compare
+    from safeguard_nn.studies.tanh_grid import compare
 
     cfg = compose_config("train", [*SHRINK, "optim.max_iterations=1"])
     train(cfg, tmp_path)
     rows = compare(cfg, str(tmp_path / "last.ckpt"), [3.0, 6.0])
     assert [r["variant"] for r in rows] == ["learned", "tanh a=3", "tanh a=6"]
     # independent check of one row: the loss recomputed with the library's loss on tanh(B/3)
-    from safeguard_nn.builders import build_setup
-    from safeguard_nn.saturation import TanhSaturation
-    from safeguard_nn.training import evaluate_loss, loss_weights
+    from safeguard_nn.config.build import build_setup
+    from safeguard_nn.saturation.laws import TanhSaturation
+    from safeguard_nn.training.trainer import evaluate_loss, loss_weights
 
     _, lb = evaluate_loss(build_setup(cfg, saturation=TanhSaturation(3.0)), loss_weights(cfg))
     assert rows[1]["loss_total"] == pytest.approx(float(lb.total), rel=1e-12)

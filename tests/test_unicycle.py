@@ -17,13 +17,13 @@ import torch
 from torch import Tensor
 from torchdiffeq import odeint
 
-from safeguard_nn import paths
-from safeguard_nn.geometry import S, dot, rotate_T, unit
+from safeguard_nn.geometry import paths
+from safeguard_nn.geometry.paths import Path, concat
+from safeguard_nn.geometry.plane import S, dot, rotate_T, unit
 from safeguard_nn.guidance import GuidanceParameters, safeguard
-from safeguard_nn.paths import Path, concat
-from safeguard_nn.saturation import NeuralSaturation, Saturation, TanhSaturation
-from safeguard_nn.simulate import simulate
-from safeguard_nn.unicycle import UnicycleClosedLoop, UnicycleState
+from safeguard_nn.saturation.laws import NeuralSaturation, Saturation, TanhSaturation
+from safeguard_nn.sim.solve import simulate
+from safeguard_nn.vehicles.unicycle import UnicycleClosedLoop, UnicycleState
 from tests.conftest import f64, generator, uniform
 
 pytestmark = pytest.mark.usefixtures("single_thread")

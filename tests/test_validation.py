@@ -4,7 +4,7 @@ clear message naming the field and the value, exit status ≠ 0 and no Python tr
 Most cases run the entry point in-process (:func:`tests.entry_points.run_inprocess`: Hydra's
 argument parsing, composition and ``run_cli`` exactly as on the command line, ~1 s each); a few
 run it as a real subprocess, once with ``HYDRA_FULL_ERROR=1`` (then the traceback shows); the
-further numeric rules are checked on :func:`~safeguard_nn.validation.validate_config` itself.
+further numeric rules are checked on :func:`~safeguard_nn.config.validate.validate_config` itself.
 """
 
 from __future__ import annotations
@@ -17,12 +17,12 @@ from pathlib import Path
 import pytest
 import torch
 
-from safeguard_nn import paths
-from safeguard_nn.builders import ConfigError
-from safeguard_nn.checkpoint import FORMAT, CheckpointError, save_checkpoint
-from safeguard_nn.saturation import NeuralSaturation
-from safeguard_nn.scenarios import paper_training_set
-from safeguard_nn.validation import validate_config, validate_scenarios
+from safeguard_nn.config.build import ConfigError
+from safeguard_nn.config.validate import validate_config, validate_scenarios
+from safeguard_nn.geometry import paths
+from safeguard_nn.saturation.checkpoint import FORMAT, CheckpointError, save_checkpoint
+from safeguard_nn.saturation.laws import NeuralSaturation
+from safeguard_nn.scenarios.sets import paper_training_set
 from tests.entry_points import FAST, run_inprocess, run_subprocess
 from tests.hydra_config import ROOT, compose_config
 

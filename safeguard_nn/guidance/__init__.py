@@ -1,5 +1,12 @@
 """Guidance: LOS law with path-parameter update (eqs. 5–9) and the safeguard (eqs. 12–19)."""
 
+from safeguard_nn.guidance.kappa import (
+    barrier,
+    critical_obstacle,
+    in_nominal_set,
+    obstacle_direction,
+    safeguard,
+)
 from safeguard_nn.guidance.law import GuidanceParameters, SafeGuidance, safe_guidance
 from safeguard_nn.guidance.los import (
     NominalGuidance,
@@ -9,13 +16,6 @@ from safeguard_nn.guidance.los import (
     path_errors,
     path_speed,
     theta_rate,
-)
-from safeguard_nn.guidance.safeguard import (
-    barrier,
-    critical_obstacle,
-    in_nominal_set,
-    obstacle_direction,
-    safeguard,
 )
 
 __all__ = [

@@ -9,11 +9,11 @@ from typing import TypeVar
 import torch
 from torch import Tensor
 
-from safeguard_nn.geometry import rotate_T
+from safeguard_nn.geometry.paths import Path
+from safeguard_nn.geometry.plane import rotate_T
+from safeguard_nn.guidance.kappa import critical_obstacle, in_nominal_set, safeguard
 from safeguard_nn.guidance.los import NominalGuidance, nominal_guidance
-from safeguard_nn.guidance.safeguard import critical_obstacle, in_nominal_set, safeguard
-from safeguard_nn.paths import Path
-from safeguard_nn.saturation import Saturation
+from safeguard_nn.saturation.laws import Saturation
 
 __all__ = ["BLOCK_ROWS", "GuidanceParameters", "SafeGuidance", "guide_in_blocks", "safe_guidance"]
 
@@ -35,7 +35,7 @@ class GuidanceParameters:
         safety_margin_m: added to every obstacle radius *for guidance only* [m] (scoring
             always uses the true radius).
         side_tolerance: tie band δ of the evasion side in κ, eq. (14) [-]: the side is +Sζ
-            while κ̄ᵀSz_o ≥ −δ (see :func:`~safeguard_nn.guidance.safeguard.safeguard`).
+            while κ̄ᵀSz_o ≥ −δ (see :func:`~safeguard_nn.guidance.kappa.safeguard`).
             0 is the paper's sgn; the default 1e-4 makes exactly head-on encounters immune to
             rounding and integrator-stage noise (docs/decisions.md).
     """

@@ -2,7 +2,7 @@
 
 All functions are batched over leading dimensions; planar vectors have a trailing dim of 2.
 Units: positions and the lookahead distance Δ in metres, speeds in m/s, μ in 1/s per (m·|p_r'|),
-the path parameter θ in the path's own unit (metres for every path in :mod:`safeguard_nn.paths`).
+the path parameter θ in the path's own unit (metres for every path in :mod:`safeguard_nn.geometry.paths`).
 """
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from safeguard_nn.geometry import dot, rotate, rotate_T
-from safeguard_nn.paths import Path
+from safeguard_nn.geometry.paths import Path
+from safeguard_nn.geometry.plane import dot, rotate, rotate_T
 
 __all__ = [
     "NominalGuidance",

@@ -1,6 +1,6 @@
-"""The guidance quantities a :class:`~safeguard_nn.trajectory.Trajectory` records, in one tensor.
+"""The guidance quantities a :class:`~safeguard_nn.vehicles.trajectory.Trajectory` records, in one tensor.
 
-The fused integrator (:mod:`safeguard_nn.fused_rk4`) evaluates the closed loop at every output
+The fused integrator (:mod:`safeguard_nn.sim._fused.rk4`) evaluates the closed loop at every output
 state anyway (the first stage of the next step); a closed loop's ``forward_with_record(t, x)``
 returns, beside dx/dt, the guidance quantities of that evaluation packed by :func:`pack`, so that
 ``trajectory(t, xs, record)`` assembles the result without evaluating the guidance law (and its

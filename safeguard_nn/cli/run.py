@@ -1,0 +1,43 @@
+"""Shared behaviour of the command-line entry points (``train.py``, ``evaluate.py``).
+
+Expected failures (bad config values, unusable checkpoints, a diverged training or simulation)
+are reported as one clear ``ERROR`` line and exit status 2 (1 for a diverged run or a failed
+run-time guard, :mod:`safeguard_nn.sim.guards`) — no Python traceback, unless the environment
+variable ``HYDRA_FULL_ERROR=1`` is set, in which case the exception is re-raised. A Ctrl-C that
+the library turned into a clean "interrupted" result exits with 130.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import sys
+from collections.abc import Callable
+from typing import TypeVar
+
+from safeguard_nn.config.build import ConfigError
+from safeguard_nn.saturation.checkpoint import CheckpointError
+from safeguard_nn.sim.guards import SimulationError
+
+log = logging.getLogger("safeguard_nn")
+
+T = TypeVar("T")
+
+__all__ = ["run_cli"]
+
+
+def run_cli(job: Callable[[], T]) -> T:
+    """Run ``job`` and turn the package's expected errors into a message and an exit status."""
+    from safeguard_nn.training.trainer import TrainingError
+
+    try:
+        result = job()
+    except (ConfigError, CheckpointError, TrainingError, SimulationError) as err:
+        if os.environ.get("HYDRA_FULL_ERROR") == "1":
+            raise
+        log.error("%s", err)
+        sys.stderr.write(f"ERROR: {err}\n")
+        sys.exit(1 if isinstance(err, TrainingError | SimulationError) else 2)
+    if getattr(result, "status", None) == "interrupted":
+        sys.exit(130)
+    return result

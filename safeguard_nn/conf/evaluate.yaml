@@ -1,0 +1,29 @@
+# Primary config of evaluate.py. Every key is documented in docs/configuration.md.
+defaults:
+  - evaluate_schema
+  - vehicle: otter
+  - scenario: paper_eval_3_5
+  - saturation: neural
+  - guidance: default
+  - solver: rk4
+  - loss: default
+  - logger: tensorboard
+  - _self_
+  - optional experiment: null
+
+seed: 0
+torch_threads: null  # intra-op threads per job (null: torch's default; docs/sweeps.md)
+checkpoint: pretrained/paper_otter.ckpt
+animate: false
+
+hydra:
+  job:
+    chdir: false
+  callbacks:
+    job_return:  # multirun: <job dir>/job_return.json with the returned value (docs/sweeps.md)
+      _target_: safeguard_nn.cli.sweep.ReturnRecorder
+  run:
+    dir: outputs/evaluate/${now:%Y-%m-%d}/${now:%H-%M-%S}
+  sweep:
+    dir: multirun/evaluate/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    subdir: ${hydra.job.num}

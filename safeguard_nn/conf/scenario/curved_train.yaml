@@ -1,0 +1,3 @@
+# Curved training set (docs/beyond_paper.md, safeguard_nn.scenarios.curved): circles and waypoint bends with
+# the obstacle centre on the bend; 4 geometries x 5 surge forces x 3 start offsets = 60 scenarios.
+name: curved_train

@@ -1,0 +1,29 @@
+# Primary config of train.py. Every key is documented in docs/configuration.md.
+defaults:
+  - train_schema
+  - vehicle: otter
+  - scenario: paper_train
+  - saturation: neural
+  - guidance: default
+  - solver: rk4
+  - loss: default
+  - optim: paper
+  - logger: tensorboard
+  - _self_
+  - optional experiment: null
+
+seed: 0
+torch_threads: null  # intra-op threads per job (null: torch's default; docs/sweeps.md)
+resume: null
+
+hydra:
+  job:
+    chdir: false
+  callbacks:
+    job_return:  # multirun: <job dir>/job_return.json with the returned value (docs/sweeps.md)
+      _target_: safeguard_nn.cli.sweep.ReturnRecorder
+  run:
+    dir: outputs/train/${now:%Y-%m-%d}/${now:%H-%M-%S}
+  sweep:
+    dir: multirun/train/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    subdir: ${hydra.job.num}

@@ -1,0 +1,292 @@
+"""Build the package's objects from a (validated) Hydra/OmegaConf config.
+
+These are the library functions behind ``train.py`` and ``evaluate.py``; tests call them
+directly with configs composed from ``conf/``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import PurePath
+from typing import Any
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+from torch import Tensor, nn
+
+from safeguard_nn.guidance.law import GuidanceParameters
+from safeguard_nn.saturation.laws import NeuralSaturation, Saturation, TanhSaturation
+from safeguard_nn.scenarios.sets import ScenarioSet, paper_evaluation_set, paper_training_set
+from safeguard_nn.sim._fused.rk4 import FusedRK4, step_indices
+from safeguard_nn.vehicles.unicycle import UnicycleClosedLoop
+
+__all__ = [
+    "ConfigError",
+    "SimulationSetup",
+    "build_guidance",
+    "build_saturation",
+    "build_scenarios",
+    "build_setup",
+    "dtype_of",
+    "time_grid",
+]
+
+VEHICLES = ("otter", "unicycle")
+SATURATIONS = ("tanh", "neural")
+
+
+class ConfigError(ValueError):
+    """A configuration value is invalid; the message names the key and the value."""
+
+
+def dtype_of(cfg: DictConfig) -> torch.dtype:
+    """The simulation dtype of ``sim.dtype``."""
+    name = str(cfg.sim.dtype)
+    if name not in ("float64", "float32"):
+        raise ConfigError(f"sim.dtype must be float64 or float32, got {name!r}")
+    return torch.float64 if name == "float64" else torch.float32
+
+
+def time_grid(cfg: DictConfig) -> Tensor:
+    """The N output times on [0, T] of ``sim.horizon_s`` and ``sim.samples`` [s]."""
+    return torch.linspace(0.0, float(cfg.sim.horizon_s), int(cfg.sim.samples), dtype=dtype_of(cfg))
+
+
+def build_saturation(cfg: DictConfig) -> Saturation:
+    """σ from the ``saturation`` group (invalid values raise :class:`ConfigError`)."""
+    sat = cfg.saturation
+    try:
+        if sat.kind == "tanh":
+            return TanhSaturation(float(sat.a))
+        if sat.kind == "neural":
+            return NeuralSaturation(
+                a_max=float(sat.a_max),
+                hidden=tuple(int(h) for h in sat.hidden),
+                activations=tuple(str(a) for a in sat.activations),
+                seed=int(sat.seed),
+            ).to(dtype_of(cfg))
+    except ValueError as err:
+        raise ConfigError(str(err)) from err
+    raise ConfigError(f"saturation.kind must be one of {SATURATIONS}, got {sat.kind!r}")
+
+
+def build_guidance(cfg: DictConfig) -> GuidanceParameters:
+    """Δ, μ and the guidance margin from the ``guidance`` group."""
+    g = cfg.guidance
+    try:
+        return GuidanceParameters(
+            float(g.lookahead_m),
+            float(g.mu),
+            float(g.safety_margin_m),
+            float(g.get("side_tolerance", GuidanceParameters.side_tolerance)),
+        )
+    except ValueError as err:
+        raise ConfigError(str(err)) from err
+
+
+def _otter(cfg: DictConfig, dtype: torch.dtype | None = None) -> Any:
+    from safeguard_nn.vehicles.otter.model import Otter
+    from safeguard_nn.vehicles.otter.parameters import OtterParameters
+
+    raw = cfg.vehicle.get("parameters")
+    overrides = OmegaConf.to_container(raw, resolve=True) if OmegaConf.is_config(raw) else {}
+    assert isinstance(overrides, dict)
+    try:
+        params = OtterParameters.from_dict({str(k): v for k, v in overrides.items()})
+    except ValueError as err:
+        raise ConfigError(f"vehicle.parameters: {err}") from err
+    return Otter(params, dtype=dtype or dtype_of(cfg))
+
+
+def build_scenarios(cfg: DictConfig) -> ScenarioSet:
+    """The scenario set of the ``scenario`` group (for either vehicle).
+
+    ``paper_train``, ``paper_eval`` (at ``scenario.speed_mps``), ``file`` (an encounter file at
+    ``scenario.path``, see docs/encounters.md) or ``random_encounters`` (``scenario.count``,
+    ``scenario.seed``, ``scenario.current_speed_max``). Forces and speeds are related through
+    the configured Otter's steady state (also for the unicycle, so that both vehicles see the
+    same speeds on the same set). ``curved_train``: obstacles on path bends
+    (:mod:`safeguard_nn.scenarios.curved`). Then ``scenario.currents`` / ``scenario.randomise_current``
+    (:func:`safeguard_nn.scenarios.currents.configure_currents`).
+    """
+    from safeguard_nn.scenarios.currents import configure_currents
+
+    return configure_currents(cfg, _base_scenarios(cfg))
+
+
+def _base_scenarios(cfg: DictConfig) -> ScenarioSet:
+    """:func:`build_scenarios` before ``scenario.currents`` / ``scenario.randomise_current``."""
+    from safeguard_nn.scenarios.curved import curved_training_set
+    from safeguard_nn.vehicles.otter.equilibrium import steady_speed, surge_force_for_speed
+
+    sc = cfg.scenario
+    otter = _otter(cfg, torch.float64)
+    if sc.name == "paper_train":
+        return paper_training_set(lambda f: steady_speed(otter, f))
+    if sc.name == "curved_train":
+        return curved_training_set(lambda f: steady_speed(otter, f))
+    if sc.name == "paper_eval":
+        if sc.speed_mps is None or not float(sc.speed_mps) > 0:
+            raise ConfigError(f"scenario.speed_mps must be > 0, got {sc.speed_mps}")
+        return paper_evaluation_set(float(sc.speed_mps), lambda v: surge_force_for_speed(otter, v))
+    if sc.name in ("file", "random_encounters"):
+        return _encounter_scenarios(
+            cfg, lambda f: steady_speed(otter, f), lambda v: surge_force_for_speed(otter, v)
+        )
+    raise ConfigError(
+        "scenario.name must be one of paper_train, paper_eval, file, random_encounters, "
+        f"curved_train; got {sc.name!r}"
+    )
+
+
+def _encounter_scenarios(
+    cfg: DictConfig,
+    steady_speed: Callable[[Tensor], Tensor],
+    force_for_speed: Callable[[Tensor], Tensor],
+) -> ScenarioSet:
+    """``scenario=file`` (an encounter file) or ``scenario=random_encounters``."""
+    from safeguard_nn.scenarios.encounter_set import encounter_scenario_set
+    from safeguard_nn.scenarios.files import load_encounters
+    from safeguard_nn.scenarios.random import random_encounter_set
+
+    sc, vehicle = cfg.scenario, str(cfg.vehicle.name)
+    if sc.name == "random_encounters":
+        return random_encounter_set(
+            int(sc.count),
+            int(sc.seed),
+            float(sc.current_speed_max),
+            steady_speed,
+            force_for_speed,
+            vehicle,
+        )
+    if not sc.get("path"):
+        raise ConfigError("scenario=file needs scenario.path=FILE (a YAML or JSON encounter file)")
+    encounters = load_encounters(str(sc.path))
+    name = f"file_{PurePath(str(sc.path)).stem}"
+    return encounter_scenario_set(
+        encounters, name, steady_speed, force_for_speed, vehicle, source=str(sc.path)
+    )
+
+
+@dataclass
+class SimulationSetup:
+    """A ready-to-simulate closed loop: the ODE function, x₀, the output times, solver args."""
+
+    system: nn.Module
+    x0: Tensor
+    t: Tensor
+    scenarios: ScenarioSet
+    saturation: Saturation
+    method: str
+    options: dict[str, Any] | None
+    rtol: float
+    atol: float
+    adjoint: bool
+    rhs: Callable[[Tensor, Tensor], Tensor] | None = None
+    fused: FusedRK4 | None = None
+
+    def __post_init__(self) -> None:
+        if self.rhs is None:
+            self.rhs = self.system
+
+
+def build_setup(
+    cfg: DictConfig, scenarios: ScenarioSet | None = None, saturation: Saturation | None = None
+) -> SimulationSetup:
+    """Closed loop, initial state and solver settings for ``vehicle`` on ``scenario``.
+
+    The scenario set is checked by :func:`safeguard_nn.config.validate.validate_scenarios` (empty
+    set, non-finite numbers, radii and speeds ≤ 0, starts inside obstacles: ConfigError).
+    """
+    from safeguard_nn.config.validate import validate_scenarios
+
+    dtype = dtype_of(cfg)
+    sc = (scenarios if scenarios is not None else build_scenarios(cfg)).to(dtype)
+    sat = saturation if saturation is not None else build_saturation(cfg)
+    guidance = build_guidance(cfg)
+    validate_scenarios(sc, str(cfg.vehicle.name), guidance.safety_margin_m)
+    name = cfg.vehicle.name
+    system: nn.Module
+    if name == "unicycle":
+        uni = UnicycleClosedLoop(sc.path, sc.speed, sat, sc.obstacles, guidance)
+        system, x0 = uni, uni.initial_state(sc.start, sc.theta0)
+    elif name == "otter":
+        system, x0 = _otter_setup(cfg, sc, sat, guidance)
+    else:
+        raise ConfigError(f"vehicle.name must be one of {VEHICLES}, got {name!r}")
+    step = cfg.sim.step_s
+    options = None if step is None else {"step_size": float(step)}
+    if step is not None and not (math.isfinite(float(step)) and float(step) > 0):
+        raise ConfigError(f"sim.step_s must be > 0, got {step}")
+    compile_ = bool(cfg.sim.get("compile", False))
+    fused = None
+    if uses_fused(cfg):
+        fused = FusedRK4(system, float(step))
+    return SimulationSetup(
+        system=system,
+        x0=x0,
+        t=time_grid(cfg),
+        scenarios=sc,
+        saturation=sat,
+        method=str(cfg.sim.method),
+        options=options,
+        rtol=float(cfg.sim.rtol),
+        atol=float(cfg.sim.atol),
+        adjoint=bool(cfg.sim.adjoint),
+        rhs=_compiled(system) if compile_ and fused is None else system,
+        fused=fused,
+    )
+
+
+def uses_fused(cfg: DictConfig) -> bool:
+    """Whether ``sim`` selects the fused integrator (:mod:`safeguard_nn.sim._fused.rk4`).
+
+    ``sim.engine=fused`` applies to ``sim.method=rk4`` with a fixed step, ``sim.adjoint=false``,
+    ``sim.compile=true`` and output times on the step grid; otherwise torchdiffeq runs.
+    """
+    sim = cfg.sim
+    if str(sim.get("engine", "fused")) != "fused" or str(sim.method) != "rk4":
+        return False
+    if not bool(sim.get("compile", False)):
+        return False
+    if sim.step_s is None or bool(sim.adjoint):
+        return False
+    try:  # the rule the solver itself applies to the output times
+        step_indices(time_grid(cfg), float(sim.step_s))
+    except ValueError:
+        return False
+    return True
+
+
+def _compiled(system: nn.Module) -> Callable[[Tensor, Tensor], Tensor]:
+    """``torch.compile`` of the closed loop's ``forward(t, x)`` (fixed shapes, one graph).
+
+    The compiled function is an ``nn.Module`` sharing the parameters of ``system``, so gradients
+    flow to the same network; the first call compiles (about a minute on 2 cores, cached on
+    disk by PyTorch Inductor for later runs).
+    """
+    compiled = torch.compile(system, dynamic=False)
+    return compiled
+
+
+def _otter_setup(
+    cfg: DictConfig, sc: ScenarioSet, sat: Saturation, guidance: GuidanceParameters
+) -> tuple[nn.Module, Tensor]:
+    from safeguard_nn.scenarios.currents import start_in_current
+    from safeguard_nn.vehicles.otter.autopilot import CourseAutopilot
+    from safeguard_nn.vehicles.otter.equilibrium import steady_state
+    from safeguard_nn.vehicles.otter_closed_loop import OtterClosedLoop
+
+    otter = _otter(cfg)
+    ap_cfg = {k: v for k, v in dict(cfg.vehicle.autopilot).items() if v is not None}
+    autopilot = CourseAutopilot(otter, **{k: float(v) for k, v in ap_cfg.items()})
+    current = sc.current if bool((sc.current != 0).any()) else None
+    loop = OtterClosedLoop(
+        otter, autopilot, sc.path, sc.surge_force, sat, sc.obstacles, guidance, current
+    )
+    x_otter = steady_state(otter, sc.surge_force, heading=sc.heading, position_ne=sc.start)
+    if current is not None:  # start in the steady state relative to the water
+        x_otter = start_in_current(x_otter, current, sc.heading)
+    return loop, loop.initial_state(x_otter, sc.theta0)

@@ -1,0 +1,217 @@
+"""Structured-config schemas (Hydra ConfigStore) for ``train.py`` and ``evaluate.py``.
+
+Every YAML file under ``conf/`` is validated against these dataclasses when the config is
+composed: a misspelt key or a value of the wrong type fails at compose time with Hydra's message
+naming the key. Value ranges (e.g. Δ > 0) are checked by
+:func:`safeguard_nn.config.validate.validate_config` before any work starts (docs/reliability.md). See
+``docs/configuration.md`` for every key.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from hydra.core.config_store import ConfigStore
+
+__all__ = [
+    "AutopilotConfig",
+    "CurrentConfig",
+    "EvaluateConfig",
+    "GuidanceConfig",
+    "LoggerConfig",
+    "LossConfig",
+    "OptimConfig",
+    "PhaseConfig",
+    "RandomCurrentConfig",
+    "RunConfig",
+    "SaturationConfig",
+    "ScenarioConfig",
+    "SimConfig",
+    "TrainConfig",
+    "VehicleConfig",
+    "register_configs",
+]
+
+
+@dataclass
+class AutopilotConfig:
+    """Course autopilot (Otter only); null values keep the tuned defaults of
+    :class:`safeguard_nn.vehicles.otter.autopilot.CourseAutopilot`."""
+
+    omega_n: float = 3.0  # pole-placement natural frequency [rad/s] (used when kp/ki/kd null)
+    zeta: float = 1.0  # pole-placement relative damping [-]
+    munk_gain: float = 1.0  # fraction of the Munk yaw moment cancelled [-]
+    kp: float | None = None  # proportional gain [N·m/rad]
+    ki: float | None = None  # integral gain [N·m/(rad·s)]
+    kd: float | None = None  # derivative gain on the yaw rate [N·m·s/rad]
+    u6_max: float | None = None  # yaw-moment limit [N·m]
+
+
+@dataclass
+class VehicleConfig:
+    """``vehicle=otter`` (6-DOF Otter USV, eq. 23) or ``vehicle=unicycle`` (eq. 1)."""
+
+    name: str = "otter"
+    # Overrides of OtterParameters fields, e.g. {m_payload: 40.0} (Otter only).
+    parameters: dict[str, Any] = field(default_factory=dict)
+    autopilot: AutopilotConfig = field(default_factory=AutopilotConfig)
+
+
+@dataclass
+class CurrentConfig:
+    """One constant ocean current: speed [m/s] flowing *towards* ``direction_deg`` [°]."""
+
+    speed_mps: float = 0.0
+    direction_deg: float = 0.0
+
+
+@dataclass
+class RandomCurrentConfig:
+    """Per-iteration random currents (training): speed U(0, max), direction U(−180°, 180°)."""
+
+    max_speed_mps: float = 0.5  # [m/s], > 0
+    seed: int = 0  # draws are a function of (seed, iteration)
+
+
+@dataclass
+class ScenarioConfig:
+    """Which scenario set to simulate (``scenario=...``)."""
+
+    # paper_train | paper_eval | file | random_encounters | curved_train
+    name: str = "paper_train"
+    speed_mps: float | None = None  # paper_eval: steady surge speed [m/s]
+    path: str | None = None  # file: YAML/JSON encounter file
+    count: int = 100  # random_encounters: number of encounters
+    seed: int = 0  # random_encounters: RNG seed
+    current_speed_max: float = 0.0  # random_encounters: max current speed [m/s] (Otter)
+    # Constant currents (Otter): the set is repeated once per entry (one entry: every scenario).
+    currents: list[CurrentConfig] = field(default_factory=list)
+    # Training: a new random current per scenario and iteration (null: off).
+    randomise_current: RandomCurrentConfig | None = None
+
+
+@dataclass
+class SaturationConfig:
+    """``saturation=tanh`` (eq. 20) or ``saturation=neural`` (eq. 21)."""
+
+    kind: str = "neural"  # tanh | neural
+    a: float = 3.0  # tanh slope parameter a [m]
+    a_max: float = 10.0  # neural: upper bound of a_φ [m]
+    seed: int = 0  # neural: weight initialisation seed
+    hidden: list[int] = field(default_factory=lambda: [30, 30, 10])
+    activations: list[str] = field(default_factory=lambda: ["swish", "swish", "logcosh"])
+
+
+@dataclass
+class GuidanceConfig:
+    """LOS guidance, eqs. (5)–(9), and the guidance-only obstacle margin."""
+
+    lookahead_m: float = 20.0  # Δ [m]
+    mu: float = 0.5  # μ [1/s]
+    safety_margin_m: float = 0.0  # added to obstacle radii for guidance only [m]
+    side_tolerance: float = 1e-4  # tie band of the evasion side in kappa, eq. (14) [-]
+
+
+@dataclass
+class SimConfig:
+    """ODE solution: horizon T, N output samples, torchdiffeq method (``solver=...``)."""
+
+    horizon_s: float = 90.0  # T [s]
+    samples: int = 901  # N evenly spaced output points on [0, T]
+    method: str = "rk4"  # any torchdiffeq method
+    step_s: float | None = 0.1  # fixed-step methods: step [s]
+    rtol: float = 1e-6  # adaptive methods
+    atol: float = 1e-8  # adaptive methods
+    adjoint: bool = False  # odeint_adjoint instead of backprop through the solver
+    compile: bool = True  # compile f: AOTInductor (engine=fused) or torch.compile (torchdiffeq)
+    engine: str = "fused"  # fused (rk4 + AOT-compiled stages, docs/benchmarks.md) | torchdiffeq
+    dtype: str = "float64"  # float64 | float32
+
+
+@dataclass
+class LossConfig:
+    """Loss (25)–(27) weights; ``turn_rate_unit`` is the unit of ω in (27)."""
+
+    c1: float = 1.0
+    c2: float = 0.3046
+    c3: float = 10.0
+    turn_rate_unit: str = "deg_s"  # rad_s | deg_s
+    c_entry: float = 10000.0  # squared penetration depth into obstacles [1/m²]; 0 = paper
+
+
+@dataclass
+class PhaseConfig:
+    """One phase of the learning-rate schedule."""
+
+    lr: float = 0.05
+    iterations: int = 30
+
+
+@dataclass
+class OptimConfig:
+    """Adam, full batch; the schedule is a list of phases (paper: 0.05 × 30, then 0.01 × 100)."""
+
+    name: str = "adam"
+    phases: list[PhaseConfig] = field(
+        default_factory=lambda: [PhaseConfig(0.05, 30), PhaseConfig(0.01, 100)]
+    )
+    max_iterations: int | None = None  # caps the total number of iterations
+    grad_clip: float | None = None  # max gradient norm (None: no clipping)
+
+
+@dataclass
+class LoggerConfig:
+    """TensorBoard and console output."""
+
+    tensorboard: bool = True
+    figure_every: int = 10  # write trajectory and σ-surface figures every k iterations
+    progress: bool = True  # progress bar on stderr
+
+
+@dataclass
+class RunConfig:
+    """What ``train.py`` and ``evaluate.py`` share: the closed loop, its scenarios and the loss."""
+
+    vehicle: VehicleConfig = field(default_factory=VehicleConfig)
+    scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
+    saturation: SaturationConfig = field(default_factory=SaturationConfig)
+    guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+    loss: LossConfig = field(default_factory=LossConfig)
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
+    seed: int = 0
+    torch_threads: int | None = None  # intra-op threads (null: torch's default), docs/sweeps.md
+
+
+@dataclass
+class TrainConfig(RunConfig):
+    """Primary config of ``train.py``."""
+
+    optim: OptimConfig = field(default_factory=OptimConfig)
+    resume: str | None = None  # path of a checkpoint to continue from
+
+
+@dataclass
+class EvaluateConfig(RunConfig):
+    """Primary config of ``evaluate.py``."""
+
+    checkpoint: str | None = None  # trained model; null: use `saturation` as configured
+    animate: bool = False  # write animation.gif (+ .mp4 with ffmpeg), docs/animation.md
+    animate_max: int = 4  # at most this many encounters (the first ones), one subplot each
+    animate_stride: int = 5  # one frame every k output samples (and the last sample)
+    animate_fps: int = 10  # frames per second
+    animate_dpi: int = 80  # resolution [dots per inch] of the 4 in × 4 in subplots
+
+
+def register_configs() -> None:
+    """Register the primary schemas with Hydra's ConfigStore (idempotent).
+
+    They are stored as ``train_schema`` and ``evaluate_schema``; ``conf/train.yaml`` and
+    ``conf/evaluate.yaml`` list them first in their defaults, so every group option merged into
+    them (vehicle, scenario, saturation, guidance, solver → ``sim``, loss, optim, logger) is
+    validated against the typed schema.
+    """
+    cs = ConfigStore.instance()
+    cs.store(name="train_schema", node=TrainConfig)
+    cs.store(name="evaluate_schema", node=EvaluateConfig)

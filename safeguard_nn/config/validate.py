@@ -1,0 +1,307 @@
+"""Validation of a composed run config and of a built scenario set, before any work starts.
+
+:func:`validate_config` is called once at the start of :func:`safeguard_nn.training.trainer.train` and
+:func:`safeguard_nn.evaluation.evaluator.evaluate`, before anything expensive is built; it checks every
+numeric field of the composed config (guidance, saturation, sim/solver, scenario, vehicle and
+its parameters, loss weights, optimiser, logger) and that the named files exist.
+:func:`validate_scenarios` checks a built :class:`~safeguard_nn.scenarios.sets.ScenarioSet` (it is
+called by :func:`safeguard_nn.config.build.build_setup`): at least one scenario, finite numbers,
+positive radii and speeds, and no start inside an obstacle (true radius).
+
+Every problem raises :class:`~safeguard_nn.config.build.ConfigError` with a message that names the
+field and the value, e.g. ``guidance.lookahead_m must be > 0, got -1.0``; the command-line entry
+points print it as one ``ERROR:`` line and exit with status 2 (docs/reliability.md lists every
+rule).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+from safeguard_nn.config.build import SATURATIONS, VEHICLES, ConfigError
+from safeguard_nn.saturation.checkpoint import CheckpointError
+from safeguard_nn.scenarios.sets import ScenarioSet
+
+log = logging.getLogger(__name__)
+
+__all__ = ["solver_methods", "validate_config", "validate_scenarios"]
+
+DTYPES = ("float64", "float32")
+TURN_RATE_UNITS = ("rad_s", "deg_s")
+OPTIMIZERS = ("adam",)
+
+
+def solver_methods() -> tuple[str, ...]:
+    """The torchdiffeq method names ``sim.method`` may take (``scipy_solver`` excluded)."""
+    from torchdiffeq._impl.odeint import SOLVERS
+
+    return tuple(sorted(m for m in SOLVERS if m != "scipy_solver"))
+
+
+def _leaves(node: Any, prefix: str) -> Iterator[tuple[str, Any]]:
+    """(dotted key, value) of every leaf of a plain container tree (list items as ``key[i]``)."""
+    if isinstance(node, dict):
+        for key, value in node.items():
+            yield from _leaves(value, f"{prefix}.{key}" if prefix else str(key))
+    elif isinstance(node, list):
+        for i, value in enumerate(node):
+            yield from _leaves(value, f"{prefix}[{i}]")
+    else:
+        yield prefix, node
+
+
+def _number(value: Any, key: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(f"{key} must be a number, got {value!r}")
+    x = float(value)
+    if not math.isfinite(x):
+        raise ConfigError(f"{key} must be finite, got {value}")
+    return x
+
+
+def _positive(value: Any, key: str) -> float:
+    x = _number(value, key)
+    if x <= 0:
+        raise ConfigError(f"{key} must be > 0, got {value}")
+    return x
+
+
+def _non_negative(value: Any, key: str) -> float:
+    x = _number(value, key)
+    if x < 0:
+        raise ConfigError(f"{key} must be >= 0, got {value}")
+    return x
+
+
+def _integer(value: Any, key: str, lo: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ConfigError(f"{key} must be an integer, got {value!r}")
+    if value < lo:
+        raise ConfigError(f"{key} must be >= {lo}, got {value}")
+    return int(value)
+
+
+def _choice(value: Any, key: str, allowed: tuple[str, ...]) -> str:
+    if value not in allowed:
+        raise ConfigError(f"{key} must be one of {', '.join(allowed)}; got {value!r}")
+    return str(value)
+
+
+def _finite_everywhere(cfg: DictConfig) -> None:
+    """No NaN or ±inf in any numeric leaf of the config."""
+    for key, value in _leaves(OmegaConf.to_container(cfg, resolve=True), ""):
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ConfigError(f"{key} must be finite, got {value}")
+
+
+def _guidance(g: DictConfig) -> None:
+    _positive(g.lookahead_m, "guidance.lookahead_m")
+    _non_negative(g.mu, "guidance.mu")
+    _non_negative(g.safety_margin_m, "guidance.safety_margin_m")
+    tol = _non_negative(g.side_tolerance, "guidance.side_tolerance")
+    if tol >= 1:
+        raise ConfigError(f"guidance.side_tolerance must be < 1, got {g.side_tolerance}")
+
+
+def _saturation(s: DictConfig) -> None:
+    from safeguard_nn.saturation.laws import NeuralSaturation
+
+    _choice(s.kind, "saturation.kind", SATURATIONS)
+    _positive(s.a, "saturation.a")
+    _positive(s.a_max, "saturation.a_max")
+    if len(s.hidden) == 0:
+        raise ConfigError("saturation.hidden must list at least one layer width, got []")
+    for i, width in enumerate(s.hidden):
+        _integer(width, f"saturation.hidden[{i}]", 1)
+    try:  # lengths and activation names; a few hundred parameters, no work
+        NeuralSaturation(float(s.a_max), tuple(s.hidden), tuple(str(a) for a in s.activations))
+    except ValueError as err:
+        msg = str(err)
+        where = "" if "saturation." in msg else "saturation.activations: "
+        raise ConfigError(f"{where}{msg}") from err
+
+
+def _sim(sim: DictConfig) -> None:
+    horizon = _positive(sim.horizon_s, "sim.horizon_s")
+    _integer(sim.samples, "sim.samples", 2)
+    _choice(sim.method, "sim.method", solver_methods())
+    _choice(sim.get("engine", "fused"), "sim.engine", ("fused", "torchdiffeq"))
+    if sim.step_s is not None:
+        step = _positive(sim.step_s, "sim.step_s")
+        if step > horizon:
+            raise ConfigError(
+                f"sim.step_s must not exceed sim.horizon_s = {sim.horizon_s}, got {sim.step_s}"
+            )
+    _positive(sim.rtol, "sim.rtol")
+    _positive(sim.atol, "sim.atol")
+    _choice(sim.dtype, "sim.dtype", DTYPES)
+
+
+def _scenario(sc: DictConfig) -> None:
+    name = str(sc.name)  # unknown names: build_scenarios raises (before any simulation)
+    if name == "paper_eval":
+        if sc.speed_mps is None:
+            raise ConfigError("scenario=paper_eval needs scenario.speed_mps > 0, got null")
+        _positive(sc.speed_mps, "scenario.speed_mps")
+    if name == "random_encounters":
+        _integer(sc.count, "scenario.count", 1)
+        _non_negative(sc.current_speed_max, "scenario.current_speed_max")
+    if name == "file":
+        if not sc.get("path"):
+            raise ConfigError(
+                "scenario=file needs scenario.path=FILE (a YAML or JSON encounter file)"
+            )
+        if not Path(str(sc.path)).is_file():
+            raise ConfigError(f"scenario.path: encounter file not found: {sc.path}")
+
+
+def _vehicle(v: DictConfig) -> None:
+    from safeguard_nn.vehicles.otter.parameters import OtterParameters
+
+    _choice(v.name, "vehicle.name", VEHICLES)
+    raw = v.get("parameters")
+    overrides = OmegaConf.to_container(raw, resolve=True) if OmegaConf.is_config(raw) else {}
+    assert isinstance(overrides, dict)
+    try:
+        OtterParameters.from_dict({str(k): x for k, x in overrides.items()})
+    except ValueError as err:
+        raise ConfigError(f"vehicle.parameters: {err}") from err
+    ap = v.autopilot
+    _positive(ap.omega_n, "vehicle.autopilot.omega_n")
+    _positive(ap.zeta, "vehicle.autopilot.zeta")
+    _non_negative(ap.munk_gain, "vehicle.autopilot.munk_gain")
+    if ap.kp is not None:
+        _positive(ap.kp, "vehicle.autopilot.kp")
+    for gain in ("ki", "kd"):
+        if ap[gain] is not None:
+            _non_negative(ap[gain], f"vehicle.autopilot.{gain}")
+    if ap.u6_max is not None:
+        _positive(ap.u6_max, "vehicle.autopilot.u6_max")
+
+
+def _loss(loss: DictConfig) -> None:
+    for weight in ("c1", "c2", "c3", "c_entry"):
+        _non_negative(loss[weight], f"loss.{weight}")
+    _choice(loss.turn_rate_unit, "loss.turn_rate_unit", TURN_RATE_UNITS)
+
+
+def _optim(optim: DictConfig) -> None:
+    _choice(optim.name, "optim.name", OPTIMIZERS)
+    for i, phase in enumerate(optim.phases):
+        _positive(phase.lr, f"optim.phases[{i}].lr")
+        _integer(phase.iterations, f"optim.phases[{i}].iterations", 0)
+    if optim.max_iterations is not None:
+        _integer(optim.max_iterations, "optim.max_iterations", 0)
+    if optim.grad_clip is not None:
+        _positive(optim.grad_clip, "optim.grad_clip")
+
+
+def _file(value: Any, key: str) -> None:
+    if value and not Path(str(value)).is_file():
+        raise CheckpointError(f"{key}={value}: checkpoint not found")
+
+
+def validate_config(cfg: DictConfig) -> None:
+    """Check every value of a composed ``conf/train.yaml`` or ``conf/evaluate.yaml``.
+
+    Cheap (no scenario is built, nothing is simulated); call it before any work.
+
+    Raises:
+        ConfigError: the first invalid value, naming its key and the value.
+        CheckpointError: ``resume`` or ``checkpoint`` names a file that does not exist.
+    """
+    _finite_everywhere(cfg)
+    _guidance(cfg.guidance)
+    _saturation(cfg.saturation)
+    _sim(cfg.sim)
+    _scenario(cfg.scenario)
+    _vehicle(cfg.vehicle)
+    _loss(cfg.loss)
+    _integer(cfg.logger.figure_every, "logger.figure_every", 0)
+    if cfg.get("torch_threads") is not None:
+        _integer(cfg.torch_threads, "torch_threads", 1)
+    if "optim" in cfg:
+        _optim(cfg.optim)
+    _file(cfg.get("resume"), "resume")
+    _file(cfg.get("checkpoint"), "checkpoint")
+
+
+def _first_bad(mask: torch.Tensor) -> int | None:
+    """Index of the first scenario (dim 0) where ``mask`` holds anywhere, else None."""
+    rows = mask.reshape(mask.shape[0], -1).any(dim=1) if mask.dim() > 1 else mask
+    bad = torch.nonzero(rows).flatten()
+    return int(bad[0]) if bad.numel() else None
+
+
+def validate_scenarios(sc: ScenarioSet, vehicle: str, margin: float = 0.0) -> None:
+    """Check a built scenario set before it is simulated.
+
+    Args:
+        sc: the scenario set.
+        vehicle: ``"otter"`` (needs finite positive surge forces) or ``"unicycle"`` (speeds).
+        margin: the guidance margin ``guidance.safety_margin_m``; a start inside an obstacle's
+            guidance radius (but outside its true radius) is logged as a warning.
+
+    Raises:
+        ConfigError: an empty set, a non-finite number, a radius or speed ≤ 0, or a start inside
+            an obstacle (true radius), naming the scenario.
+    """
+    if len(sc) == 0:
+        raise ConfigError(f"scenario set {sc.name!r} is empty: nothing to simulate")
+
+    def where(s: int) -> str:
+        return f"scenario {s} ({sc.labels[s]}) of set {sc.name!r}"
+
+    p = sc.path
+    finite_tables = {
+        "start": sc.start,
+        "heading": sc.heading,
+        "theta0": sc.theta0,
+        "obstacles": sc.obstacles,
+        "current": sc.current,
+        "path.origin": p.origin,
+        "path.heading": p.heading,
+        "path.curvature": p.curvature,
+        "path.start": torch.where(torch.isinf(p.start) & (p.start > 0), 0.0, p.start),
+        "speed" if vehicle == "unicycle" else "surge_force": (
+            sc.speed if vehicle == "unicycle" else sc.surge_force
+        ),
+    }
+    for name, table in finite_tables.items():
+        s = _first_bad(~torch.isfinite(table))
+        if s is not None:
+            raise ConfigError(f"{where(s)}: {name} must be finite, got {table[s].tolist()}")
+    drive = sc.speed if vehicle == "unicycle" else sc.surge_force
+    s = _first_bad(drive <= 0)
+    if s is not None:
+        what = "speed" if vehicle == "unicycle" else "surge_force"
+        raise ConfigError(f"{where(s)}: {what} must be > 0, got {float(drive[s]):g}")
+    radius = sc.obstacles[..., 2]
+    s = _first_bad(radius <= 0)
+    if s is not None:
+        raise ConfigError(f"{where(s)}: obstacle radius must be > 0, got {radius[s].tolist()}")
+    dist = (sc.start.unsqueeze(1) - sc.obstacles[..., :2]).norm(dim=-1)  # (S, K)
+    inside = dist <= radius
+    s = _first_bad(inside)
+    if s is not None:
+        k = int(torch.nonzero(inside[s]).flatten()[0])
+        n, e, r = sc.obstacles[s, k].tolist()
+        raise ConfigError(
+            f"{where(s)}: start {sc.start[s].tolist()} lies inside obstacle {k} "
+            f"(center [{n:g}, {e:g}], radius {r:g})"
+        )
+    s = _first_bad(dist <= radius + margin)
+    if s is not None:
+        log.warning(
+            "%s: the start lies within guidance.safety_margin_m = %g m of an obstacle; the "
+            "safeguard starts outside its safe set there",
+            where(s),
+            margin,
+        )

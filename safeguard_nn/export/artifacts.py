@@ -1,0 +1,266 @@
+"""Export the whole guidance law to ONNX or TorchScript for an autopilot (docs/export.md).
+
+Command line (``key=value`` arguments)::
+
+    python -m safeguard_nn.export.artifacts checkpoint=pretrained/paper_otter.ckpt format=onnx out=g.onnx
+    python -m safeguard_nn.export.artifacts saturation=tanh a=6 format=torchscript out=guidance.pt
+
+Keys: ``format`` (``onnx`` | ``torchscript``, required), ``out`` (default ``guidance.onnx`` /
+``guidance.pt``), ``checkpoint`` (a trained σ_φ), ``saturation`` (``neural`` with a checkpoint,
+or ``tanh`` with ``a`` [m]), ``lookahead_m``, ``mu``, ``safety_margin_m``, ``side_tolerance``
+(default: the checkpoint's ``guidance`` config, else the library defaults). Next to the model a
+JSON sidecar ``<out>.json`` records the input/output specification, the baked parameters and
+the checkpoint's SHA-256. Bad arguments or checkpoints print one ``ERROR`` line and exit with
+status 2.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import io
+import json
+import os
+import sys
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import torch
+import yaml
+
+from safeguard_nn.common.files import atomic_write_bytes, atomic_write_text
+from safeguard_nn.export.function import (
+    PATH_COLUMNS,
+    GuidanceFunction,
+    example_inputs,
+)
+from safeguard_nn.export.onnx_format import ONNX_OPSET, OnnxUnavailableError, onnx_bytes
+from safeguard_nn.guidance.law import GuidanceParameters
+from safeguard_nn.saturation.checkpoint import CheckpointError, load_checkpoint, load_saturation
+from safeguard_nn.saturation.laws import Saturation, TanhSaturation
+
+__all__ = ["FORMATS", "ONNX_OPSET", "ExportError", "export_guidance", "main", "spec"]
+
+FORMATS = ("onnx", "torchscript")
+SPEC_FORMAT = "safeguard_nn.export.artifacts/1"
+_KEYS = (
+    "checkpoint",
+    "format",
+    "out",
+    "saturation",
+    "a",
+    "lookahead_m",
+    "mu",
+    "safety_margin_m",
+    "side_tolerance",
+)
+
+
+def _io(name: str, shape: list[Any], unit: Any, description: str) -> dict[str, Any]:
+    return {"name": name, "shape": shape, "dtype": "float64", "unit": unit, "desc": description}
+
+
+_INPUTS = [
+    _io("position", ["B", 2], "m", "NED position (north, east) of the vehicle"),
+    _io("heading", ["B"], "rad", "heading psi (yaw of the body x-axis), from North towards East"),
+    _io("body_velocity", ["B", 2], "m/s", "body-frame velocity (surge u = nu1, sway v = nu2)"),
+    _io("speed", ["B"], "m/s", "speed over ground |dp/dt| (the v of eq. 8), >= 0"),
+    _io("theta", ["B"], "m", "path parameter = arc length along the path (integrate theta_dot)"),
+    _io("path", ["B", "P", 5], list(PATH_COLUMNS), "path pieces of constant curvature, NED"),
+    _io("obstacles", ["B", "K", 3], ["m", "m", "m"], "discs (north, east, radius), NED, K >= 1"),
+]
+_OUTPUTS = [
+    _io("course", ["B"], "rad", "commanded course over ground, from North towards East, [-pi, pi]"),
+    _io("theta_dot", ["B"], "m/s", "path-parameter rate d(theta)/dt, eq. (9)"),
+    _io("barrier", ["B"], "m", "B = r + margin - |p - p_o| of the most critical obstacle, eq. 12"),
+    _io("sigma", ["B"], "1", "saturation sigma(B, y) in (-1, 1), eqs. 20/21"),
+]
+
+
+class ExportError(ValueError):
+    """A bad export argument (unknown key or format, missing value, missing exporter package)."""
+
+
+def spec(
+    fmt: str,
+    params: GuidanceParameters,
+    saturation: dict[str, Any],
+    checkpoint: str | None,
+    checkpoint_sha256: str | None,
+) -> dict[str, Any]:
+    """The JSON sidecar: inputs/outputs (names, shapes, dtype, units, frames), baked parameters."""
+    return {
+        "format": SPEC_FORMAT,
+        "model_format": fmt,
+        "onnx_opset": ONNX_OPSET if fmt == "onnx" else None,
+        "dtype": "float64",
+        "inputs": _INPUTS,
+        "outputs": _OUTPUTS,
+        "dynamic_axes": {"B": "batch", "P": "path pieces (>= 1)", "K": "obstacles (>= 1)"},
+        "path_columns": list(PATH_COLUMNS),
+        "guidance": {
+            "lookahead_m": params.lookahead_m,
+            "mu_per_s": params.mu,
+            "safety_margin_m": params.safety_margin_m,
+            "side_tolerance": params.side_tolerance,
+        },
+        "saturation": saturation,
+        "checkpoint": checkpoint,
+        "checkpoint_sha256": checkpoint_sha256,
+        "torch_version": torch.__version__,
+        "docs": "docs/export.md",
+    }
+
+
+def _torchscript_bytes(
+    model: GuidanceFunction, args: tuple[torch.Tensor, ...], spec_json: str
+) -> bytes:
+    """``torch.jit.trace`` of the law; the sidecar JSON travels inside as extra file spec.json."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", torch.jit.TracerWarning)
+        warnings.simplefilter("ignore", DeprecationWarning)  # torch.jit.* (torch >= 2.10)
+        traced = torch.jit.trace(model, args, check_trace=False)
+        buf = io.BytesIO()
+        torch.jit.save(traced, buf, _extra_files={"spec.json": spec_json})
+    return buf.getvalue()
+
+
+def export_guidance(
+    saturation: Saturation,
+    params: GuidanceParameters,
+    fmt: str,
+    out: str | os.PathLike[str],
+    metadata: dict[str, Any] | None = None,
+) -> Path:
+    """Export :class:`GuidanceFunction` (float64) to ``out`` and write ``<out>.json`` beside it.
+
+    Both files are written atomically. Returns the model's path.
+
+    Args:
+        saturation: σ (TanhSaturation or a trained NeuralSaturation).
+        params: Δ [m], μ [1/s] and the safety margin [m], baked in as constants.
+        fmt: ``"onnx"`` (opset 18, dynamic B, P, K) or ``"torchscript"`` (``torch.jit.trace``).
+        out: output file.
+        metadata: ``saturation``/``checkpoint``/``checkpoint_sha256`` entries for the sidecar.
+    """
+    if fmt not in FORMATS:
+        raise ExportError(f"format must be one of {', '.join(FORMATS)}, got {fmt!r}")
+    meta = metadata or {}
+    side = spec(
+        fmt,
+        params,
+        meta.get("saturation", {"kind": type(saturation).__name__}),
+        meta.get("checkpoint"),
+        meta.get("checkpoint_sha256"),
+    )
+    text = json.dumps(side, indent=2) + "\n"
+    sat = copy.deepcopy(saturation).to(torch.float64).eval()
+    model = GuidanceFunction(sat, params).eval()
+    args = example_inputs()
+    with torch.no_grad():
+        if fmt == "onnx":
+            data = onnx_bytes(model, args, {SPEC_FORMAT: text})
+        else:
+            data = _torchscript_bytes(model, args, text)
+    target = Path(out)
+    atomic_write_bytes(target, data)
+    atomic_write_text(target.with_name(target.name + ".json"), text)
+    return target
+
+
+def _parse(argv: Sequence[str]) -> dict[str, str]:
+    opts: dict[str, str] = {}
+    for arg in argv:
+        key, eq, value = arg.partition("=")
+        key = key.lstrip("-")
+        if not eq or not key:
+            raise ExportError(f"arguments are key=value, got {arg!r}")
+        if key not in _KEYS:
+            raise ExportError(f"unknown key {key!r}; known keys: {', '.join(_KEYS)}")
+        opts[key] = value
+    return opts
+
+
+def _number(opts: dict[str, str], key: str, default: float) -> float:
+    if key not in opts:
+        return default
+    try:
+        return float(opts[key])
+    except ValueError as err:
+        raise ExportError(f"{key} must be a number, got {opts[key]!r}") from err
+
+
+def _checkpoint_guidance(path: str) -> dict[str, Any]:
+    state = load_checkpoint(path)
+    cfg = yaml.safe_load(state.get("config") or "") or {}
+    guidance = cfg.get("guidance") if isinstance(cfg, dict) else None
+    return dict(guidance) if isinstance(guidance, dict) else {}
+
+
+def run(argv: Sequence[str]) -> Path:
+    """Parse ``key=value`` arguments, build σ and the parameters, and export; see module doc."""
+    opts = _parse(argv)
+    fmt = opts.get("format")
+    if fmt not in FORMATS:
+        raise ExportError(f"format must be one of {', '.join(FORMATS)}, got {fmt!r}")
+    ckpt = opts.get("checkpoint") or None
+    kind = opts.get("saturation", "neural" if ckpt else "tanh")
+    base = GuidanceParameters()
+    defaults = _checkpoint_guidance(ckpt) if ckpt else {}
+    try:
+        params = GuidanceParameters(
+            lookahead_m=_number(opts, "lookahead_m", defaults.get("lookahead_m", base.lookahead_m)),
+            mu=_number(opts, "mu", defaults.get("mu", base.mu)),
+            safety_margin_m=_number(
+                opts, "safety_margin_m", defaults.get("safety_margin_m", base.safety_margin_m)
+            ),
+            side_tolerance=_number(
+                opts, "side_tolerance", defaults.get("side_tolerance", base.side_tolerance)
+            ),
+        )
+    except ValueError as err:
+        raise ExportError(str(err)) from err
+    sat: Saturation
+    meta: dict[str, Any] = {}
+    if kind == "neural":
+        if not ckpt:
+            raise ExportError(
+                "saturation=neural needs checkpoint=PATH (or use saturation=tanh a=A)"
+            )
+        sat = load_saturation(ckpt)
+        meta["saturation"] = dict(load_checkpoint(ckpt)["saturation"])
+        meta["checkpoint"] = str(ckpt)
+        meta["checkpoint_sha256"] = hashlib.sha256(Path(ckpt).read_bytes()).hexdigest()
+    elif kind == "tanh":
+        if ckpt:
+            raise ExportError("saturation=tanh takes no checkpoint (it has no weights)")
+        if "a" not in opts:
+            raise ExportError("saturation=tanh needs a=A, the slope parameter [m]")
+        try:
+            sat = TanhSaturation(_number(opts, "a", 0.0))
+        except ValueError as err:
+            raise ExportError(str(err)) from err
+        meta["saturation"] = {"kind": "tanh", "a": float(opts["a"])}
+    else:
+        raise ExportError(f"saturation must be neural or tanh, got {kind!r}")
+    out = opts.get("out") or ("guidance.onnx" if fmt == "onnx" else "guidance.pt")
+    return export_guidance(sat, params, fmt, out, meta)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command-line entry point: export, print the written path; errors → ``ERROR`` and exit 2."""
+    try:
+        path = run(list(sys.argv[1:] if argv is None else argv))
+    except (ExportError, CheckpointError, OnnxUnavailableError) as err:
+        if os.environ.get("HYDRA_FULL_ERROR") == "1":
+            raise
+        sys.stderr.write(f"ERROR: {err}\n")
+        return 2
+    sys.stdout.write(f"wrote {path} and {path.name}.json\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

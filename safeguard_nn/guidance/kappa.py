@@ -1,0 +1,133 @@
+"""Barrier function and the closed-form safeguarding law, eqs. (12)–(19) of the paper.
+
+Obstacles are discs given as rows ``(north, east, radius)`` [m]. With several obstacles the
+safeguard acts on the *most critical* one, the obstacle with the largest barrier value B. For
+obstacles whose closures are disjoint this keeps Theorem 2: near the boundary of obstacle i its
+barrier value is ≈ 0 while every other obstacle's is strictly negative, so obstacle i is the one
+selected and the proof's identity Ḃᵢ = −v σ(Bᵢ) applies.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+from safeguard_nn.geometry.plane import S, dot, safe_norm, safe_sqrt, sgn, where_chain
+
+__all__ = [
+    "UNROLL_OBSTACLES",
+    "barrier",
+    "critical_obstacle",
+    "in_nominal_set",
+    "obstacle_direction",
+    "safeguard",
+]
+
+#: Most obstacles per scenario selected by a ``torch.where`` chain instead of ``argmax`` and
+#: ``gather`` (:func:`critical_obstacle`).
+UNROLL_OBSTACLES = 16
+
+
+def barrier(p: Tensor, center: Tensor, radius: Tensor) -> Tensor:
+    """Barrier B(p) = r − |p − p_o|, eq. (12) [m]: positive inside the obstacle."""
+    return radius - safe_norm(p - center)
+
+
+def obstacle_direction(p: Tensor, center: Tensor) -> Tensor:
+    """Unit vector from the obstacle centre to the vehicle, z_o(p) = (p − p_o)/|p − p_o|, eq. (16).
+
+    At p = p_o (outside the flow set C of eq. 18) the direction is undefined; there the function
+    returns e₁ (North) with a zero gradient instead of NaN.
+    """
+    d = p - center
+    n = safe_norm(d)
+    ok = n > 0
+    safe_n = torch.where(ok, n, torch.ones_like(n))
+    e1 = torch.zeros_like(d)
+    e1[..., 0] = 1.0
+    return torch.where(ok.unsqueeze(-1), d / safe_n.unsqueeze(-1), e1)
+
+
+def critical_obstacle(p: Tensor, obstacles: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+    """Barrier value, direction z_o and index of the most critical obstacle.
+
+    Args:
+        p: NED position [m], shape (..., S, 2).
+        obstacles: rows (north, east, radius) [m], shape (S, K, 3) or (..., S, K, 3).
+
+    Returns:
+        ``(B, z_o, index)`` with shapes (..., S), (..., S, 2), (..., S): the largest barrier value
+        over the K obstacles, the direction from that obstacle's centre and its index (the
+        first one on ties). Up to :data:`UNROLL_OBSTACLES` obstacles the selection is a chain
+        of ``torch.where`` (vectorisable when compiled, docs/benchmarks.md step 19); above
+        that, and in traces for TorchScript or ``torch.export`` (whose obstacle count stays a
+        free dimension), ``argmax`` and ``gather``; same values either way.
+    """
+    centers = obstacles[..., :2]
+    radii = obstacles[..., 2]
+    n = obstacles.shape[-2]
+    if n == 1:  # one obstacle: no selection (no indirect indexing when compiled)
+        c1 = centers[..., 0, :]
+        b = barrier(p, c1, radii[..., 0])
+        return b, obstacle_direction(p, c1), torch.zeros(b.shape, dtype=torch.long, device=b.device)
+    if where_chain(n, UNROLL_OBSTACLES):
+        # a torch.where chain over the obstacles (first maximum on ties, as argmax): no
+        # indirect indexing, so the compiled right-hand side vectorises across scenarios
+        c = centers[..., 0, :]
+        b = barrier(p, c, radii[..., 0])
+        idx = torch.zeros(b.shape, dtype=torch.long, device=b.device)
+        for j in range(1, n):
+            cj = centers[..., j, :]
+            bj = barrier(p, cj, radii[..., j])
+            take = bj.detach() > b.detach()
+            b = torch.where(take, bj, b)
+            c = torch.where(take.unsqueeze(-1), cj, c)
+            idx = torch.where(take, j, idx)
+        return b, obstacle_direction(p, c), idx
+    pk = p.unsqueeze(-2)
+    b_all = barrier(pk, centers, radii)  # (..., S, K)
+    idx = b_all.detach().argmax(dim=-1, keepdim=True)
+    b = torch.gather(b_all, -1, idx).squeeze(-1)
+    shape = b_all.shape
+    c = torch.gather(centers.expand(*shape, 2), -2, idx.unsqueeze(-1).expand(*shape[:-1], 1, 2))
+    z_o = obstacle_direction(p, c.squeeze(-2))
+    return b, z_o, idx.squeeze(-1)
+
+
+def safeguard(z: Tensor, zeta: Tensor, s: Tensor, side_tolerance: float = 0.0) -> Tensor:
+    """The safeguarding law κ(z, ζ, s), eq. (14).
+
+    κ = z where zᵀζ ≥ s; otherwise κ = sζ + sgn(zᵀSζ)·√(1 − s²)·Sζ, the unit vector whose
+    component along ζ is exactly s, on the same side of ζ as z.
+
+    Args:
+        z: nominal course, unit vectors (..., 2).
+        zeta: obstacle direction z_o, unit vectors (..., 2).
+        s: threshold σ(B) ∈ [−1, 1], shape (...).
+        side_tolerance: tie band δ ≥ 0 of the side decision [-]: the side is +Sζ whenever
+            zᵀSζ ≥ −δ (δ = 0 is the paper's sgn with sgn(0) = 1). zᵀSζ is the sine of the angle
+            between z and −ζ, so δ = 1e-4 treats courses within 0.006° of head-on as head-on.
+            Either side satisfies ζᵀκ = s, so Theorem 2 holds for any δ; see
+            docs/decisions.md for why the default closed loops use δ = 1e-4.
+
+    Returns:
+        The safeguarded course (..., 2), a unit vector.
+
+    Value and gradient are finite on the whole domain: √(1 − s²) is evaluated with
+    :func:`~safeguard_nn.geometry.plane.safe_sqrt` (finite slope at s = ±1) and sgn has zero gradient, so
+    the branch that ``torch.where`` does not select never carries inf/NaN. At an exactly head-on
+    course zᵀζ = −1 (outside Lemma 3's continuity set) zᵀSζ = 0 and sgn(0) = 1 picks the side +Sζ:
+    for a vessel heading straight at the obstacle centre (z = −ζ) that is −Sz, i.e. it evades to
+    port, deterministically.
+    """
+    s_zeta = S(zeta)
+    side = sgn(dot(z, s_zeta) + side_tolerance)
+    root = safe_sqrt(1.0 - s * s)
+    evasive = s.unsqueeze(-1) * zeta + (side * root).unsqueeze(-1) * s_zeta
+    keep = dot(z, zeta) >= s
+    return torch.where(keep.unsqueeze(-1), z, evasive)
+
+
+def in_nominal_set(course: Tensor, z_o: Tensor, s: Tensor) -> Tensor:
+    """Membership of the nominal set 𝒩, eq. (19): z_o(p)ᵀ κ̄(p, θ) ≥ σ(B(p)); bool (...)."""
+    return dot(z_o, course) >= s

@@ -1,0 +1,230 @@
+"""Ocean currents on scenario sets: constant currents, tiling over currents, per-iteration draws.
+
+Beyond the paper (issue 8, point 3). Everything here is SI with angles in radians; degrees exist
+only in the config keys named ``_deg`` (converted in :func:`configured_currents`).
+
+- :func:`current_vector`: a current of speed V [m/s] flowing *towards* β [rad] is the NED
+  velocity V·(cos β, sin β) (the convention of the encounter files and of the Otter model).
+- :func:`with_currents`: a scenario set repeated once per current (``scenario.currents``).
+- :func:`random_currents`: the per-scenario currents of one training iteration
+  (``scenario.randomise_current``): speed U(0, V_max), direction U(−π, π), drawn from a numpy
+  generator seeded with ``(seed, iteration)``, so the draw of iteration k is the same in a fresh
+  and in a resumed run and needs no generator state in the checkpoint.
+- :func:`relative_steady_velocity`: the BODY velocity change that makes a still-water steady
+  state the steady state *relative to the water* (ν_r = ν − ν_c unchanged).
+- :func:`apply_current`: write new currents into a built :class:`SimulationSetup` in place (the
+  closed loop's ``current`` tensor and the initial state), so a ``torch.compile``'d right-hand
+  side sees fixed shapes and dtypes and does not recompile.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Sequence
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+import torch
+from omegaconf import DictConfig
+from torch import Tensor
+
+from safeguard_nn.config.build import ConfigError
+from safeguard_nn.geometry.paths import concat
+from safeguard_nn.geometry.plane import rotate_T, unit
+from safeguard_nn.scenarios.sets import ScenarioSet
+
+log = logging.getLogger(__name__)
+
+__all__ = [
+    "apply_current",
+    "configure_currents",
+    "configured_currents",
+    "current_vector",
+    "random_currents",
+    "randomisation",
+    "relative_steady_velocity",
+    "start_in_current",
+    "with_currents",
+]
+
+
+def current_vector(speed_mps: float, direction_rad: float) -> tuple[float, float]:
+    """NED velocity (north, east) [m/s] of a current of ``speed_mps`` towards ``direction_rad``."""
+    return speed_mps * math.cos(direction_rad), speed_mps * math.sin(direction_rad)
+
+
+def configured_currents(entries: Sequence[Any]) -> list[tuple[float, float]]:
+    """``scenario.currents`` entries ``{speed_mps, direction_deg}`` → NED vectors [m/s].
+
+    Raises:
+        ValueError: a negative or non-finite speed, or a non-finite direction (the message
+            names the entry).
+    """
+    out = []
+    for i, entry in enumerate(entries):
+        speed, direction = float(entry.speed_mps), float(entry.direction_deg)
+        if not (math.isfinite(speed) and speed >= 0):
+            raise ValueError(f"scenario.currents[{i}].speed_mps must be >= 0, got {speed}")
+        if not math.isfinite(direction):
+            raise ValueError(
+                f"scenario.currents[{i}].direction_deg must be finite, got {direction}"
+            )
+        out.append(current_vector(speed, math.radians(direction)))
+    return out
+
+
+def with_currents(sc: ScenarioSet, currents: Sequence[tuple[float, float]]) -> ScenarioSet:
+    """The set repeated once per current: scenario ``c·S + i`` is scenario i under current c.
+
+    Args:
+        sc: S scenarios (their own currents are replaced).
+        currents: C ≥ 1 NED current velocities [m/s]; with C = 1 every scenario gets that current.
+
+    Returns:
+        C·S scenarios; labels get a suffix ``| current V m/s → β°``.
+    """
+    if not currents:
+        return sc
+    n, s = len(currents), len(sc)
+    vec = torch.tensor(list(currents), dtype=sc.current.dtype)
+    labels = []
+    for cn, ce in currents:
+        speed, direction = math.hypot(cn, ce), math.degrees(math.atan2(ce, cn))
+        labels += [f"{label} | current {speed:.2g} m/s → {direction:.0f}°" for label in sc.labels]
+    return replace(
+        sc,
+        name=f"{sc.name}_currents{n}" if n > 1 else f"{sc.name}_current",
+        start=sc.start.repeat(n, 1),
+        heading=sc.heading.repeat(n),
+        path=concat([sc.path] * n),
+        theta0=sc.theta0.repeat(n),
+        obstacles=sc.obstacles.repeat(n, 1, 1),
+        surge_force=sc.surge_force.repeat(n),
+        speed=sc.speed.repeat(n),
+        current=vec.repeat_interleave(s, dim=0),
+        labels=tuple(labels),
+    )
+
+
+def random_currents(
+    count: int, max_speed_mps: float, seed: int, iteration: int, dtype: torch.dtype = torch.float64
+) -> Tensor:
+    """Per-scenario currents (count, 2) NED [m/s] of training iteration ``iteration``.
+
+    Speed U(0, ``max_speed_mps``), direction U(−π, π) (where it flows towards), independent
+    per scenario; a pure function of (count, max_speed_mps, seed, iteration).
+    """
+    rng = np.random.default_rng([int(seed), int(iteration)])
+    speed = rng.uniform(0.0, float(max_speed_mps), size=int(count))
+    direction = rng.uniform(-math.pi, math.pi, size=int(count))
+    vec = np.stack((speed * np.cos(direction), speed * np.sin(direction)), axis=-1)
+    return torch.from_numpy(vec).to(dtype)
+
+
+def relative_steady_velocity(current: Tensor, heading: Tensor) -> Tensor:
+    """BODY (u_c, v_c) (S, 2) [m/s] of NED currents (S, 2) at headings ψ (S,) [rad].
+
+    The Otter model rotates the current into BODY with the yaw angle only (PVS convention), so a
+    still-water steady state plus (u_c, v_c) on (u, v) has the same relative velocity ν_r and
+    hence ν̇ = 0: the vessel starts drifting with the current at its steady speed through the
+    water instead of being accelerated by it. (The start is not exactly horizontal: at the
+    steady trim θ ≈ −1.5° a surge drift u_c has a vertical component u_c·sin θ, which settles
+    within a few seconds; the yaw-only rotation of the model ignores it.)
+    """
+    return rotate_T(unit(heading), current)
+
+
+def apply_current(setup: Any, current: Tensor) -> None:
+    """Set the Otter closed loop's currents (S, 2) [m/s] in place, and its initial state.
+
+    The initial state's BODY (u, v) are shifted by the change of :func:`relative_steady_velocity`,
+    so each scenario keeps starting in the steady state relative to the water. Shapes, dtypes and
+    tensor identities of ``setup.system.current`` and ``setup.x0`` stay the same (no
+    ``torch.compile`` recompilation); ``setup.scenarios`` is replaced with the new currents.
+
+    Args:
+        setup: a :class:`safeguard_nn.config.build.SimulationSetup` of the Otter built with non-zero
+            currents (so that its closed loop holds a current tensor).
+        current: (S, 2) NED currents [m/s].
+
+    Raises:
+        ValueError: the setup's closed loop has no current tensor or the shape differs.
+    """
+    from safeguard_nn.vehicles.otter.model import OtterState
+    from safeguard_nn.vehicles.otter_closed_loop import OtterLoopState
+
+    old = getattr(setup.system, "current", None)
+    if not isinstance(old, Tensor):
+        raise ValueError("apply_current needs an Otter setup built with non-zero currents")
+    new = current.to(old.dtype)
+    if new.shape != old.shape:
+        raise ValueError(f"current shape {tuple(new.shape)} != {tuple(old.shape)}")
+    heading = setup.scenarios.heading.to(old.dtype)
+    delta = relative_steady_velocity(new, heading) - relative_steady_velocity(old, heading)
+    uv = OtterLoopState.OTTER.start + OtterState.NU.start
+    with torch.no_grad():
+        setup.x0[..., uv : uv + 2] += delta.to(setup.x0.dtype)
+        old.copy_(new)
+    setup.scenarios = replace(setup.scenarios, current=old.clone())
+
+
+def start_in_current(x_otter: Tensor, current: Tensor, heading: Tensor) -> Tensor:
+    """Still-water steady states (S, 13) → the steady states relative to the water in ``current``.
+
+    Adds :func:`relative_steady_velocity` to the BODY (u, v) of the Otter states (a copy).
+    """
+    from safeguard_nn.vehicles.otter.model import OtterState
+
+    x = x_otter.clone()
+    uv = OtterState.NU.start
+    x[..., uv : uv + 2] += relative_steady_velocity(current.to(x.dtype), heading.to(x.dtype))
+    return x
+
+
+def randomisation(cfg: DictConfig) -> tuple[float, int] | None:
+    """``(max_speed_mps, seed)`` of ``scenario.randomise_current``, or None if it is off.
+
+    Raises:
+        ConfigError: max_speed_mps not > 0 (or not finite).
+    """
+    rnd = cfg.scenario.get("randomise_current")
+    if rnd is None:
+        return None
+    v = float(rnd.max_speed_mps)
+    if not (math.isfinite(v) and v > 0):
+        raise ConfigError(f"scenario.randomise_current.max_speed_mps must be > 0, got {v}")
+    return v, int(rnd.seed)
+
+
+def configure_currents(cfg: DictConfig, sc: ScenarioSet) -> ScenarioSet:
+    """Apply ``scenario.currents`` (tiling) or ``scenario.randomise_current`` to a built set.
+
+    With ``randomise_current`` the set's currents are the draw of iteration 0 (what
+    ``evaluate.py`` simulates); :func:`safeguard_nn.training.trainer.train` redraws them every iteration.
+
+    Raises:
+        ConfigError: currents with a vehicle other than the Otter, both keys set, or a set that
+            already has its own currents (an encounter file with currents, random encounters
+            with ``current_speed_max`` > 0).
+    """
+    entries = list(cfg.scenario.get("currents") or [])
+    rnd = randomisation(cfg)
+    if not entries and rnd is None:
+        return sc
+    keys = "scenario.currents" if entries else "scenario.randomise_current"
+    if str(cfg.vehicle.name) != "otter":
+        raise ConfigError(f"{keys} needs vehicle=otter (the unicycle has no current)")
+    if entries and rnd is not None:
+        raise ConfigError("set either scenario.currents or scenario.randomise_current, not both")
+    if bool((sc.current != 0).any()):
+        raise ConfigError(f"{keys}: the scenario set {sc.name!r} already has its own currents")
+    if entries:
+        try:
+            return with_currents(sc, configured_currents(entries))
+        except ValueError as err:
+            raise ConfigError(str(err)) from err
+    assert rnd is not None
+    current = random_currents(len(sc), rnd[0], rnd[1], 0, sc.current.dtype)
+    return replace(sc, name=f"{sc.name}_random_current", current=current)

@@ -1,0 +1,164 @@
+"""Random encounters (``scenario=random_encounters scenario.count=N scenario.seed=K``).
+
+Every draw comes from one ``torch.Generator`` seeded with ``seed``, so a set is a pure function
+of (count, seed, current_speed_max). The distribution (also in ``docs/encounters.md``), per
+encounter, with U(a, b) uniform:
+
+- **path**: line, circle or waypoints with probability 1/3 each, starting (θ = 0) at the origin
+  in direction ψ ~ U(−180°, 180°). Circle: radius U(30, 80) m, clockwise with probability 1/2.
+  Waypoints: 3–5 points (equally likely), legs U(30, 60) m long, each turning U(−60°, 60°) from
+  the previous one.
+- **obstacles**: 1 or 2 (equally likely), radius U(3, 10) m, centred at p_r(θ_o) plus a normal
+  offset U(−0.5, 0.5)·r, with θ_o ~ U(25, 50) m for the first and θ_o + U(35, 60) m for the
+  second, i.e. on or next to the path ahead of the start.
+- **start**: p_r(0) plus a normal offset U(−5, 5) m; heading = path direction at θ = 0 plus
+  U(−45°, 45°).
+- **speed**: U(1.4, 4.0) m/s (the Otter's steady speeds of the paper's 100–300 N); the Otter's
+  surge force is the one with that steady speed.
+- **current** (Otter only, if ``current_speed_max > 0``): speed U(0, current_speed_max) m/s
+  flowing towards U(−180°, 180°).
+
+Draws whose start is closer than 2 m to an obstacle, or whose two obstacles are closer than 2 m
+to each other, are rejected and redrawn (the redraws come from the same generator).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import torch
+from torch import Tensor
+
+from safeguard_nn.config.build import ConfigError
+from safeguard_nn.geometry import paths
+from safeguard_nn.geometry.paths import Path
+from safeguard_nn.scenarios.encounter_set import Encounter, encounter_scenario_set
+from safeguard_nn.scenarios.sets import ScenarioSet
+
+__all__ = ["MIN_GAP_M", "random_encounter_set", "random_encounters"]
+
+#: Minimum clearance of the start from every obstacle and between two obstacles [m].
+MIN_GAP_M = 2.0
+_MAX_TRIES = 1000
+
+
+class _Draw:
+    """Scalar draws from one generator."""
+
+    def __init__(self, seed: int) -> None:
+        self.g = torch.Generator().manual_seed(int(seed))
+
+    def uniform(self, lo: float, hi: float) -> float:
+        return lo + (hi - lo) * float(torch.rand((), generator=self.g, dtype=torch.float64))
+
+    def integer(self, lo: int, hi: int) -> int:
+        """Uniform integer in [lo, hi]."""
+        return int(torch.randint(lo, hi + 1, (1,), generator=self.g))
+
+
+def _random_path(d: _Draw) -> Path:
+    kind = d.integer(0, 2)
+    psi = d.uniform(-math.pi, math.pi)
+    if kind == 0:
+        return paths.line([0.0, 0.0], psi)
+    if kind == 1:
+        radius = d.uniform(30.0, 80.0)
+        clockwise = d.uniform(0.0, 1.0) < 0.5
+        # θ = 0 at the origin, moving in direction psi: the centre lies abeam.
+        beta = psi - math.pi / 2 if clockwise else psi + math.pi / 2  # bearing centre → origin
+        center = [-radius * math.cos(beta), -radius * math.sin(beta)]
+        return paths.circle(center, radius, clockwise, start_angle=beta)
+    points = [(0.0, 0.0)]
+    direction = psi
+    for _ in range(d.integer(3, 5) - 1):
+        length = d.uniform(30.0, 60.0)
+        n, e = points[-1]
+        points.append((n + length * math.cos(direction), e + length * math.sin(direction)))
+        direction += math.radians(d.uniform(-60.0, 60.0))
+    return paths.waypoints([list(p) for p in points])
+
+
+def _frame(path: Path, theta: float) -> tuple[Tensor, Tensor]:
+    """Point p_r(θ) and the unit normal (tangent turned +90°) of a one-path batch."""
+    p, t = path.evaluate(torch.tensor([theta], dtype=torch.float64))
+    return p[0], torch.stack((-t[0, 1], t[0, 0]))
+
+
+def _draw_encounter(d: _Draw, current_speed_max: float, label: str) -> Encounter | None:
+    path = _random_path(d)
+    obstacles: list[tuple[float, float, float]] = []
+    theta = d.uniform(25.0, 50.0)
+    for j in range(d.integer(1, 2)):
+        if j:
+            theta += d.uniform(35.0, 60.0)
+        r = d.uniform(3.0, 10.0)
+        point, normal = _frame(path, theta)
+        c = point + d.uniform(-0.5, 0.5) * r * normal
+        obstacles.append((float(c[0]), float(c[1]), r))
+    p0, n0 = _frame(path, 0.0)
+    start_t = p0 + d.uniform(-5.0, 5.0) * n0
+    start = (float(start_t[0]), float(start_t[1]))
+    _, tangent = path.evaluate(torch.zeros(1, dtype=torch.float64))
+    heading = math.atan2(float(tangent[0, 1]), float(tangent[0, 0]))
+    heading += math.radians(d.uniform(-45.0, 45.0))
+    speed = d.uniform(1.4, 4.0)
+    current = (0.0, 0.0)
+    if current_speed_max > 0:
+        cs, cd = d.uniform(0.0, current_speed_max), d.uniform(-math.pi, math.pi)
+        current = (cs * math.cos(cd), cs * math.sin(cd))
+    if any(math.dist(start, o[:2]) - o[2] < MIN_GAP_M for o in obstacles):
+        return None
+    if len(obstacles) == 2:
+        (n1, e1, r1), (n2, e2, r2) = obstacles
+        if math.dist((n1, e1), (n2, e2)) - r1 - r2 < MIN_GAP_M:
+            return None
+    return Encounter(start, path, tuple(obstacles), heading, None, speed, current, label)
+
+
+def random_encounters(count: int, seed: int, current_speed_max: float = 0.0) -> list[Encounter]:
+    """``count`` random encounters drawn as described in the module docstring.
+
+    Raises:
+        ConfigError: count < 1 or a negative/non-finite ``current_speed_max``.
+    """
+    if int(count) < 1:
+        raise ConfigError(f"scenario.count must be >= 1, got {count}")
+    if not (math.isfinite(current_speed_max) and current_speed_max >= 0):
+        raise ConfigError(f"scenario.current_speed_max must be >= 0, got {current_speed_max}")
+    d = _Draw(seed)
+    out: list[Encounter] = []
+    for i in range(int(count)):
+        for _ in range(_MAX_TRIES):
+            enc = _draw_encounter(d, current_speed_max, f"random[{i}]")
+            if enc is not None:
+                out.append(enc)
+                break
+        else:  # pragma: no cover - the rejection rate is a few per cent
+            raise RuntimeError(f"no admissible random encounter after {_MAX_TRIES} draws")
+    return out
+
+
+def random_encounter_set(
+    count: int,
+    seed: int,
+    current_speed_max: float,
+    steady_speed: Callable[[Tensor], Tensor],
+    force_for_speed: Callable[[Tensor], Tensor],
+    vehicle: str = "otter",
+) -> ScenarioSet:
+    """The :class:`ScenarioSet` of :func:`random_encounters` (forces from the Otter's steady
+    state, see :func:`~safeguard_nn.scenarios.encounter_set.encounter_scenario_set`).
+
+    Raises:
+        ConfigError: invalid count/current, or a current with ``vehicle="unicycle"``.
+    """
+    if vehicle != "otter" and current_speed_max > 0:
+        raise ConfigError(
+            f"scenario.current_speed_max={current_speed_max:g} needs vehicle=otter "
+            f"(the unicycle has no current), got vehicle.name={vehicle!r}"
+        )
+    encounters = random_encounters(count, seed, current_speed_max)
+    return encounter_scenario_set(
+        encounters, f"random_encounters_{count}_seed{seed}", steady_speed, force_for_speed, vehicle
+    )

@@ -1,0 +1,117 @@
+"""The training loss (25)–(28) of the paper, plus an optional penetration penalty.
+
+Units: ε₂ in metres; the turn rate ω is compared with c₃ in the unit ``turn_rate_unit``
+("rad_s" or "deg_s"), i.e. ω is converted to that unit before (27) is evaluated, so c₂ has the
+unit 1/(turn-rate unit)² and c₁ the unit 1/m².
+
+Beyond the paper: ``c_entry`` [1/m²] adds c_entry·Σ_k max(0, −clearance_k)², the squared depth
+by which the vehicle is *inside* an obstacle (true radius). The paper's loss never penalises
+entering; for the unicycle entering is impossible (Theorem 2), but the Otter's autopilot lags the
+commanded course, and without this term gradient descent lowers (26) by evading later and
+cutting into the obstacle. ``c_entry = 0`` gives the paper's loss exactly.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+from safeguard_nn.geometry.clearance import clearance
+from safeguard_nn.vehicles.trajectory import Trajectory
+
+__all__ = ["LossBreakdown", "LossWeights", "closed_loop_loss"]
+
+_TURN_RATE_SCALE = {"rad_s": 1.0, "deg_s": 180.0 / math.pi}
+
+
+@dataclass(frozen=True)
+class LossWeights:
+    """Weights of the loss (25)–(27).
+
+    Attributes:
+        c1: weight of the squared cross-track error while evading (eq. 26) [1/m²].
+        c2: weight of the squared turn-rate excess while evading (eq. 27).
+        c3: turn-rate threshold of (27), in ``turn_rate_unit``.
+        turn_rate_unit: "deg_s" or "rad_s": the unit in which ω is compared with c3.
+        c_entry: weight of the squared penetration depth into obstacles [1/m²] (0: paper).
+    """
+
+    c1: float = 1.0
+    c2: float = 1000.0
+    c3: float = 100.0
+    turn_rate_unit: str = "rad_s"
+    c_entry: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.turn_rate_unit not in _TURN_RATE_SCALE:
+            raise ValueError(
+                f"loss.turn_rate_unit must be one of {sorted(_TURN_RATE_SCALE)}, "
+                f"got {self.turn_rate_unit!r}"
+            )
+        for name in ("c1", "c2", "c3", "c_entry"):
+            value = getattr(self, name)
+            if not math.isfinite(value) or value < 0:
+                raise ValueError(f"loss.{name} must be finite and >= 0, got {value}")
+
+
+@dataclass(frozen=True)
+class LossBreakdown:
+    """The loss and its parts; per-scenario tensors have shape (S,).
+
+    Attributes:
+        total: 𝓛(φ) of eq. (28), the sum over scenarios (scalar).
+        cross_track: Σ_k l₁ per scenario (eq. 26).
+        turn_rate: Σ_k l₂ per scenario (eq. 27).
+        entry: c_entry·Σ_k (penetration depth)² per scenario (0 without obstacles/weight).
+        per_scenario: L(x̄) of eq. (25) (+ the entry term) per scenario.
+        penalised_fraction: fraction of all samples k ≥ 1 with an active turn-rate penalty.
+        evasive_fraction: fraction of all samples k ≥ 1 outside 𝒩.
+    """
+
+    total: Tensor
+    cross_track: Tensor
+    turn_rate: Tensor
+    entry: Tensor
+    per_scenario: Tensor
+    penalised_fraction: Tensor
+    evasive_fraction: Tensor
+
+
+def closed_loop_loss(
+    traj: Trajectory, weights: LossWeights, obstacles: Tensor | None = None
+) -> LossBreakdown:
+    """Evaluate (25)–(28) on a batch of trajectories (samples k = 1 … N−1, as in eq. 25).
+
+    Where the vehicle is outside the nominal set 𝒩 (eq. 19) it pays c₁ε₂² and, if
+    |ω| ≥ c₃, c₂(|ω| − c₃)²; inside 𝒩 it pays nothing. With ``obstacles`` (S, K, 3) (true
+    radii) and ``weights.c_entry > 0`` every sample inside an obstacle also pays
+    c_entry·depth².
+    """
+    evasive = ~traj.nominal[1:]
+    eps2 = traj.eps[1:, :, 1]
+    omega = traj.turn_rate[1:].abs() * _TURN_RATE_SCALE[weights.turn_rate_unit]
+    zero = torch.zeros_like(eps2)
+    l1 = torch.where(evasive, weights.c1 * eps2 * eps2, zero)
+    excess = torch.clamp(omega - weights.c3, min=0.0)
+    penalised = evasive & (omega >= weights.c3)
+    l2 = torch.where(penalised, weights.c2 * excess * excess, zero)
+    cross = l1.sum(dim=0)
+    turn = l2.sum(dim=0)
+    entry = torch.zeros_like(cross)
+    if obstacles is not None and weights.c_entry > 0:
+        depth = torch.clamp(-clearance(traj.p[1:], obstacles.to(traj.p.dtype)), min=0.0)
+        entry = weights.c_entry * (depth * depth).sum(dim=0)
+    per = cross + turn + entry
+    n = max(evasive.numel(), 1)
+    return LossBreakdown(
+        total=per.sum(),
+        cross_track=cross,
+        turn_rate=turn,
+        entry=entry,
+        per_scenario=per,
+        penalised_fraction=penalised.sum() / n,
+        evasive_fraction=evasive.sum() / n,
+    )

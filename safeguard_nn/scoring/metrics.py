@@ -1,0 +1,231 @@
+"""Per-scenario metrics of ``evaluate.py``, computed from the ``trajectories.npz`` arrays.
+
+Every function takes the *scenario-first* numpy arrays that :mod:`safeguard_nn.evaluation.evaluator`
+stores in ``trajectories.npz`` (shapes (S, N, ...), float64), so that anyone can recompute
+``metrics.json`` from that file alone. All computations are vectorised over the S scenarios.
+
+Definitions (t_k, k = 0 … N−1, evenly spaced by Δt = (t_{N−1} − t_0)/(N − 1)):
+
+- ``min_clearance_m``: min over k and obstacles of |p_k − p_o| − r with the *true* radius r
+  (no guidance margin); negative = inside an obstacle. ``entered``: ``min_clearance_m < 0``.
+- ``max_barrier_m``: max over k of B (the barrier of the most critical obstacle with the
+  guidance radius r + margin); > 0 means the guidance's safe set was left.
+- ``max_abs_cross_track_m``: max over k of |ε₂|.
+- ``evasive_time_s``: (number of samples outside 𝒩) × Δt — every sample stands for one sample
+  spacing of time; samples k = 0 … N−1 all count.
+- ``return_time_s``: t_k of the first sample k *after* the last sample outside 𝒩 with
+  |ε₂| < 0.5 m (time since the start of the run, s). ``None`` if the vehicle never left 𝒩
+  (nothing to return from) or never came back within the horizon (including the case that the
+  last sample is outside 𝒩).
+- ``max_abs_turn_rate_deg_s``: max over k of |ω| in °/s (Otter: yaw rate r; unicycle: the
+  course rate by central differences).
+- ``path_length_m``: Σ_k |p_{k+1} − p_k|, the length of the sampled polyline.
+- ``loss``: the loss (25)–(27) per scenario (``total``, ``cross_track``, ``turn_rate``,
+  ``entry``) by :func:`safeguard_nn.scoring.loss.closed_loop_loss` (samples k ≥ 1, as in eq. 25).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+
+from safeguard_nn.geometry.clearance import clearance
+from safeguard_nn.scoring.loss import LossWeights, closed_loop_loss
+from safeguard_nn.vehicles.trajectory import Trajectory
+
+__all__ = [
+    "NUMERIC_METRICS",
+    "RETURN_THRESHOLD_M",
+    "evasive_time_s",
+    "loss_parts",
+    "min_clearance_m",
+    "path_length_m",
+    "return_time_s",
+    "sample_spacing_s",
+    "scenario_metrics",
+    "summarize",
+]
+
+#: |ε₂| below which the vehicle counts as back on its path [m].
+RETURN_THRESHOLD_M = 0.5
+#: Per-scenario numeric metrics aggregated by :func:`summarize` (besides the loss parts).
+NUMERIC_METRICS = (
+    "min_clearance_m",
+    "max_barrier_m",
+    "max_abs_cross_track_m",
+    "evasive_time_s",
+    "return_time_s",
+    "max_abs_turn_rate_deg_s",
+    "path_length_m",
+)
+LOSS_PARTS = ("total", "cross_track", "turn_rate", "entry")
+
+Array = NDArray[Any]
+
+
+def sample_spacing_s(t: Array) -> float:
+    """Δt = (t_{N−1} − t_0)/(N − 1) [s] of the output grid (0 for a single sample)."""
+    return float((t[-1] - t[0]) / (t.shape[0] - 1)) if t.shape[0] > 1 else 0.0
+
+
+def min_clearance_m(p: Array, obstacles: Array) -> Array:
+    """min over time and obstacles of |p − p_o| − r [m], (S,); p (S, N, 2), obstacles (S, K, 3)."""
+    pt = torch.from_numpy(np.ascontiguousarray(p.transpose(1, 0, 2)))
+    c = clearance(pt, torch.from_numpy(obstacles).to(pt.dtype))
+    return c.min(dim=0).values.numpy()
+
+
+def evasive_time_s(t: Array, nominal: Array) -> Array:
+    """Time outside 𝒩: (samples outside 𝒩) × Δt [s], (S,); nominal (S, N) bool."""
+    return (~nominal).sum(axis=1) * sample_spacing_s(t)
+
+
+def return_time_s(
+    t: Array, nominal: Array, eps: Array, threshold: float = RETURN_THRESHOLD_M
+) -> Array:
+    """First t_k after the last sample outside 𝒩 with |ε₂| < ``threshold`` [s], NaN if none.
+
+    Args:
+        t: output times (N,) [s].
+        nominal: membership of 𝒩, (S, N) bool.
+        eps: (along-track, cross-track) errors (S, N, 2) [m].
+        threshold: return threshold [m].
+
+    Returns:
+        (S,) times [s]; NaN where the vehicle never left 𝒩 or never returned.
+    """
+    evasive = ~nominal
+    n = nominal.shape[1]
+    ever = evasive.any(axis=1)
+    last = n - 1 - np.argmax(evasive[:, ::-1], axis=1)
+    after = np.arange(n)[None, :] > last[:, None]
+    back = after & (np.abs(eps[..., 1]) < threshold)
+    first = np.argmax(back, axis=1)
+    ok = ever & back.any(axis=1)
+    return np.where(ok, t[first], np.nan)
+
+
+def path_length_m(p: Array) -> Array:
+    """Length of the sampled polyline Σ_k |p_{k+1} − p_k| [m], (S,)."""
+    return np.linalg.norm(np.diff(p, axis=1), axis=-1).sum(axis=1)
+
+
+def loss_parts(arrays: Mapping[str, Array], weights: LossWeights) -> dict[str, Array]:
+    """The loss (25)–(27) per scenario from the arrays, by :func:`closed_loop_loss`.
+
+    Only ``p``, ``nominal``, ``eps``, ``turn_rate``, ``obstacles`` and ``t`` enter the loss; the
+    other fields of the :class:`Trajectory` handed to it are placeholders.
+    """
+
+    def tf(name: str) -> torch.Tensor:  # scenario-first numpy → time-first torch
+        a = np.asarray(arrays[name])
+        return torch.from_numpy(np.ascontiguousarray(np.swapaxes(a, 0, 1)))
+
+    p, nominal, eps, omega = tf("p"), tf("nominal"), tf("eps"), tf("turn_rate")
+    zeros = torch.zeros_like(omega)
+    traj = Trajectory(
+        t=torch.from_numpy(np.asarray(arrays["t"])),
+        x=p,
+        p=p,
+        theta=zeros,
+        course_cmd=p,
+        nominal_course=p,
+        B=zeros,
+        sigma=zeros,
+        nominal=nominal,
+        eps=eps,
+        course=zeros,
+        heading=zeros,
+        turn_rate=omega,
+        speed=zeros,
+    )
+    lb = closed_loop_loss(traj, weights, torch.from_numpy(np.asarray(arrays["obstacles"])))
+    return {
+        "total": lb.per_scenario.numpy(),
+        "cross_track": lb.cross_track.numpy(),
+        "turn_rate": lb.turn_rate.numpy(),
+        "entry": lb.entry.numpy(),
+    }
+
+
+def _value(x: float) -> float | None:
+    """JSON-safe float: NaN/inf (diverged runs, undefined return times) become ``None``."""
+    return float(x) if math.isfinite(float(x)) else None
+
+
+def scenario_metrics(arrays: Mapping[str, Array], weights: LossWeights) -> list[dict[str, Any]]:
+    """One dict of named metrics per scenario (see the module docstring), JSON-ready.
+
+    Args:
+        arrays: the ``trajectories.npz`` arrays (at least t, p, obstacles, nominal, eps, B,
+            turn_rate, labels).
+        weights: the loss weights of (25)–(27).
+    """
+    t, p, nominal, eps = arrays["t"], arrays["p"], arrays["nominal"].astype(bool), arrays["eps"]
+    clear = min_clearance_m(p, arrays["obstacles"])
+    columns = {
+        "min_clearance_m": clear,
+        "max_barrier_m": arrays["B"].max(axis=1),
+        "max_abs_cross_track_m": np.abs(eps[..., 1]).max(axis=1),
+        "evasive_time_s": evasive_time_s(t, nominal),
+        "return_time_s": return_time_s(t, nominal, eps),
+        "max_abs_turn_rate_deg_s": np.degrees(np.abs(arrays["turn_rate"]).max(axis=1)),
+        "path_length_m": path_length_m(p),
+    }
+    loss = loss_parts(arrays, weights)
+    rows = []
+    for s, label in enumerate(arrays["labels"].tolist()):
+        row: dict[str, Any] = {"index": s, "label": str(label), "entered": bool(clear[s] < 0)}
+        row.update({k: _value(v[s]) for k, v in columns.items()})
+        row["loss"] = {k: _value(loss[k][s]) for k in LOSS_PARTS}
+        rows.append(row)
+    return rows
+
+
+def _stats(values: Sequence[float | None]) -> dict[str, float | int | None]:
+    """min, max, mean over the defined values, and how many were defined (``count``)."""
+    v = np.array([x for x in values if x is not None], dtype=np.float64)
+    if v.size == 0:
+        return {"count": 0, "min": None, "max": None, "mean": None}
+    return {
+        "count": int(v.size),
+        "min": float(v.min()),
+        "max": float(v.max()),
+        "mean": float(v.mean()),
+    }
+
+
+def summarize(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """Aggregate :func:`scenario_metrics` rows.
+
+    Returns:
+        ``scenarios`` (S), ``entered_count``, ``evasive_count`` (scenarios that left 𝒩),
+        ``returned_count`` (scenarios with a return time), ``loss_sum`` (each loss part summed
+        over the scenarios; ``loss_sum.total`` is 𝓛 of eq. 28), and for every numeric metric
+        and ``loss_<part>`` a dict ``{count, min, max, mean}`` over the scenarios where it is
+        defined (``count``: how many).
+    """
+    out: dict[str, Any] = {
+        "scenarios": len(rows),
+        "entered_count": sum(bool(r["entered"]) for r in rows),
+        "evasive_count": sum((r["evasive_time_s"] or 0.0) > 0 for r in rows),
+        "returned_count": sum(r["return_time_s"] is not None for r in rows),
+        "loss_sum": {
+            k: (
+                None
+                if any(r["loss"][k] is None for r in rows)
+                else float(sum(r["loss"][k] for r in rows))
+            )
+            for k in LOSS_PARTS
+        },
+    }
+    for name in NUMERIC_METRICS:
+        out[name] = _stats([r[name] for r in rows])
+    for k in LOSS_PARTS:
+        out[f"loss_{k}"] = _stats([r["loss"][k] for r in rows])
+    return out

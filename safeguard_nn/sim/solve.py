@@ -1,0 +1,59 @@
+"""One verb to simulate any closed loop of the package with torchdiffeq."""
+
+from __future__ import annotations
+
+from typing import Any, Protocol
+
+from torch import Tensor
+from torchdiffeq import odeint, odeint_adjoint
+
+from safeguard_nn.vehicles.trajectory import Trajectory
+
+__all__ = ["ClosedLoop", "simulate"]
+
+
+class ClosedLoop(Protocol):
+    """What :func:`simulate` needs: an ODE function and a way to build the result object."""
+
+    def __call__(self, t: Tensor, x: Tensor) -> Tensor: ...
+
+    def trajectory(self, t: Tensor, xs: Tensor) -> Trajectory: ...
+
+
+def simulate(
+    system: ClosedLoop,
+    x0: Tensor,
+    t: Tensor,
+    method: str = "rk4",
+    options: dict[str, Any] | None = None,
+    rtol: float = 1e-7,
+    atol: float = 1e-9,
+    adjoint: bool = False,
+) -> Trajectory:
+    """Integrate ``system`` from ``x0`` and return the :class:`Trajectory` at times ``t``.
+
+    Args:
+        system: an ``nn.Module`` with ``forward(t, x)`` and ``trajectory(t, xs)``.
+        x0: initial states (S, n_x).
+        t: output times [s], (N,), increasing.
+        method: any torchdiffeq method name ("rk4", "dopri5", "euler", ...).
+        options: solver options, e.g. ``{"step_size": 0.05}`` for fixed-step methods.
+        rtol, atol: tolerances of adaptive methods.
+        adjoint: use ``torchdiffeq.odeint_adjoint`` (memory O(1) in the number of steps) instead
+            of backpropagating through the solver's operations.
+    """
+    if adjoint:
+        params = tuple(p for p in system.parameters() if p.requires_grad)  # type: ignore[attr-defined]
+        xs = odeint_adjoint(
+            system,
+            x0,
+            t,
+            rtol=rtol,
+            atol=atol,
+            method=method,
+            options=options,
+            adjoint_params=params,
+        )
+    else:
+        xs = odeint(system, x0, t, rtol=rtol, atol=atol, method=method, options=options)
+    return system.trajectory(t, xs)

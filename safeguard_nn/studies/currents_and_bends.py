@@ -1,0 +1,258 @@
+"""Beyond the paper (issue 8, points 3–4): tables under ocean currents and on curved routes.
+
+Command line (writes ``<name>.json`` and ``<name>.md`` into ``--out`` and prints the table)::
+
+    python -m safeguard_nn.studies.currents_and_bends currents --out docs/beyond_paper \\
+        --model shipped=pretrained/paper_otter.ckpt --model current=pretrained/current_otter.ckpt
+    python -m safeguard_nn.studies.currents_and_bends curved --out docs/beyond_paper \\
+        --model shipped=pretrained/paper_otter.ckpt --model curved=pretrained/curved_otter.ckpt
+
+``currents``: every model on the current evaluation set ``scenario=paper_eval_current`` (the nine
+evaluation starts, each in eight 0.5 m/s currents towards 0°, 45°, …, 315°) at each ``--speed``
+(default 2.2 and 3.5 m/s), and on the same starts in still water (``paper_eval``), side by side.
+
+``curved``: on the bend set ``scenario=bend`` (``conf/encounters/bend.yaml``) the smallest safe a
+of tanh(B/a) by the bisection of :func:`safeguard_nn.studies.paper_comparison.find_a_min`, ten values
+a_k = a_min·(1 + 0.25 k), the *best safe tanh* (lowest total loss among the a values that never
+enter), and every model. Rows come from :func:`safeguard_nn.studies.paper_comparison.simulate_variant`
+(same columns and definitions as docs/paper_comparison.md). Further arguments are Hydra
+overrides of ``conf/evaluate.yaml`` (e.g. ``sim.horizon_s=60``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import torch
+from hydra import compose, initialize_config_dir
+from omegaconf import DictConfig
+
+from safeguard_nn.common.files import atomic_write_text
+from safeguard_nn.config.build import build_scenarios
+from safeguard_nn.config.schema import register_configs
+from safeguard_nn.saturation.checkpoint import load_saturation
+from safeguard_nn.saturation.laws import TanhSaturation
+from safeguard_nn.studies.paper_comparison import a_values, find_a_min, simulate_variant
+
+__all__ = [
+    "bend_comparison",
+    "beyond_config",
+    "current_comparison",
+    "fine_tune_start",
+    "markdown",
+    "save_table",
+]
+
+CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
+BASE_OVERRIDES = ("sim.compile=false", "logger.tensorboard=false", "logger.progress=false")
+
+
+def beyond_config(overrides: Sequence[str] = (), config_dir: str | Path = CONF_DIR) -> DictConfig:
+    """``conf/evaluate.yaml`` with ``overrides``, eager and without TensorBoard."""
+    register_configs()
+    with initialize_config_dir(config_dir=str(Path(config_dir).resolve()), version_base="1.3"):
+        return compose(config_name="evaluate", overrides=[*BASE_OVERRIDES, *overrides])
+
+
+def current_comparison(
+    models: dict[str, str], speeds: Sequence[float] = (2.2, 3.5), overrides: Sequence[str] = ()
+) -> dict[str, Any]:
+    """Every model (name → checkpoint) at every speed [m/s], in the currents and in still water.
+
+    Returns:
+        ``{"meta": ..., "rows": [...]}``; each row is a :func:`simulate_variant` row plus
+        ``set`` ("currents" or "still water") and ``speed_mps``.
+    """
+    rows: list[dict[str, Any]] = []
+    meta: dict[str, Any] = {"models": dict(models), "speeds_mps": list(speeds)}
+    for speed in speeds:
+        for label, scenario in (
+            ("currents", "paper_eval_current"),
+            ("still water", "paper_eval_3_5"),
+        ):
+            cfg = beyond_config(
+                [f"scenario={scenario}", f"scenario.speed_mps={float(speed)}", *overrides]
+            )
+            sc = build_scenarios(cfg)
+            if label == "currents":
+                speeds_mps = sorted({round(float(v), 6) for v in sc.current.norm(dim=-1)})
+                meta["current_set"] = {
+                    "scenario_set": sc.name,
+                    "scenarios": len(sc),
+                    "current_speeds_mps": speeds_mps,
+                }
+            for name, ckpt in models.items():
+                row = simulate_variant(cfg, sc, load_saturation(ckpt), name).row
+                rows.append({"set": label, "speed_mps": float(speed), **row})
+    meta["horizon_s"] = float(cfg.sim.horizon_s)
+    return {"meta": meta, "rows": rows}
+
+
+def bend_comparison(
+    models: dict[str, str],
+    overrides: Sequence[str] = (),
+    count: int = 10,
+    step: float = 0.25,
+    bracket: tuple[float, float] = (1.0, 8.0),
+) -> dict[str, Any]:
+    """Learned models against tanh(B/a) on the bend set (see the module docstring).
+
+    Returns:
+        ``{"meta", "a_min", "a_values", "bisection", "best_safe_a", "rows"}``; the rows are the
+        tanh variants in order of a, then the models; ``best`` marks the best safe tanh row.
+    """
+    cfg = beyond_config(["scenario=bend", *overrides])
+    sc = build_scenarios(cfg)
+
+    def clearance(a: float) -> float:
+        c = simulate_variant(cfg, sc, TanhSaturation(a), f"tanh a={a:.4g}").row["min_clearance_m"]
+        return math.nan if c is None else float(c)
+
+    a_min, history = find_a_min(clearance, *bracket)
+    values = a_values(a_min, count, step)
+    tanh = [simulate_variant(cfg, sc, TanhSaturation(a), f"tanh a={a:.4g} m").row for a in values]
+    safe = [r for r in tanh if r["entered"] == 0 and r["loss_total"] is not None]
+    best = min(safe, key=lambda r: r["loss_total"]) if safe else None
+    for r in tanh:
+        r["best"] = r is best
+    learned = [simulate_variant(cfg, sc, load_saturation(c), n).row for n, c in models.items()]
+    for r in learned:
+        r["best"] = False
+    meta = {
+        "scenario_set": sc.name,
+        "scenarios": len(sc),
+        "horizon_s": float(cfg.sim.horizon_s),
+        "models": dict(models),
+        "spacing": f"a_k = a_min*(1 + {step:g}*k), k = 0..{count - 1}",
+    }
+    return {
+        "meta": meta,
+        "a_min": a_min,
+        "a_values": values,
+        "bisection": history,
+        "best_safe_a": None if best is None else best["a"],
+        "rows": tanh + learned,
+    }
+
+
+def fine_tune_start(source: str | Path, out: str | Path) -> Path:
+    """A training checkpoint at iteration 0 with the weights of ``source`` and a fresh Adam state.
+
+    ``python train.py resume=OUT ...`` then fine-tunes the trained network on another scenario
+    set with the configured schedule from its first iteration (the run's loss, best loss and
+    learning rates start afresh; the network shape must match the config).
+    """
+    import random
+
+    from safeguard_nn.saturation.checkpoint import load_checkpoint, save_checkpoint
+    from safeguard_nn.saturation.laws import NeuralSaturation
+
+    state = load_checkpoint(str(source))
+    spec = state["saturation"]
+    sat = NeuralSaturation(
+        a_max=float(spec["a_max"]),
+        hidden=tuple(int(h) for h in spec["hidden"]),
+        activations=tuple(str(a) for a in spec["activations"]),
+    ).to(torch.float64)
+    sat.load_state_dict(state["model"])
+    torch.manual_seed(0)
+    random.seed(0)
+    fresh = torch.optim.Adam(sat.parameters(), lr=1e-3).state_dict()
+    new = {
+        **state,
+        "optimizer": fresh,
+        "iteration": 0,
+        "rng": {"torch": torch.get_rng_state(), "python": random.getstate()},
+        "metrics": {},
+        "best_loss": math.inf,
+        "config": f"# fine-tuning start from {source}\n" + str(state.get("config", "")),
+    }
+    save_checkpoint(Path(out), new)
+    return Path(out)
+
+
+def _fmt(x: Any, spec: str) -> str:
+    return "—" if x is None else format(x, spec)
+
+
+def markdown(result: dict[str, Any]) -> str:
+    """The rows of :func:`current_comparison` or :func:`bend_comparison` as a Markdown table."""
+    rows = result["rows"]
+    with_set = "set" in rows[0]
+    head = "| set | speed [m/s] | variant |" if with_set else "| variant | a [m] |"
+    head += (
+        " entered | min clearance [m] | total loss | max abs cross-track [m] | return time [s] "
+        "| max abs turn rate [deg/s] |\n"
+    )
+    head += "| --- | ---: | --- |" if with_set else "| --- | ---: |"
+    head += " ---: | ---: | ---: | ---: | ---: | ---: |\n"
+    lines = []
+    for r in rows:
+        name = r["variant"] + (" (best safe tanh)" if r.get("best") else "")
+        first = f"| {r['set']} | {r['speed_mps']:g} | {name} |" if with_set else f"| {name} |"
+        if not with_set:
+            first += f" {_fmt(r['a'], '.3f')} |"
+        lines.append(
+            f"{first} {r['entered']}/{r['scenarios']} | {_fmt(r['min_clearance_m'], '.3f')} "
+            f"| {_fmt(r['loss_total'], '.1f')} | {_fmt(r['max_abs_cross_track_m'], '.2f')} "
+            f"| {_fmt(r['return_time_s'], '.1f')} | {_fmt(r['max_abs_turn_rate_deg_s'], '.2f')} |"
+        )
+    return head + "\n".join(lines) + "\n"
+
+
+def save_table(result: dict[str, Any], out_dir: str | Path, name: str) -> dict[str, Path]:
+    """Write ``<name>.json`` and ``<name>.md`` into ``out_dir`` (atomically)."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    files = {"json": out / f"{name}.json", "md": out / f"{name}.md"}
+    atomic_write_text(files["json"], json.dumps(result, indent=1, allow_nan=False) + "\n")
+    atomic_write_text(files["md"], markdown(result))
+    return files
+
+
+def _models(specs: Sequence[str]) -> dict[str, str]:
+    out = {}
+    for spec in specs:
+        name, sep, path = spec.partition("=")
+        if not sep or not name or not path:
+            raise SystemExit(f"--model must be NAME=CHECKPOINT, got {spec!r}")
+        out[name] = path
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    parser.add_argument("table", choices=("currents", "curved", "fine-tune-start"))
+    parser.add_argument("--from", dest="source", default="pretrained/paper_otter.ckpt")
+    parser.add_argument("--model", action="append", default=[], help="NAME=CHECKPOINT (repeatable)")
+    parser.add_argument("--speed", type=float, nargs="+", default=[2.2, 3.5], help="currents")
+    parser.add_argument("--out", default="outputs/beyond_paper", help="output folder")
+    parser.add_argument("--threads", type=int, default=0, help="torch threads (0: up to 4)")
+    parser.add_argument("overrides", nargs="*", help="Hydra overrides of conf/evaluate.yaml")
+    args = parser.parse_args(argv)
+    torch.set_num_threads(args.threads or max(1, min(4, os.cpu_count() or 1)))
+    if args.table == "fine-tune-start":
+        out = fine_tune_start(args.source, Path(args.out) / "fine_tune_start.ckpt")
+        sys.stdout.write(f"wrote {out}\n")
+        return 0
+    models = _models(args.model) or {"shipped": "pretrained/paper_otter.ckpt"}
+    if args.table == "currents":
+        result = current_comparison(models, args.speed, args.overrides)
+    else:
+        result = bend_comparison(models, args.overrides)
+        sys.stdout.write(f"a_min = {result['a_min']:.4f} m\n")
+    files = save_table(result, args.out, args.table)
+    sys.stdout.write(markdown(result))
+    sys.stdout.write("".join(f"wrote {p}\n" for p in files.values()))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

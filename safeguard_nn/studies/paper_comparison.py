@@ -1,0 +1,328 @@
+"""The paper's comparison (Figs. 5–6): the learned σ_φ against ten safe values of a in tanh(B/a).
+
+For one steady surge speed (3.5 m/s: Fig. 5, 2.2 m/s: Fig. 6) on the paper's evaluation set (the
+nine training starts at that speed, Otter):
+
+1. :func:`find_a_min` bisects a of tanh(B/a) for the smallest a with which no scenario enters
+   the obstacle. The minimum clearance (true radius, all scenarios) grows with a (a larger a
+   keeps σ(B) nearer 0 for B < 0, so the safeguard turns away earlier). The bisection keeps a
+   bracket [a_lo, a_hi] with clearance(a_lo) < 0 ≤ clearance(a_hi) and stops when
+   clearance(a_hi) ∈ [0, ``clearance_tol_m``] (1 cm) or a_hi − a_lo < ``a_tol_m`` (1 mm);
+   a_min = a_hi, so a_min is always a safe value.
+2. Ten values from a_min upwards with the spacing ``a_k = a_min·(1 + k·step)``, k = 0 … 9,
+   ``step = 0.25`` by default (a_min … 3.25·a_min).
+3. Every tanh variant and the learned σ are simulated on the same scenarios and scored with
+   :mod:`safeguard_nn.scoring.metrics`.
+
+Command line (writes ``comparison_<speed>.json``, ``.md``, ``.png``, ``.pdf`` into ``--out``)::
+
+    python -m safeguard_nn.studies.paper_comparison --speed 3.5 --out docs/figures
+
+Extra Hydra overrides of ``conf/evaluate.yaml`` may follow (``sim.horizon_s=60`` ...).
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import math
+import os
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+from hydra import compose, initialize_config_dir
+from omegaconf import DictConfig
+
+from safeguard_nn.common.files import atomic_write_bytes, atomic_write_text
+from safeguard_nn.config.build import build_scenarios, build_setup
+from safeguard_nn.config.schema import register_configs
+from safeguard_nn.evaluation.evaluator import trajectory_arrays
+from safeguard_nn.saturation.checkpoint import load_saturation
+from safeguard_nn.saturation.laws import Saturation, TanhSaturation
+from safeguard_nn.scenarios.sets import ScenarioSet
+from safeguard_nn.scoring.metrics import Array, scenario_metrics, summarize
+from safeguard_nn.training.trainer import loss_weights, run_setup
+
+__all__ = [
+    "ComparisonResult",
+    "VariantResult",
+    "a_values",
+    "comparison_config",
+    "find_a_min",
+    "markdown_table",
+    "paper_comparison",
+    "save_comparison",
+    "simulate_variant",
+]
+
+CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
+
+
+@dataclass
+class VariantResult:
+    """One simulated variant: its table row and its ``trajectories.npz`` arrays."""
+
+    row: dict[str, Any]
+    arrays: dict[str, Array]
+
+
+@dataclass
+class ComparisonResult:
+    """Outcome of :func:`paper_comparison`.
+
+    Attributes:
+        speed_mps: the steady surge speed [m/s].
+        a_min: the smallest safe a found by bisection [m].
+        a_values: the ten (or ``count``) a values [m].
+        bisection: every bisection evaluation ``{"a": m, "min_clearance_m": m}`` in order.
+        tanh: one :class:`VariantResult` per a value.
+        learned: the learned σ's result.
+    """
+
+    speed_mps: float
+    a_min: float
+    a_values: list[float]
+    bisection: list[dict[str, float]]
+    tanh: list[VariantResult]
+    learned: VariantResult
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def rows(self) -> list[dict[str, Any]]:
+        """The table rows: the tanh variants in order of a, then the learned σ."""
+        return [v.row for v in self.tanh] + [self.learned.row]
+
+
+def comparison_config(
+    speed_mps: float, overrides: Sequence[str] = (), config_dir: str | Path = CONF_DIR
+) -> DictConfig:
+    """``conf/evaluate.yaml`` on the paper's evaluation set at ``speed_mps`` [m/s], eager."""
+    register_configs()
+    base = [
+        "scenario=paper_eval_3_5",
+        f"scenario.speed_mps={float(speed_mps)}",
+        "sim.compile=false",
+        "logger.tensorboard=false",
+        "logger.progress=false",
+    ]
+    with initialize_config_dir(config_dir=str(Path(config_dir).resolve()), version_base="1.3"):
+        return compose(config_name="evaluate", overrides=base + list(overrides))
+
+
+def simulate_variant(
+    cfg: DictConfig, scenarios: ScenarioSet, saturation: Saturation, name: str
+) -> VariantResult:
+    """Simulate ``saturation`` on ``scenarios`` and summarise it as one table row.
+
+    Row keys: ``variant``, ``a`` (m, None for the learned σ), ``loss_total`` (𝓛 of eq. 28, summed
+    over scenarios), ``max_abs_cross_track_m`` (max over scenarios and time), ``return_time_s``
+    (the latest return time over the scenarios that returned, s; None if none did),
+    ``returned`` (how many), ``min_clearance_m`` (min over scenarios, m), ``entered`` (count),
+    ``max_abs_turn_rate_deg_s`` (°/s).
+    """
+    setup = build_setup(cfg, scenarios=scenarios, saturation=saturation.to(torch.float64))
+    with torch.no_grad():
+        traj = run_setup(setup)
+    arrays = trajectory_arrays(traj, setup.scenarios, str(cfg.vehicle.name))
+    s = summarize(scenario_metrics(arrays, loss_weights(cfg)))
+    a = float(saturation.a) if isinstance(saturation, TanhSaturation) else None
+    row = {
+        "variant": name,
+        "a": a,
+        "loss_total": s["loss_sum"]["total"],
+        "max_abs_cross_track_m": s["max_abs_cross_track_m"]["max"],
+        "return_time_s": s["return_time_s"]["max"],
+        "returned": s["returned_count"],
+        "min_clearance_m": s["min_clearance_m"]["min"],
+        "entered": s["entered_count"],
+        "max_abs_turn_rate_deg_s": s["max_abs_turn_rate_deg_s"]["max"],
+        "scenarios": s["scenarios"],
+    }
+    return VariantResult(row, arrays)
+
+
+def find_a_min(
+    clearance: Callable[[float], float],
+    a_lo: float = 0.25,
+    a_hi: float = 8.0,
+    clearance_tol_m: float = 0.01,
+    a_tol_m: float = 1e-3,
+    max_evaluations: int = 60,
+) -> tuple[float, list[dict[str, float]]]:
+    """Smallest a [m] with ``clearance(a) ≥ 0`` by bisection (see the module docstring).
+
+    Args:
+        clearance: a [m] → minimum clearance over all scenarios [m], non-decreasing in a.
+        a_lo, a_hi: initial bracket [m]; a_hi is doubled while unsafe, a_lo halved while safe.
+        clearance_tol_m: stop when clearance(a_hi) ∈ [0, clearance_tol_m] [m].
+        a_tol_m: stop when a_hi − a_lo < a_tol_m [m].
+        max_evaluations: bound on the calls of ``clearance``.
+
+    Returns:
+        ``(a_min, history)``: a_min is the upper end of the final bracket (a safe value) and
+        history lists every evaluation as ``{"a": ..., "min_clearance_m": ...}``.
+
+    Raises:
+        RuntimeError: no safe a found within ``max_evaluations``.
+    """
+    history: list[dict[str, float]] = []
+
+    def f(a: float) -> float:
+        if len(history) >= max_evaluations:
+            raise RuntimeError(f"find_a_min: no result within {max_evaluations} evaluations")
+        c = float(clearance(a))
+        history.append({"a": a, "min_clearance_m": c})
+        return c
+
+    c_hi = f(a_hi)
+    while not c_hi >= 0:  # also NaN
+        a_lo, a_hi = a_hi, 2 * a_hi
+        c_hi = f(a_hi)
+    while f(a_lo) >= 0:
+        if a_lo < a_tol_m:
+            return a_lo, history
+        a_hi, c_hi, a_lo = a_lo, history[-1]["min_clearance_m"], a_lo / 2
+    while c_hi > clearance_tol_m and a_hi - a_lo >= a_tol_m:
+        mid = 0.5 * (a_lo + a_hi)
+        c = f(mid)
+        if c >= 0:
+            a_hi, c_hi = mid, c
+        else:
+            a_lo = mid
+    return a_hi, history
+
+
+def a_values(a_min: float, count: int = 10, step: float = 0.25) -> list[float]:
+    """``a_min·(1 + k·step)`` for k = 0 … count−1 [m]."""
+    return [a_min * (1.0 + k * step) for k in range(count)]
+
+
+def paper_comparison(
+    speed_mps: float,
+    checkpoint: str | Path = "pretrained/paper_otter.ckpt",
+    overrides: Sequence[str] = (),
+    count: int = 10,
+    step: float = 0.25,
+    clearance_tol_m: float = 0.01,
+    a_tol_m: float = 1e-3,
+    bracket: tuple[float, float] = (1.0, 8.0),
+    scenarios: Sequence[int] | None = None,
+) -> ComparisonResult:
+    """Run the comparison of Figs. 5–6 at ``speed_mps`` [m/s] (see the module docstring).
+
+    Args:
+        speed_mps: steady surge speed of the evaluation set [m/s].
+        checkpoint: the learned σ_φ.
+        overrides: extra Hydra overrides of ``conf/evaluate.yaml`` (horizon, vehicle, ...).
+        count, step: the a values ``a_min·(1 + k·step)``, k < count.
+        clearance_tol_m, a_tol_m, bracket: bisection settings of :func:`find_a_min` [m].
+        scenarios: indices of a subset of the nine scenarios (tests), default all.
+    """
+    cfg = comparison_config(speed_mps, overrides)
+    sc = build_scenarios(cfg)
+    if scenarios is not None:
+        sc = sc.subset(list(scenarios))
+
+    def clearance(a: float) -> float:
+        row = simulate_variant(cfg, sc, TanhSaturation(a), f"tanh a={a:.4g}").row
+        c = row["min_clearance_m"]
+        return math.nan if c is None else float(c)
+
+    a_min, history = find_a_min(clearance, *bracket, clearance_tol_m, a_tol_m)
+    values = a_values(a_min, count, step)
+    tanh = [simulate_variant(cfg, sc, TanhSaturation(a), f"tanh a={a:.4g} m") for a in values]
+    learned = simulate_variant(cfg, sc, load_saturation(str(checkpoint)), "learned σ_φ")
+    meta = {
+        "speed_mps": speed_mps,
+        "scenario_set": sc.name,
+        "scenarios": len(sc),
+        "vehicle": str(cfg.vehicle.name),
+        "horizon_s": float(cfg.sim.horizon_s),
+        "checkpoint": str(checkpoint),
+        "spacing": f"a_k = a_min*(1 + {step:g}*k), k = 0..{count - 1}",
+        "clearance_tol_m": clearance_tol_m,
+        "a_tol_m": a_tol_m,
+    }
+    return ComparisonResult(speed_mps, a_min, values, history, tanh, learned, meta)
+
+
+def _fmt(x: Any, spec: str) -> str:
+    return "—" if x is None else format(x, spec)
+
+
+def markdown_table(result: ComparisonResult) -> str:
+    """The comparison as a Markdown table (one row per variant, units in the header)."""
+    head = (
+        "| variant | a [m] | total loss | max abs cross-track [m] | return time [s] "
+        "| min clearance [m] | max abs turn rate [deg/s] | entered |\n"
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n"
+    )
+    lines = [
+        f"| {r['variant']} | {_fmt(r['a'], '.3f')} | {_fmt(r['loss_total'], '.1f')} "
+        f"| {_fmt(r['max_abs_cross_track_m'], '.2f')} | {_fmt(r['return_time_s'], '.1f')} "
+        f"| {_fmt(r['min_clearance_m'], '.3f')} | {_fmt(r['max_abs_turn_rate_deg_s'], '.2f')} "
+        f"| {r['entered']}/{r['scenarios']} |"
+        for r in result.rows()
+    ]
+    return head + "\n".join(lines) + "\n"
+
+
+def _json(result: ComparisonResult) -> str:
+    payload = {
+        "meta": result.meta,
+        "a_min": result.a_min,
+        "a_values": result.a_values,
+        "bisection": result.bisection,
+        "rows": result.rows(),
+    }
+    return json.dumps(payload, indent=1, allow_nan=False) + "\n"
+
+
+def save_comparison(result: ComparisonResult, out_dir: str | Path) -> dict[str, Path]:
+    """Write ``comparison_<speed>.{json,md,png,pdf}`` into ``out_dir``; returns name → path."""
+    import matplotlib.pyplot as plt
+
+    from safeguard_nn.studies.figures import figure_comparison
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    stem = f"comparison_{str(result.speed_mps).replace('.', '_')}"
+    files = {k: out / f"{stem}.{k}" for k in ("json", "md", "png", "pdf")}
+    atomic_write_text(files["json"], _json(result))
+    atomic_write_text(files["md"], markdown_table(result))
+    fig = figure_comparison(result)
+    for fmt in ("png", "pdf"):
+        buf = io.BytesIO()
+        fig.savefig(buf, format=fmt, dpi=150, bbox_inches="tight")
+        atomic_write_bytes(files[fmt], buf.getvalue())
+    plt.close(fig)
+    return files
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    parser.add_argument("--speed", type=float, default=3.5, help="steady surge speed [m/s]")
+    parser.add_argument("--checkpoint", default="pretrained/paper_otter.ckpt")
+    parser.add_argument("--out", default="outputs/paper_comparison", help="output folder")
+    parser.add_argument("--count", type=int, default=10, help="number of a values")
+    parser.add_argument("--step", type=float, default=0.25, help="a_k = a_min*(1 + step*k)")
+    parser.add_argument("--threads", type=int, default=0, help="torch threads (0: up to 4)")
+    parser.add_argument("overrides", nargs="*", help="Hydra overrides of conf/evaluate.yaml")
+    args = parser.parse_args(argv)
+    torch.set_num_threads(args.threads or max(1, min(4, os.cpu_count() or 1)))
+    result = paper_comparison(
+        args.speed, args.checkpoint, args.overrides, count=args.count, step=args.step
+    )
+    files = save_comparison(result, args.out)
+    sys.stdout.write(f"speed {args.speed:g} m/s: a_min = {result.a_min:.4f} m\n")
+    sys.stdout.write(markdown_table(result))
+    sys.stdout.write("".join(f"wrote {p}\n" for p in files.values()))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

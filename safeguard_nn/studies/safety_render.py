@@ -1,0 +1,151 @@
+"""Output of the safety report (:mod:`safeguard_nn.studies.safety_report`): Markdown, figure, files.
+
+:func:`save_report` writes ``report.json``, ``report.md`` and ``clearance_histogram.png`` into a
+folder, each atomically (:mod:`safeguard_nn.common.files`); ``report.json`` is written last.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from safeguard_nn.common.files import atomic_write_bytes, atomic_write_text
+
+__all__ = ["FILES", "markdown_report", "save_report"]
+
+FILES = ("report.json", "report.md", "clearance_histogram.png")
+
+
+def _g(x: Any, spec: str = ".3g") -> str:
+    return "—" if x is None else format(x, spec)
+
+
+def markdown_report(p: dict[str, Any]) -> str:
+    """The report as Markdown (tables with units)."""
+    st = p["meta"]["settings"]
+    out = [
+        "# Safety report\n",
+        f"Entry: {p['meta']['entry_definition']}. Machine: {p['meta']['machine']}; "
+        f"wall time {p['meta']['wall_s']:.0f} s.\n",
+        f"## Unicycle: {st['unicycle_count']} random encounters, "
+        f"T = {st['unicycle_horizon_s']:g} s, "
+        f"rk4 h = {st['unicycle_step_s']:g} s\n",
+        "| network | entries | clearance < 0 | min clearance [m] | max excursion at h/2 [m] "
+        "| passed all obstacles | wall [s] |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    for r in p.get("unicycle", []):
+        ref = r["refinement"] or {}
+        out.append(
+            f"| {r['network']} | {r['entries']} | {r['below_zero']} | {r['min_clearance_m']:.3g} "
+            f"| {_g(ref.get('max_excursion_half_step_m'))} | {r['passed_all_obstacles']} "
+            f"| {r['wall_s']:.0f} |"
+        )
+    if not p["meta"].get("complete", True):
+        out.insert(1, "**Partial report: the run has not finished.**\n")
+    if "otter" not in p:
+        return "\n".join(out) + "\n"
+    o, m = p["otter"], p.get("margin")
+    out += [
+        f"\n## Otter (shipped network): {o['encounters']} random encounters, currents up to "
+        f"{st['current_speed_max']:g} m/s, T = {st['otter_horizon_s']:g} s, rk4 h = "
+        f"{st['otter_step_s']:g} s\n",
+        f"Entries: **{o['entries']}** of {o['encounters']}; "
+        f"min clearance {o['min_clearance_m']:.3f} m; "
+        f"median {o['clearance_quantiles_m']['p50']:.3f} m; passed all obstacles: "
+        f"{o['passed_all_obstacles']}; wall {o['wall_s']:.0f} s.\n",
+        "| label | path | obstacles | radii [m] | start offset [m] | heading offset [deg] "
+        "| speed [m/s] | surge force [N] | current [m/s] | current dir [deg] | min clearance [m] "
+        "| at t [s] |",
+        "| --- | --- | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    for w in o["worst"]:
+        radii = ", ".join(f"{x:.2f}" for x in w["radii_m"])
+        out.append(
+            f"| {w['label']} | {w['path']} | {w['obstacles']} | {radii} "
+            f"| {w['start_offset_m']:.2f} "
+            f"| {w['heading_offset_deg']:.1f} | {w['speed_mps']:.2f} | {w['surge_force_n']:.1f} "
+            f"| {w['current_mps']:.2f} | {w['current_direction_deg']:.0f} "
+            f"| {w['min_clearance_m']:.3f} | {w['time_s']:.1f} |"
+        )
+    out += ["\n## Guidance margin (`guidance.safety_margin_m`, guidance radius only)\n"]
+    if m is None:
+        return "\n".join(out) + "\n"
+    if m["margin_m"] is not None:
+        out.append(
+            f"Smallest margin with zero entries: **{m['margin_m']:.3f} m** (entries at "
+            f"{_g(m['largest_unsafe_m'], '.3f')} m); min clearance with it "
+            f"{m['min_clearance_m']:.3f} m (true radius), verified on all {o['encounters']}.\n"
+        )
+    else:
+        out.append("No margin of the grid removes every entry (see the evaluations below).\n")
+    out += [
+        "| round | margin [m] | entries among the candidates | min clearance [m] |",
+        "| ---: | ---: | ---: | ---: |",
+    ]
+    for k, rnd in enumerate(m["rounds"]):
+        for h in rnd["history"]:
+            out.append(
+                f"| {k} | {h['margin_m']:.3f} | {h['entries']}/{rnd['candidates']} "
+                f"| {h['min_clearance_m']:.3f} |"
+            )
+    return "\n".join(out) + "\n"
+
+
+def _bars(ax: Any, hist: dict[str, list[float]], **kw: Any) -> float:
+    """Draw a histogram; returns the upper edge of its last non-empty bin [m]."""
+    edges, counts = np.array(hist["edges_m"]), np.array(hist["counts"])
+    ax.stairs(counts, edges, **kw)
+    return float(edges[np.flatnonzero(counts)[-1] + 1]) if counts.any() else float(edges[-1])
+
+
+def _figure(payload: dict[str, Any]) -> bytes:
+    """Histograms of the per-encounter minimum clearance: the Otter and every unicycle network."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 3.6))
+    o = payload.get("otter")
+    if o is not None:
+        right = _bars(ax1, o["histogram"], fill=True, color="tab:blue")
+        ax1.set_xlim(o["histogram"]["edges_m"][0], right + 0.5)
+        ax1.axvspan(o["histogram"]["edges_m"][0], 0.0, color="tab:red", alpha=0.15, label="entry")
+        ax1.axvline(0, color="k", lw=0.8)
+        ax1.set(
+            xlabel="min clearance [m] (true radius)",
+            ylabel="encounters",
+            yscale="log",
+            title=f"Otter, shipped σ_φ: {o['entries']} of {o['encounters']} enter",
+        )
+        ax1.legend(fontsize=7)
+    rows = [r for r in payload.get("unicycle", []) if "histogram" in r]
+    right = 1.0
+    for r in rows:
+        label = r["network"].replace("pretrained/", "")[:40]
+        right = max(right, _bars(ax2, r["histogram"], label=label))
+    ax2.set_xlim(-0.25, right + 0.25)
+    ax2.axvline(0, color="k", lw=0.8)
+    ax2.set(xlabel="min clearance [m]", yscale="log", title="Unicycle (all: 0 entries expected)")
+    if rows:
+        ax2.legend(fontsize=7)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90, bbox_inches="tight")
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def save_report(payload: dict[str, Any], out_dir: str | Path) -> dict[str, Path]:
+    """Write ``report.json``, ``report.md`` and ``clearance_histogram.png`` atomically."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    files = {name: out / name for name in FILES}
+    atomic_write_bytes(files["clearance_histogram.png"], _figure(payload))
+    atomic_write_text(files["report.md"], markdown_report(payload))
+    atomic_write_text(files["report.json"], json.dumps(payload, indent=1, allow_nan=False) + "\n")
+    return files

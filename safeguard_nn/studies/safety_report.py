@@ -1,0 +1,400 @@
+"""The safety report: random-encounter entries of the unicycle and the Otter, and the margin needed.
+
+``python -m safeguard_nn.studies.safety_report --out docs/safety`` (docs/safety.md) writes
+``report.json``, ``report.md`` and ``clearance_histogram.png`` (each atomically) with:
+
+1. **Unicycle**: ``--unicycle-count`` (10,000) random encounters (``scenario=random_encounters``)
+   with the shipped network (``--checkpoint``) and with freshly initialised networks
+   (``--fresh-seeds``): entries (Theorem 2: none expected), minimum clearance. The up to
+   ``--refine`` deepest sub-zero clearances are re-simulated at half the step to show that they
+   are rk4 error (it shrinks as h⁴).
+2. **Otter** with the shipped network: ``--otter-count`` (1,000) random encounters with currents
+   up to ``--current`` (0.5 m/s): entries, the clearance distribution and the five worst cases.
+3. **Margin**: the smallest ``guidance.safety_margin_m`` (it inflates the radius used by the
+   guidance only; clearances use the true radius) with zero Otter entries on the same set, by
+   :func:`safeguard_nn.studies.safety.find_margin` on the encounters whose clearance at margin 0 is
+   below ``--candidate`` m, verified on the whole set (encounters that enter at the found margin
+   join the candidates and the search repeats, at most three rounds).
+
+Every simulation goes through :func:`safeguard_nn.config.build.build_setup` and
+:func:`safeguard_nn.training.trainer.run_setup` on ``conf/evaluate.yaml``, with one output sample per
+integrator step (``sim.samples = T/h + 1``), so clearances are evaluated at every rk4 node.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import platform
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from hydra import compose, initialize_config_dir
+from omegaconf import DictConfig
+
+from safeguard_nn.config.build import build_scenarios
+from safeguard_nn.config.schema import register_configs
+from safeguard_nn.saturation.checkpoint import load_saturation
+from safeguard_nn.saturation.laws import NeuralSaturation, Saturation
+from safeguard_nn.scenarios.sets import ScenarioSet
+from safeguard_nn.studies.safety import (
+    ENTRY_TOLERANCE_M,
+    ClearanceResult,
+    count_entries,
+    find_margin,
+    histogram,
+    scenario_parameters,
+    simulate_clearance,
+    summary_stats,
+    with_overrides,
+)
+from safeguard_nn.studies.safety_render import markdown_report, save_report
+
+log = logging.getLogger(__name__)
+
+__all__ = [
+    "QUICK",
+    "ReportSettings",
+    "margin_section",
+    "otter_section",
+    "report_config",
+    "safety_report",
+    "unicycle_section",
+]
+
+CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
+#: The margin search lists the entering encounters' labels when there are at most this many.
+MAX_LISTED = 25
+
+
+@dataclass(frozen=True)
+class ReportSettings:
+    """Sizes and solver settings of the report (SI units; defaults: the full report)."""
+
+    unicycle_count: int = 10_000
+    otter_count: int = 1_000
+    fresh_seeds: tuple[int, ...] = (0, 1, 2)
+    fresh_a_max_m: float = 10.0
+    seed: int = 0
+    current_speed_max: float = 0.5
+    unicycle_horizon_s: float = 90.0
+    unicycle_step_s: float = 0.02
+    otter_horizon_s: float = 90.0
+    otter_step_s: float = 0.1
+    unicycle_chunk: int = 500
+    otter_chunk: int = 250
+    include_shipped_unicycle: bool = True
+    margin_grid_m: tuple[float, ...] = (
+        *(0.0, 0.25, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0),
+        *(10.0, 12.0, 16.0, 24.0),
+    )
+    margin_tol_m: float = 0.01
+    candidate_m: float = 1.0
+    refine: int = 200
+    checkpoint: str = "pretrained/paper_otter.ckpt"
+    compile: bool = True
+    parts: tuple[str, ...] = ("otter", "unicycle")
+    overrides: tuple[str, ...] = ()
+
+
+#: ``--quick``: small sets and short horizons (seconds to a minute, for tests and a first look).
+QUICK = ReportSettings(
+    unicycle_count=200,
+    otter_count=24,
+    fresh_seeds=(0,),
+    unicycle_horizon_s=40.0,
+    otter_horizon_s=40.0,
+    margin_grid_m=(0.0, 1.0, 2.0, 4.0),
+    margin_tol_m=0.05,
+    refine=20,
+    compile=False,
+)
+
+
+def report_config(
+    vehicle: str, count: int, s: ReportSettings, step_s: float, horizon_s: float
+) -> DictConfig:
+    """``conf/evaluate.yaml``: ``count`` random encounters of ``vehicle``, a sample per step."""
+    register_configs()
+    current = s.current_speed_max if vehicle == "otter" else 0.0
+    seed = s.seed if vehicle == "unicycle" else s.seed + 1
+    base = [
+        f"vehicle={vehicle}",
+        "scenario=random_encounters",
+        f"scenario.count={int(count)}",
+        f"scenario.seed={int(seed)}",
+        f"scenario.current_speed_max={current}",
+        "checkpoint=null",
+        "solver=rk4",
+        f"sim.horizon_s={horizon_s}",
+        f"sim.step_s={step_s}",
+        f"sim.samples={round(horizon_s / step_s) + 1}",
+        f"sim.compile={str(s.compile).lower()}",
+        "logger.tensorboard=false",
+        "logger.progress=false",
+    ]
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose(config_name="evaluate", overrides=base + list(s.overrides))
+
+
+def unicycle_section(
+    s: ReportSettings,
+    shipped: Saturation | None,
+    on_row: Callable[[dict[str, Any], ClearanceResult], None] | None = None,
+) -> tuple[list[dict[str, Any]], dict[str, ClearanceResult]]:
+    """One row per network (shipped, then fresh seeds) on the same unicycle set.
+
+    ``on_row(row, result)`` is called after each network.
+    """
+    cfg = report_config("unicycle", s.unicycle_count, s, s.unicycle_step_s, s.unicycle_horizon_s)
+    sc = build_scenarios(cfg)
+    nets: list[tuple[str, Saturation]] = []
+    if shipped is not None:
+        nets.append((f"shipped {s.checkpoint}", shipped))
+    for seed in s.fresh_seeds:
+        net = NeuralSaturation(a_max=s.fresh_a_max_m, seed=int(seed)).to(torch.float64)
+        nets.append((f"fresh seed={seed} a_max={s.fresh_a_max_m:g} m", net))
+    rows, results = [], {}
+    for name, sat in nets:
+        log.info("unicycle: %s on %d encounters", name, len(sc))
+        r = simulate_clearance(cfg, sc, sat, s.unicycle_chunk)
+        row = {
+            "network": name,
+            **summary_stats(r),
+            "refinement": _refine(s, cfg, sc, sat, r),
+            "histogram": histogram(r.min_clearance_m),
+        }
+        rows.append(row)
+        results[name] = r
+        log.info(
+            "unicycle %s: %d entries, min clearance %.3g m",
+            name,
+            r.entries,
+            r.min_clearance_m.min(),
+        )
+        if on_row is not None:
+            on_row(row, r)
+    return rows, results
+
+
+def _refine(
+    s: ReportSettings, cfg: DictConfig, sc: ScenarioSet, sat: Saturation, r: ClearanceResult
+) -> dict[str, Any] | None:
+    """Re-simulate the deepest sub-zero clearances at h/2 (rk4 error shrinks ≈ 16×)."""
+    neg = np.flatnonzero(r.min_clearance_m < 0)
+    if neg.size == 0 or s.refine <= 0:
+        return None
+    idx = neg[np.argsort(r.min_clearance_m[neg])][: s.refine]
+    h = s.unicycle_step_s / 2
+    fine = with_overrides(
+        cfg,
+        sim__step_s=h,
+        sim__samples=round(s.unicycle_horizon_s / h) + 1,
+        sim__compile=False,
+    )
+    rf = simulate_clearance(fine, sc.subset(idx.tolist()), sat, s.unicycle_chunk)
+    before = float(-r.min_clearance_m[idx].min())
+    after = float(max(0.0, -rf.min_clearance_m.min()))
+    return {
+        "scenarios": len(idx),
+        "step_s": h,
+        "max_excursion_m": before,
+        "max_excursion_half_step_m": after,
+        "ratio": before / after if after > 0 else None,
+        "entries_half_step": rf.entries,
+    }
+
+
+def otter_section(
+    s: ReportSettings, sat: Saturation
+) -> tuple[dict[str, Any], ClearanceResult, DictConfig, ScenarioSet]:
+    """The Otter with ``sat`` on the random set with currents: statistics and the 5 worst."""
+    cfg = report_config("otter", s.otter_count, s, s.otter_step_s, s.otter_horizon_s)
+    sc = build_scenarios(cfg)
+    log.info("otter: %d encounters, currents up to %g m/s", len(sc), s.current_speed_max)
+    r = simulate_clearance(cfg, sc, sat, s.otter_chunk)
+    worst = np.argsort(r.min_clearance_m)[:5]
+    section = {**summary_stats(r), "worst": [scenario_parameters(sc, int(i), r) for i in worst]}
+    section["histogram"] = histogram(r.min_clearance_m)
+    return section, r, cfg, sc
+
+
+def _margin_evaluator(
+    s: ReportSettings,
+    cfg: DictConfig,
+    sub: ScenarioSet,
+    sat: Saturation,
+    clearance_at_zero: np.ndarray,
+    entering: dict[float, list[str]],
+) -> Callable[[float], tuple[int, float]]:
+    """margin [m] → (entries, min clearance [m]) on ``sub``; fills ``entering`` with labels."""
+
+    def evaluate(m: float) -> tuple[int, float]:
+        if m == 0.0:
+            c = clearance_at_zero
+        else:
+            margin_cfg = with_overrides(cfg, guidance__safety_margin_m=m)
+            c = simulate_clearance(margin_cfg, sub, sat, s.otter_chunk).min_clearance_m
+        bad = np.flatnonzero(~(c >= -ENTRY_TOLERANCE_M))
+        if bad.size <= MAX_LISTED:
+            entering[m] = [sub.labels[int(k)] for k in bad]
+        return count_entries(c), float(c.min())
+
+    return evaluate
+
+
+def margin_section(
+    s: ReportSettings, cfg: DictConfig, sc: ScenarioSet, sat: Saturation, base: ClearanceResult
+) -> dict[str, Any]:
+    """Smallest guidance margin with zero Otter entries on ``sc`` (module docstring, step 3)."""
+    if base.entries == 0:
+        return {
+            "margin_m": 0.0,
+            "largest_unsafe_m": None,
+            "min_clearance_m": float(base.min_clearance_m.min()),
+            "verified_on_full_set": True,
+            "candidate_threshold_m": s.candidate_m,
+            "rounds": [],
+        }
+    cand = set(np.flatnonzero(base.min_clearance_m < s.candidate_m).tolist())
+    cand |= set(np.flatnonzero(base.min_clearance_m < -ENTRY_TOLERANCE_M).tolist())
+    rounds: list[dict[str, Any]] = []
+    for _ in range(3):
+        idx = sorted(cand)
+        sub = sc.subset(idx)
+        eager = with_overrides(cfg, sim__compile=False)
+
+        entering: dict[float, list[str]] = {}
+        evaluate = _margin_evaluator(s, eager, sub, sat, base.min_clearance_m[idx], entering)
+        search = find_margin(evaluate, s.margin_grid_m, s.margin_tol_m)
+        for h in search.history:
+            h["entering"] = entering.get(h["margin_m"])  # type: ignore[assignment]
+        entry: dict[str, Any] = {"candidates": len(idx), **asdict(search)}
+        rounds.append(entry)
+        if search.margin_m is None:
+            break
+        full = simulate_clearance(
+            with_overrides(cfg, guidance__safety_margin_m=search.margin_m), sc, sat, s.otter_chunk
+        )
+        entry["verification"] = summary_stats(full)
+        new = set(np.flatnonzero(full.min_clearance_m < -ENTRY_TOLERANCE_M).tolist()) - cand
+        if full.entries == 0 or not new:
+            break
+        cand |= new
+    last = rounds[-1]
+    verified = last.get("verification", {}).get("entries") == 0
+    return {
+        "margin_m": last["margin_m"] if verified else None,
+        "largest_unsafe_m": last["lower_m"],
+        "min_clearance_m": last["verification"]["min_clearance_m"] if verified else None,
+        "verified_on_full_set": verified,
+        "candidate_threshold_m": s.candidate_m,
+        "rounds": rounds,
+    }
+
+
+Progress = Callable[[dict[str, Any], dict[str, ClearanceResult]], object]
+
+
+def safety_report(
+    s: ReportSettings, progress: Progress | None = None
+) -> tuple[dict[str, Any], dict[str, ClearanceResult]]:
+    """Run the whole report; returns the JSON payload and the clearances (for the figure).
+
+    Order: the Otter, the margin search, then the unicycle networks one by one. After each step
+    ``progress(payload, results)`` (if given) receives the partial report (``meta.complete``
+    false until the end), e.g. to save it.
+    """
+    t0 = time.perf_counter()
+    shipped = load_saturation(s.checkpoint)
+    meta: dict[str, Any] = {
+        "settings": {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(s).items()},
+        "entry_definition": f"min over rk4 nodes of |p - p_o| - r_true < -{ENTRY_TOLERANCE_M:g} m",
+        "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, torch {torch.__version__}, "
+        f"{torch.get_num_threads()} thread(s)",
+        "complete": False,
+        "wall_s": 0.0,
+    }
+    payload: dict[str, Any] = {"meta": meta}
+    results: dict[str, ClearanceResult] = {}
+
+    def step() -> None:
+        meta["wall_s"] = time.perf_counter() - t0
+        if progress is not None:
+            progress(payload, results)
+
+    if "otter" in s.parts:
+        payload["otter"], results["otter"], cfg, sc = otter_section(s, shipped)
+        step()
+        payload["margin"] = margin_section(s, cfg, sc, shipped, results["otter"])
+        step()
+    if "unicycle" not in s.parts:
+        meta["complete"] = True
+        step()
+        return payload, results
+    payload["unicycle"] = []
+
+    def on_row(row: dict[str, Any], r: ClearanceResult) -> None:
+        payload["unicycle"].append(row)
+        results[f"unicycle: {row['network']}"] = r
+        step()
+
+    unicycle_section(s, shipped if s.include_shipped_unicycle else None, on_row)
+    meta["complete"] = True
+    step()
+    return payload, results
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command line: see the module docstring and docs/safety.md."""
+    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    ap.add_argument("--out", default="docs/safety", help="output folder")
+    ap.add_argument("--quick", action="store_true", help="small sets, short horizons, eager")
+    ap.add_argument("--unicycle-count", type=int)
+    ap.add_argument("--otter-count", type=int)
+    ap.add_argument("--fresh-seeds", type=int, nargs="*", help="seeds of the fresh networks")
+    ap.add_argument("--seed", type=int, help="random-encounter seed (the Otter uses seed + 1)")
+    ap.add_argument("--current", type=float, help="Otter current speed max [m/s]")
+    ap.add_argument("--checkpoint")
+    ap.add_argument("--refine", type=int, help="unicycle sub-zero cases re-run at h/2")
+    ap.add_argument("--candidate", type=float, help="margin-search candidates: clearance < m")
+    ap.add_argument("--no-compile", action="store_true", help="sim.compile=false")
+    ap.add_argument("--threads", type=int, default=1, help="torch threads")
+    ap.add_argument(
+        "--parts", nargs="+", choices=("otter", "unicycle"), help="sections (default: both)"
+    )
+    ap.add_argument("overrides", nargs="*", help="Hydra overrides of conf/evaluate.yaml")
+    args = ap.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
+    torch.set_num_threads(max(1, args.threads))
+    s = QUICK if args.quick else ReportSettings()
+    given = {
+        "unicycle_count": args.unicycle_count,
+        "otter_count": args.otter_count,
+        "fresh_seeds": None if args.fresh_seeds is None else tuple(args.fresh_seeds),
+        "seed": args.seed,
+        "current_speed_max": args.current,
+        "checkpoint": args.checkpoint,
+        "refine": args.refine,
+        "candidate_m": args.candidate,
+        "compile": False if args.no_compile else None,
+        "overrides": tuple(args.overrides) or None,
+        "parts": None if args.parts is None else tuple(args.parts),
+    }
+    s = replace(s, **{k: v for k, v in given.items() if v is not None})
+    payload, _ = safety_report(s, lambda p, r: save_report(p, args.out))
+    files = save_report(payload, args.out)
+    sys.stdout.write(markdown_report(payload))
+    sys.stdout.write("".join(f"wrote {f}\n" for f in files.values()))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,89 @@
+"""Compare a trained σ_φ with tanh(B/a) on a grid of a, on the same scenarios and loss.
+
+Command line (prints a table, writes JSON with ``--json``)::
+
+    python -m safeguard_nn.studies.tanh_grid --checkpoint pretrained/paper_otter.ckpt \\
+        --a 2 3 4 5 6 7 8 9 10 12 [hydra overrides...]
+
+The overrides select the scenario set, vehicle, loss etc. exactly as for ``train.py``
+(default: the paper's training set with the default loss).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import sys
+from typing import Any
+
+import torch
+from hydra import compose, initialize_config_dir
+from omegaconf import DictConfig
+
+from safeguard_nn.config.build import build_setup
+from safeguard_nn.config.schema import register_configs
+from safeguard_nn.geometry.clearance import min_clearance
+from safeguard_nn.saturation.checkpoint import load_saturation
+from safeguard_nn.saturation.laws import Saturation, TanhSaturation
+from safeguard_nn.training.trainer import evaluate_loss, loss_weights
+
+log = logging.getLogger(__name__)
+
+__all__ = ["compare", "score"]
+
+
+def score(cfg: DictConfig, saturation: Saturation) -> dict[str, float]:
+    """Total loss, its parts, min clearance and entries of ``saturation`` on ``cfg``'s scenarios."""
+    setup = build_setup(cfg, saturation=saturation.to(torch.float64))
+    with torch.no_grad():
+        traj, lb = evaluate_loss(setup, loss_weights(cfg))
+    clear = min_clearance(traj.p, setup.scenarios.obstacles)
+    return {
+        "loss_total": float(lb.total),
+        "loss_cross_track": float(lb.cross_track.sum()),
+        "loss_turn_rate": float(lb.turn_rate.sum()),
+        "loss_entry": float(lb.entry.sum()),
+        "min_clearance_m": float(clear.min()),
+        "entered": int((clear < 0).sum()),
+    }
+
+
+def compare(cfg: DictConfig, checkpoint: str, a_values: list[float]) -> list[dict[str, Any]]:
+    """Rows for the trained model and for tanh(B/a) for every a (same cfg, same loss)."""
+    rows: list[dict[str, Any]] = [{"variant": "learned", **score(cfg, load_saturation(checkpoint))}]
+    for a in a_values:
+        rows.append({"variant": f"tanh a={a:g}", "a": a, **score(cfg, TanhSaturation(a))})
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--checkpoint", default="pretrained/paper_otter.ckpt")
+    parser.add_argument("--a", type=float, nargs="+", default=[2, 3, 4, 5, 6, 7, 8, 9, 10, 12])
+    parser.add_argument("--config-dir", default="conf")
+    parser.add_argument("--json", action="store_true", help="print one JSON list instead")
+    parser.add_argument("overrides", nargs="*")
+    args = parser.parse_args(argv)
+    register_configs()
+    with initialize_config_dir(config_dir=os.path.abspath(args.config_dir), version_base="1.3"):
+        cfg = compose(config_name="train", overrides=args.overrides)
+    rows = compare(cfg, args.checkpoint, args.a)
+    if args.json:
+        sys.stdout.write(json.dumps(rows, indent=1) + "\n")
+        return 0
+    cols = ("loss", 12), ("cross", 12), ("turn", 10), ("entry", 10), ("clear m", 9), ("in", 4)
+    lines = [f"{'variant':<14}" + "".join(f"{name:>{width}}" for name, width in cols)]
+    for r in rows:
+        lines.append(
+            f"{r['variant']:<14}{r['loss_total']:>12.1f}{r['loss_cross_track']:>12.1f}"
+            f"{r['loss_turn_rate']:>10.1f}{r['loss_entry']:>10.1f}"
+            f"{r['min_clearance_m']:>9.3f}{r['entered']:>4d}"
+        )
+    sys.stdout.write("\n".join(lines) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,310 @@
+"""Training of the neural saturation a_φ by backpropagation through the closed-loop ODE (§4.3).
+
+:func:`train` is the library function behind ``train.py``: Adam, full batch over all scenarios
+per iteration, the learning-rate schedule as phases, TensorBoard logging, atomic checkpoints,
+bit-identical resume, and a clean stop on Ctrl-C or on a non-finite loss or gradient.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import random
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+from safeguard_nn.config.build import ConfigError, SimulationSetup, build_setup
+from safeguard_nn.config.validate import validate_config
+from safeguard_nn.geometry.clearance import min_clearance
+from safeguard_nn.saturation.checkpoint import (
+    FORMAT,
+    CheckpointError,
+    load_checkpoint,
+    save_checkpoint,
+)
+from safeguard_nn.saturation.laws import NeuralSaturation
+from safeguard_nn.scenarios.currents import apply_current, random_currents, randomisation
+from safeguard_nn.scoring.loss import LossBreakdown, LossWeights, closed_loop_loss
+from safeguard_nn.sim.guards import SimulationError, check_metrics, check_trajectory
+from safeguard_nn.sim.solve import simulate
+from safeguard_nn.training.tensorboard import TrainLogger
+from safeguard_nn.vehicles.trajectory import Trajectory
+
+log = logging.getLogger(__name__)
+
+__all__ = ["TrainResult", "TrainingError", "evaluate_loss", "learning_rates", "train"]
+
+
+class TrainingError(RuntimeError):
+    """Training cannot go on (non-finite loss or gradient); the message says where."""
+
+
+@dataclass
+class TrainResult:
+    """Outcome of :func:`train`.
+
+    Attributes:
+        run_dir: folder with the checkpoints and TensorBoard events.
+        iterations: number of completed iterations.
+        status: "completed" or "interrupted".
+        metrics: scalar metrics of the last iteration.
+        best_loss: lowest total loss seen (the weights are in ``best.ckpt``).
+        wall_s: wall time of the run [s].
+    """
+
+    run_dir: Path
+    iterations: int
+    status: str
+    metrics: dict[str, float] = field(default_factory=dict)
+    best_loss: float = math.inf
+    wall_s: float = 0.0
+
+
+def learning_rates(cfg: DictConfig) -> list[float]:
+    """Per-iteration learning rates from ``optim.phases``, capped by ``optim.max_iterations``."""
+    lrs: list[float] = []
+    for i, phase in enumerate(cfg.optim.phases):
+        lr, n = float(phase.lr), int(phase.iterations)
+        if not (math.isfinite(lr) and lr > 0) or n < 0:
+            raise ConfigError(f"optim.phases[{i}] needs lr > 0 and iterations >= 0, got {phase}")
+        lrs += [lr] * n
+    cap = cfg.optim.max_iterations
+    if cap is not None:
+        if int(cap) < 0:
+            raise ConfigError(f"optim.max_iterations must be >= 0, got {cap}")
+        lrs = lrs[: int(cap)]
+    return lrs
+
+
+def loss_weights(cfg: DictConfig) -> LossWeights:
+    """The loss weights of the ``loss`` group."""
+    try:
+        return LossWeights(
+            float(cfg.loss.c1),
+            float(cfg.loss.c2),
+            float(cfg.loss.c3),
+            str(cfg.loss.turn_rate_unit),
+            float(cfg.loss.c_entry),
+        )
+    except ValueError as err:
+        raise ConfigError(str(err)) from err
+
+
+def run_setup(setup: SimulationSetup, constant_guidance: bool = False) -> Trajectory:
+    """Simulate a :class:`SimulationSetup` (with its fused integrator when it has one).
+
+    ``constant_guidance``: with the fused integrator and a recorded graph, the Otter
+    trajectory's guidance outputs are the solver's records, without gradient (the closed
+    loop's ``trajectory``; the unicycle always re-evaluates them); the default differentiates
+    every field.
+    """
+    if setup.fused is not None:
+        xs, rec = setup.fused.solve_with_record(setup.x0, setup.t)
+        return setup.system.trajectory(  # type: ignore[operator]
+            setup.t, xs, rec, constant_guidance=constant_guidance
+        )
+    return simulate(
+        setup.rhs,  # type: ignore[arg-type]
+        setup.x0,
+        setup.t,
+        method=setup.method,
+        options=setup.options,
+        rtol=setup.rtol,
+        atol=setup.atol,
+        adjoint=setup.adjoint,
+    )
+
+
+def evaluate_loss(setup: SimulationSetup, weights: LossWeights) -> tuple[Trajectory, LossBreakdown]:
+    """Simulate and evaluate the loss (28) (with gradients if the saturation has parameters).
+
+    The loss differentiates only ε, ω and p (and reads the membership of 𝒩), so the
+    trajectory is assembled with ``constant_guidance=True``: with the fused integrator the
+    Otter's guidance outputs (course command, σ, B, u₆, ...) carry no gradient (the unicycle's
+    course and turn rate are guidance outputs, so it re-evaluates them). For a loss of your
+    own on those fields use :func:`run_setup`.
+    """
+    traj = run_setup(setup, constant_guidance=True)
+    return traj, closed_loop_loss(traj, weights, setup.scenarios.obstacles)
+
+
+def _locate_nonfinite(traj: Trajectory) -> str:
+    bad = ~torch.isfinite(traj.x.detach()).all(dim=-1)
+    if not bool(bad.any()):
+        return "the states are finite; the loss or gradient overflowed"
+    k, s = (int(i) for i in torch.nonzero(bad)[0])
+    return f"first non-finite state in scenario {s} at t = {float(traj.t[k]):.3f} s"
+
+
+def _guard(it: int, run_dir: Path, check: Callable[..., object], *args: Any, **kw: Any) -> None:
+    """Run a guard of :mod:`safeguard_nn.sim.guards`; its failure stops the training."""
+    try:
+        check(*args, **kw)
+    except SimulationError as err:
+        raise TrainingError(
+            f"iteration {it}: {err}; the last good checkpoint is {run_dir / 'last.ckpt'}"
+        ) from err
+
+
+def _rng_state() -> dict[str, Any]:
+    return {"torch": torch.get_rng_state(), "python": random.getstate()}
+
+
+def _set_rng_state(state: dict[str, Any]) -> None:
+    torch.set_rng_state(state["torch"])
+    py = state["python"]
+    random.setstate((py[0], tuple(py[1]), py[2]))
+
+
+def _saturation_spec(sat: NeuralSaturation) -> dict[str, Any]:
+    return {
+        "kind": "neural",
+        "a_max": sat.a_max,
+        "hidden": list(sat.hidden),
+        "activations": list(sat.activations),
+    }
+
+
+def train(cfg: DictConfig, run_dir: str | Path) -> TrainResult:
+    """Train a_φ as configured by ``cfg`` (a composed ``conf/train.yaml``), writing to ``run_dir``.
+
+    Writes ``last.ckpt`` (every iteration) and ``best.ckpt`` (lowest loss) atomically, and
+    TensorBoard events under ``run_dir/tensorboard``. Resumes from ``cfg.resume`` if set.
+
+    Raises:
+        ConfigError: invalid configuration (before any work).
+        CheckpointError: unusable resume checkpoint.
+        TrainingError: non-finite state, loss, gradient or metric, or a failed run-time guard
+            (:mod:`safeguard_nn.sim.guards`); the last good checkpoint is kept.
+    """
+    start_wall = time.perf_counter()
+    validate_config(cfg)
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    if cfg.saturation.kind != "neural":
+        raise ConfigError(
+            f"training needs saturation=neural, got saturation.kind={cfg.saturation.kind!r}"
+        )
+    lrs = learning_rates(cfg)
+    weights = loss_weights(cfg)
+    seed = int(cfg.seed)
+    torch.manual_seed(seed)
+    random.seed(seed)
+    setup = build_setup(cfg)
+    randomised = randomisation(cfg)  # scenario.randomise_current: new currents every iteration
+    sat = setup.saturation
+    assert isinstance(sat, NeuralSaturation)
+    optimizer = torch.optim.Adam(sat.parameters(), lr=lrs[0] if lrs else 1e-3)
+    start, best = 0, math.inf
+    config_yaml = OmegaConf.to_yaml(cfg, resolve=True)
+    if cfg.resume:
+        state = load_checkpoint(str(cfg.resume))
+        if "optimizer" not in state:
+            raise CheckpointError(f"{cfg.resume} has no optimizer state: not a training checkpoint")
+        if state["saturation"] != _saturation_spec(sat):
+            raise CheckpointError(
+                f"checkpoint {cfg.resume} holds saturation {state['saturation']}, "
+                f"but the config asks for {_saturation_spec(sat)}"
+            )
+        sat.load_state_dict(state["model"])
+        optimizer.load_state_dict(state["optimizer"])
+        _set_rng_state(state["rng"])
+        start, best = int(state["iteration"]), float(state.get("best_loss", math.inf))
+        log.info("resumed from %s at iteration %d", cfg.resume, start)
+    tracker = TrainLogger(cfg, run_dir, total=len(lrs), initial=start)
+
+    def checkpoint(
+        name: str, model: dict[str, Any], iteration: int, metrics: dict[str, float]
+    ) -> None:
+        save_checkpoint(
+            run_dir / name,
+            {
+                "format": FORMAT,
+                "model": model,
+                "saturation": _saturation_spec(sat),
+                "optimizer": optimizer.state_dict(),
+                "iteration": iteration,
+                "rng": _rng_state(),
+                "config": config_yaml,
+                "metrics": metrics,
+                "best_loss": best,
+            },
+        )
+
+    metrics: dict[str, float] = {}
+    seen: set[str] = set()  # guard warnings already logged at WARNING level
+    guard_args = (setup.scenarios.obstacles, setup.scenarios.labels, str(cfg.vehicle.name))
+    status = "completed"
+    it = start
+    stepped = False
+    try:
+        for it in range(start, len(lrs)):
+            t0 = time.perf_counter()
+            for group in optimizer.param_groups:
+                group["lr"] = lrs[it]
+            optimizer.zero_grad(set_to_none=True)
+            if randomised is not None:
+                n = len(setup.scenarios)
+                apply_current(setup, random_currents(n, *randomised, it, setup.x0.dtype))
+            traj, lb = evaluate_loss(setup, weights)
+            _guard(it, run_dir, check_trajectory, traj, *guard_args, seen=seen)
+            if not bool(torch.isfinite(lb.total)):
+                raise TrainingError(
+                    f"non-finite loss at iteration {it}: {_locate_nonfinite(traj)}; "
+                    f"the last good checkpoint is {run_dir / 'last.ckpt'}"
+                )
+            lb.total.backward()
+            grads = [p.grad for p in sat.parameters() if p.grad is not None]
+            grad_norm = float(torch.linalg.vector_norm(torch.stack([g.norm() for g in grads])))
+            if not math.isfinite(grad_norm):
+                raise TrainingError(
+                    f"non-finite gradient at iteration {it} (loss {float(lb.total.detach()):.6g}); "
+                    f"the last good checkpoint is {run_dir / 'last.ckpt'}"
+                )
+            if cfg.optim.grad_clip is not None:
+                torch.nn.utils.clip_grad_norm_(sat.parameters(), float(cfg.optim.grad_clip))
+            evaluated = {k: v.detach().clone() for k, v in sat.state_dict().items()}
+            stepped = True
+            optimizer.step()
+            clear = min_clearance(traj.p.detach(), setup.scenarios.obstacles)
+            metrics = {
+                "loss/total": float(lb.total.detach()),
+                "loss/cross_track": float(lb.cross_track.detach().sum()),
+                "loss/turn_rate": float(lb.turn_rate.detach().sum()),
+                "loss/entry": float(lb.entry.detach().sum()),
+                "loss/penalised_fraction": float(lb.penalised_fraction),
+                "loss/evasive_fraction": float(lb.evasive_fraction),
+                "safety/min_clearance_m": float(clear.min()),
+                "safety/entered": float((clear < 0).sum()),
+                "train/grad_norm": grad_norm,
+                "train/lr": lrs[it],
+                "train/iteration_s": time.perf_counter() - t0,
+            }
+            if randomised is not None:
+                speeds = setup.scenarios.current.norm(dim=-1)
+                metrics["scenario/current_mean_speed_mps"] = float(speeds.mean())
+            _guard(it, run_dir, check_metrics, metrics)
+            if metrics["loss/total"] < best:
+                best = metrics["loss/total"]
+                checkpoint("best.ckpt", evaluated, it, metrics)
+            checkpoint("last.ckpt", sat.state_dict(), it + 1, metrics)
+            stepped = False
+            tracker.log_iteration(it, metrics, traj, setup, sat)
+        it = len(lrs)
+    except KeyboardInterrupt:
+        status = "interrupted"
+        if not (run_dir / "last.ckpt").exists() and not stepped:
+            checkpoint("last.ckpt", sat.state_dict(), it, metrics)
+        log.warning("interrupted: %s holds %d completed iterations", run_dir / "last.ckpt", it)
+    finally:
+        tracker.close(metrics, status)
+    if status == "completed" and start == len(lrs):
+        log.info("nothing to do: the checkpoint already completed %d iterations", start)
+    wall = time.perf_counter() - start_wall
+    return TrainResult(run_dir, it, status, metrics, best, wall)

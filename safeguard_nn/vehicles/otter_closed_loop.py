@@ -1,0 +1,186 @@
+"""The Otter closed loop: Otter (23) + LOS (5)–(9) + safeguard (14) + σ + course autopilot.
+
+ONE torchdiffeq ODE function over the state
+
+    x = (Otter state (13): north, east, down [m], q (4), ν (6) | θ [m] | autopilot integral)
+
+batched over S scenarios (shape (..., S, 15)); names of the slices in :class:`OtterLoopState`.
+The speed v in (8) and (17) is the speed over ground |ṗ| (safe at 0: only the LOS speed
+assignment uses it, and the autopilot blends its course measurement to the heading at low speed).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor, nn
+
+from safeguard_nn.geometry.paths import Path
+from safeguard_nn.geometry.plane import angle, safe_norm
+from safeguard_nn.guidance import record
+from safeguard_nn.guidance.law import (
+    GuidanceParameters,
+    SafeGuidance,
+    guide_in_blocks,
+    safe_guidance,
+)
+from safeguard_nn.guidance.los import path_errors_at
+from safeguard_nn.saturation.laws import Saturation
+from safeguard_nn.vehicles.otter.autopilot import CourseAutopilot
+from safeguard_nn.vehicles.otter.model import Otter, OtterState
+from safeguard_nn.vehicles.trajectory import Trajectory
+
+__all__ = ["OtterClosedLoop", "OtterLoopState"]
+
+
+class OtterLoopState:
+    """Named slices of the closed-loop state (..., S, 15)."""
+
+    OTTER = slice(0, OtterState.SIZE)
+    THETA = OtterState.SIZE
+    INTEGRAL = OtterState.SIZE + 1
+    SIZE = OtterState.SIZE + 2
+
+
+class OtterClosedLoop(nn.Module):
+    """Closed loop of the Otter USV following the safe guidance law (15).
+
+    Args:
+        otter: the vessel model.
+        autopilot: course autopilot producing u₆.
+        path: S reference paths.
+        surge_force: constant surge force u₁ [N], (S,).
+        saturation: σ of the safeguard.
+        obstacles: (S, K, 3) rows (north, east, radius) [m], or None.
+        guidance: Δ, μ and the guidance margin.
+        current: constant ocean current, NED velocity [m/s], (S, 2), or None.
+    """
+
+    def __init__(
+        self,
+        otter: Otter,
+        autopilot: CourseAutopilot,
+        path: Path,
+        surge_force: Tensor,
+        saturation: Saturation,
+        obstacles: Tensor | None = None,
+        guidance: GuidanceParameters | None = None,
+        current: Tensor | None = None,
+    ) -> None:
+        super().__init__()
+        self.otter = otter
+        self.autopilot = autopilot
+        self.path = path
+        self.saturation = saturation
+        self.obstacles = obstacles
+        self.params = guidance if guidance is not None else GuidanceParameters()
+        self.surge_force: Tensor
+        self.register_buffer("surge_force", torch.as_tensor(surge_force).clone())
+        self.current = current
+
+    def _parts(self, x: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
+        xo = x[..., OtterLoopState.OTTER]
+        theta = x[..., OtterLoopState.THETA]
+        nu = xo[..., OtterState.NU]
+        heading = Otter.heading_vector(xo)
+        vel_ned = Otter.velocity_ned(xo)[..., :2]
+        return xo, theta, nu, heading, vel_ned
+
+    def guide(self, x: Tensor) -> SafeGuidance:
+        """The guidance law (15) at closed-loop states x (..., S, 15)."""
+        xo, theta, nu, heading, vel_ned = self._parts(x)
+        p = xo[..., OtterState.NE]
+        v = safe_norm(vel_ned)
+        obs = None if self.obstacles is None else self.obstacles.to(x.dtype)
+        return safe_guidance(
+            self.path, obs, self.saturation, self.params, p, theta, v, heading, nu[..., 0:2]
+        )
+
+    def _inputs(self, x: Tensor, g: SafeGuidance) -> tuple[Tensor, Tensor, Tensor]:
+        xo = x[..., OtterLoopState.OTTER]
+        current = None if self.current is None else self.current.to(x.dtype)
+        u6, integral_dot = self.autopilot.yaw_moment(
+            g.course, xo, x[..., OtterLoopState.INTEGRAL], current
+        )
+        u1 = self.surge_force.to(x.dtype).expand_as(u6)
+        zero = torch.zeros_like(u6)
+        tau = torch.stack((u1, zero, zero, zero, zero, u6), dim=-1)
+        return tau, u6, integral_dot
+
+    def _evaluate(self, x: Tensor) -> tuple[Tensor, SafeGuidance, Tensor]:
+        """dx/dt, the guidance and u₆ at states x."""
+        g = self.guide(x)
+        tau, u6, integral_dot = self._inputs(x, g)
+        current = None if self.current is None else self.current.to(x.dtype)
+        xo_dot = self.otter.rates(x[..., OtterLoopState.OTTER], tau, current)
+        dx = torch.cat(
+            (xo_dot, g.nominal.theta_dot.unsqueeze(-1), integral_dot.unsqueeze(-1)), dim=-1
+        )
+        return dx, g, u6
+
+    def forward(self, t: Tensor, x: Tensor) -> Tensor:
+        """Right-hand side dx/dt at time t [s] (the closed loop is autonomous)."""
+        return self._evaluate(x)[0]
+
+    def forward_with_record(self, t: Tensor, x: Tensor) -> tuple[Tensor, Tensor]:
+        """dx/dt and the guidance record (..., S, 13) of this evaluation
+        (:mod:`safeguard_nn.guidance.record`; extra column: u₆ [N·m])."""
+        dx, g, u6 = self._evaluate(x)
+        return dx, record.pack(g, (u6,))
+
+    def initial_state(self, x_otter: Tensor, theta0: Tensor | None = None) -> Tensor:
+        """x₀ from Otter states (S, 13); θ₀ defaults to the closest point of the path."""
+        p0 = x_otter[..., OtterState.NE]
+        th = self.path.project(p0.detach()) if theta0 is None else theta0
+        zero = torch.zeros_like(th)
+        return torch.cat((x_otter, th.unsqueeze(-1).to(x_otter.dtype), zero.unsqueeze(-1)), -1)
+
+    def trajectory(
+        self, t: Tensor, xs: Tensor, rec: Tensor | None = None, constant_guidance: bool = False
+    ) -> Trajectory:
+        """Assemble the :class:`Trajectory` of solver output xs (N, S, 15) at times t (N,).
+
+        Args:
+            t: output times [s], (N,).
+            xs: solver output (N, S, 15).
+            rec: the guidance records (N, S, 13) of the solver's own evaluations at xs
+                (:meth:`forward_with_record`), used instead of evaluating the guidance law
+                again when no gradient is recorded. Under a recorded graph the guidance is
+                evaluated here (every field differentiable), unless ``constant_guidance``.
+            constant_guidance: under a recorded graph, take the guidance outputs (course
+                command, κ̄, B, σ, 𝒩, z_o, θ̇, u₆) from ``rec`` as constants of the graph and
+                re-evaluate only ε from (p, θ) (eq. 5): the fields that are functions of the
+                state (x, p, θ, ε, course, heading, turn rate, speed) keep their gradients.
+                The training loss (25)–(28) needs no more
+                (:func:`~safeguard_nn.training.trainer.evaluate_loss`).
+        """
+        xo, theta, nu, heading, vel_ned = self._parts(xs)
+        p = xo[..., OtterState.NE]
+        recording = torch.is_grad_enabled() and xs.requires_grad
+        if rec is None or (recording and not constant_guidance):
+            g = guide_in_blocks(self.guide, xs)
+            u6 = self._inputs(xs, g)[1]
+            r = record.from_guidance(g)
+            eps = r.eps
+        else:
+            r = record.unpack(rec)
+            u6 = r.extra[..., 0]
+            eps = path_errors_at(self.path, p, theta) if recording else r.eps
+        u1 = self.surge_force.to(xs.dtype).expand_as(theta)
+        return Trajectory(
+            t=t,
+            x=xs,
+            p=p,
+            theta=theta,
+            course_cmd=r.course,
+            nominal_course=r.nominal_course,
+            B=r.B,
+            sigma=r.sigma,
+            nominal=r.nominal_active,
+            eps=eps,
+            course=angle(vel_ned),
+            heading=angle(heading),
+            turn_rate=nu[..., 5],
+            speed=safe_norm(vel_ned),
+            inputs=torch.stack((u1, u6), dim=-1),
+            diagnostics={"theta_dot": r.theta_dot, "z_o": r.z_o, "nu": nu},
+        )

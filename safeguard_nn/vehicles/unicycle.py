@@ -1,0 +1,146 @@
+"""The unicycle closed loop (17) as a torchdiffeq ODE function."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from types import MappingProxyType
+from typing import Any, ClassVar
+
+import torch
+from torch import Tensor, nn
+
+from safeguard_nn.geometry.paths import Path
+from safeguard_nn.geometry.plane import angle
+from safeguard_nn.guidance import record
+from safeguard_nn.guidance.law import (
+    GuidanceParameters,
+    SafeGuidance,
+    guide_in_blocks,
+    safe_guidance,
+)
+from safeguard_nn.saturation.laws import Saturation, TanhSaturation
+from safeguard_nn.vehicles.trajectory import Trajectory, central_rate
+
+__all__ = ["UnicycleClosedLoop", "UnicycleState"]
+
+
+class UnicycleState:
+    """Named slices of the unicycle state x = (p_north [m], p_east [m], θ), shape (..., S, 3)."""
+
+    P = slice(0, 2)
+    THETA = 2
+    SIZE = 3
+
+    @staticmethod
+    def pack(p: Tensor, theta: Tensor) -> Tensor:
+        """Build x from p (..., 2) and θ (...)."""
+        return torch.cat((p, theta.unsqueeze(-1)), dim=-1)
+
+
+class UnicycleClosedLoop(nn.Module):
+    """ṗ = v κ(κ̄(p, θ), z_o(p), σ(B(p), y)), θ̇ from (9): the closed loop (17).
+
+    The speed over ground v > 0 is constant per scenario. The saturation's extra input y uses the
+    nominal course κ̄ as the unicycle's body axis (the unicycle has no heading state and its
+    course is the output of the law), with (ν₁, ν₂) = (v, 0).
+
+    Args:
+        path: S reference paths.
+        speed: speed over ground v [m/s], (S,) or scalar.
+        saturation: σ; defaults to ``TanhSaturation(3.0)``.
+        obstacles: (S, K, 3) rows (north, east, radius) [m], or None (no safeguard).
+        guidance: Δ, μ and the guidance margin.
+    """
+
+    #: Inductor options of the fused engine's compiled stage from ``aoti.PARALLEL_MIN_ROWS``
+    #: rows on (:func:`safeguard_nn.sim._fused.aoti.stage_options`): Inductor's tiling heuristic keeps
+    #: loops with many strided loads (the piece and obstacle tables) scalar; over 10,000
+    #: unicycles vectorising them is faster (docs/benchmarks.md step 19), on Otter batches it
+    #: is slower, so only this closed loop asks for it.
+    large_batch_stage_options: ClassVar[Mapping[str, Any]] = MappingProxyType(
+        {"cpp.enable_tiling_heuristics": False}
+    )
+
+    def __init__(
+        self,
+        path: Path,
+        speed: Tensor | float,
+        saturation: Saturation | None = None,
+        obstacles: Tensor | None = None,
+        guidance: GuidanceParameters | None = None,
+    ) -> None:
+        super().__init__()
+        self.path = path
+        self.saturation = saturation if saturation is not None else TanhSaturation(3.0)
+        self.params = guidance if guidance is not None else GuidanceParameters()
+        v = torch.as_tensor(speed, dtype=path.start.dtype).expand(path.batch_size).clone()
+        self.speed: Tensor
+        self.register_buffer("speed", v)
+        self.obstacles = obstacles
+
+    def guide(self, x: Tensor) -> SafeGuidance:
+        """Evaluate the guidance law at states x (..., S, 3)."""
+        p, theta = x[..., UnicycleState.P], x[..., UnicycleState.THETA]
+        v = self.speed.to(x.dtype).expand_as(theta)
+        vel = torch.stack((v, torch.zeros_like(v)), dim=-1)
+        obs = None if self.obstacles is None else self.obstacles.to(x.dtype)
+        return safe_guidance(self.path, obs, self.saturation, self.params, p, theta, v, None, vel)
+
+    def forward(self, t: Tensor, x: Tensor) -> Tensor:
+        """Right-hand side dx/dt of (17) at time t [s] (unused: the system is autonomous)."""
+        return self._rates(x, self.guide(x))
+
+    def forward_with_record(self, t: Tensor, x: Tensor) -> tuple[Tensor, Tensor]:
+        """dx/dt and the guidance record (..., S, 12) of this evaluation
+        (:mod:`safeguard_nn.guidance.record`)."""
+        g = self.guide(x)
+        return self._rates(x, g), record.pack(g)
+
+    def _rates(self, x: Tensor, g: SafeGuidance) -> Tensor:
+        v = self.speed.to(x.dtype)
+        return UnicycleState.pack(v.unsqueeze(-1) * g.course, g.nominal.theta_dot)
+
+    def initial_state(self, p0: Tensor, theta0: Tensor | None = None) -> Tensor:
+        """x₀ from start positions p0 (S, 2); θ₀ defaults to the closest point of the path."""
+        p0 = p0.to(self.path.start.dtype)
+        th = self.path.project(p0) if theta0 is None else theta0.to(p0.dtype)
+        return UnicycleState.pack(p0, th)
+
+    def trajectory(
+        self, t: Tensor, xs: Tensor, rec: Tensor | None = None, constant_guidance: bool = False
+    ) -> Trajectory:
+        """Assemble the :class:`Trajectory` of solver output xs (N, S, 3) at times t (N,).
+
+        Args:
+            t: output times [s], (N,).
+            xs: solver output (N, S, 3): positions [m] and θ.
+            rec: the guidance records (N, S, 12) of the solver's own evaluations at xs
+                (:meth:`forward_with_record`), used instead of evaluating the guidance again
+                when no gradient is recorded.
+            constant_guidance: no effect: under a recorded graph the guidance is always
+                evaluated here, because the unicycle's course and its rate (the loss's turn
+                rate) are outputs of the guidance law.
+        """
+        if rec is None or (torch.is_grad_enabled() and xs.requires_grad):
+            r = record.from_guidance(guide_in_blocks(self.guide, xs))
+        else:
+            r = record.unpack(rec)
+        course = angle(r.course)
+        v = self.speed.to(xs.dtype).expand_as(course)
+        return Trajectory(
+            t=t,
+            x=xs,
+            p=xs[..., UnicycleState.P],
+            theta=xs[..., UnicycleState.THETA],
+            course_cmd=r.course,
+            nominal_course=r.nominal_course,
+            B=r.B,
+            sigma=r.sigma,
+            nominal=r.nominal_active,
+            eps=r.eps,
+            course=course,
+            heading=course,
+            turn_rate=central_rate(t, course),
+            speed=v,
+            diagnostics={"theta_dot": r.theta_dot, "z_o": r.z_o},
+        )
