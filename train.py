@@ -16,7 +16,8 @@ from omegaconf import DictConfig
 from safeguard_nn.cli.run import run_cli
 from safeguard_nn.cli.sweep import configure_threads, train_objective
 from safeguard_nn.config.schema import register_configs
-from safeguard_nn.training.trainer import TrainingError, TrainResult, train
+from safeguard_nn.errors import TrainingError
+from safeguard_nn.training.trainer import TrainResult, train
 
 register_configs()
 log = logging.getLogger("safeguard_nn")

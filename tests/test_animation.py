@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from safeguard_nn.config.build import ConfigError
+from safeguard_nn.errors import ConfigError
 from safeguard_nn.evaluation.animation import hull_outline
 from safeguard_nn.evaluation.evaluator import evaluate
 from tests.hydra_config import compose_config

@@ -11,7 +11,8 @@ import pytest
 import torch
 from torch import Tensor
 
-from safeguard_nn.config.build import ConfigError, build_scenarios, build_setup
+from safeguard_nn.config.build import build_scenarios, build_setup
+from safeguard_nn.errors import ConfigError
 from safeguard_nn.geometry.paths import Path as RefPath
 from safeguard_nn.saturation.checkpoint import load_checkpoint
 from safeguard_nn.scenarios.currents import apply_current, random_currents

@@ -21,9 +21,8 @@ from safeguard_nn.common.files import (
     atomic_write_bytes,
     atomic_write_text,
 )
-from safeguard_nn.config.build import ConfigError
+from safeguard_nn.errors import CheckpointError, ConfigError
 from safeguard_nn.evaluation.evaluator import evaluate
-from safeguard_nn.saturation.checkpoint import CheckpointError
 from safeguard_nn.training.trainer import train
 from tests.conftest import default_sigint
 from tests.hydra_config import ROOT, SHRINK, compose_config

@@ -253,7 +253,7 @@ def test_sidecar(exported: FsPath) -> None:
     }
     assert spec["model_format"] == "onnx" and spec["dtype"] == "float64"
     sess = ort.InferenceSession(str(exported / "g.onnx"), providers=["CPUExecutionProvider"])
-    embedded = sess.get_modelmeta().custom_metadata_map["safeguard_nn.export.artifacts/1"]
+    embedded = sess.get_modelmeta().custom_metadata_map["safeguard_nn.export/1"]
     assert json.loads(embedded) == spec
     files = {"spec.json": ""}
     torch.jit.load(str(exported / "g.pt"), _extra_files=files)

@@ -10,9 +10,9 @@ from pathlib import Path
 import pytest
 import torch
 
+from safeguard_nn.errors import SimulationError
 from safeguard_nn.evaluation import evaluator as evaluation
 from safeguard_nn.sim.guards import (
-    SimulationError,
     check_metric_rows,
     check_metrics,
     check_trajectory,

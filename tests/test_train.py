@@ -14,8 +14,9 @@ import pytest
 import torch
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-from safeguard_nn.saturation.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from safeguard_nn.training.trainer import TrainingError, learning_rates, train
+from safeguard_nn.errors import CheckpointError, TrainingError
+from safeguard_nn.saturation.checkpoint import load_checkpoint, save_checkpoint
+from safeguard_nn.training.trainer import learning_rates, train
 from tests.conftest import default_sigint
 from tests.hydra_config import ROOT, SHRINK, compose_config
 
@@ -150,7 +151,7 @@ class _Exploit:
 def test_pickle_that_runs_code_is_refused(tmp_path: Path) -> None:
     marker = tmp_path / "pwned"
     bad = tmp_path / "evil.ckpt"
-    torch.save({"format": "safeguard_nn.saturation.checkpoint/1", "model": _Exploit(marker)}, bad)
+    torch.save({"format": "safeguard_nn.checkpoint/1", "model": _Exploit(marker)}, bad)
     with pytest.raises(CheckpointError, match="refused"):
         load_checkpoint(bad)
     assert not marker.exists()
@@ -168,9 +169,7 @@ def test_pickle_that_runs_code_is_refused(tmp_path: Path) -> None:
 
 def test_truncated_and_foreign_checkpoints(tmp_path: Path) -> None:
     good = tmp_path / "good.ckpt"
-    save_checkpoint(
-        good, {"format": "safeguard_nn.saturation.checkpoint/1", "model": {}, "iteration": 0}
-    )
+    save_checkpoint(good, {"format": "safeguard_nn.checkpoint/1", "model": {}, "iteration": 0})
     data = good.read_bytes()
     (tmp_path / "trunc.ckpt").write_bytes(data[: len(data) // 2])
     with pytest.raises(CheckpointError, match="truncated"):

@@ -17,10 +17,10 @@ from pathlib import Path
 import pytest
 import torch
 
-from safeguard_nn.config.build import ConfigError
 from safeguard_nn.config.validate import validate_config, validate_scenarios
+from safeguard_nn.errors import CheckpointError, ConfigError
 from safeguard_nn.geometry import paths
-from safeguard_nn.saturation.checkpoint import FORMAT, CheckpointError, save_checkpoint
+from safeguard_nn.saturation.checkpoint import FORMAT, save_checkpoint
 from safeguard_nn.saturation.laws import NeuralSaturation
 from safeguard_nn.scenarios.sets import paper_training_set
 from tests.entry_points import FAST, run_inprocess, run_subprocess

@@ -15,9 +15,7 @@ import sys
 from collections.abc import Callable
 from typing import TypeVar
 
-from safeguard_nn.config.build import ConfigError
-from safeguard_nn.saturation.checkpoint import CheckpointError
-from safeguard_nn.sim.guards import SimulationError
+from safeguard_nn.errors import CheckpointError, ConfigError, SimulationError
 
 log = logging.getLogger("safeguard_nn")
 
@@ -28,7 +26,7 @@ __all__ = ["run_cli"]
 
 def run_cli(job: Callable[[], T]) -> T:
     """Run ``job`` and turn the package's expected errors into a message and an exit status."""
-    from safeguard_nn.training.trainer import TrainingError
+    from safeguard_nn.errors import TrainingError
 
     try:
         result = job()

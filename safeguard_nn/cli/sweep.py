@@ -83,7 +83,7 @@ def configure_threads(cfg: DictConfig) -> int:
     threads = cfg.get("torch_threads")
     if threads is not None:
         if int(threads) < 1:
-            from safeguard_nn.config.build import ConfigError
+            from safeguard_nn.errors import ConfigError
 
             raise ConfigError(f"torch_threads must be >= 1 or null, got {threads}")
         torch.set_num_threads(int(threads))

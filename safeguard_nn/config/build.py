@@ -16,6 +16,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from torch import Tensor, nn
 
+from safeguard_nn.errors import ConfigError
 from safeguard_nn.guidance.law import GuidanceParameters
 from safeguard_nn.saturation.laws import NeuralSaturation, Saturation, TanhSaturation
 from safeguard_nn.scenarios.sets import ScenarioSet, paper_evaluation_set, paper_training_set
@@ -35,10 +36,6 @@ __all__ = [
 
 VEHICLES = ("otter", "unicycle")
 SATURATIONS = ("tanh", "neural")
-
-
-class ConfigError(ValueError):
-    """A configuration value is invalid; the message names the key and the value."""
 
 
 def dtype_of(cfg: DictConfig) -> torch.dtype:

@@ -25,8 +25,8 @@ from typing import Any
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from safeguard_nn.config.build import SATURATIONS, VEHICLES, ConfigError
-from safeguard_nn.saturation.checkpoint import CheckpointError
+from safeguard_nn.config.build import SATURATIONS, VEHICLES
+from safeguard_nn.errors import CheckpointError, ConfigError
 from safeguard_nn.scenarios.sets import ScenarioSet
 
 log = logging.getLogger(__name__)

@@ -278,7 +278,7 @@ def animate_evaluation(
 ) -> dict[str, Path]:
     """``evaluate.py animate=true``: :func:`animate` into ``run_dir/animation.gif`` (and
     ``.mp4``) with the ``animate_*`` keys of ``cfg`` and the hull of ``vehicle.parameters``."""
-    from safeguard_nn.config.build import ConfigError
+    from safeguard_nn.errors import ConfigError
     from safeguard_nn.vehicles.otter.parameters import OtterParameters
 
     default = OtterParameters()
@@ -302,7 +302,7 @@ def animate_evaluation(
 
 def check_config(cfg: DictConfig) -> None:
     """Raise :class:`~safeguard_nn.config.build.ConfigError` for ``animate_*`` keys below 1."""
-    from safeguard_nn.config.build import ConfigError
+    from safeguard_nn.errors import ConfigError
 
     for key in ("animate_max", "animate_stride", "animate_fps", "animate_dpi"):
         value = cfg.get(key)

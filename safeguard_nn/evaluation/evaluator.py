@@ -39,8 +39,9 @@ from matplotlib.figure import Figure
 from omegaconf import DictConfig, OmegaConf
 
 from safeguard_nn.common.files import atomic_replace_dir, atomic_write_bytes, atomic_write_text
-from safeguard_nn.config.build import ConfigError, build_saturation, build_setup, dtype_of
+from safeguard_nn.config.build import build_saturation, build_setup, dtype_of
 from safeguard_nn.config.validate import validate_config
+from safeguard_nn.errors import ConfigError
 from safeguard_nn.plotting.plots import plot_trajectories
 from safeguard_nn.saturation.checkpoint import load_saturation
 from safeguard_nn.saturation.laws import Saturation

@@ -31,20 +31,21 @@ import torch
 import yaml
 
 from safeguard_nn.common.files import atomic_write_bytes, atomic_write_text
+from safeguard_nn.errors import CheckpointError, ExportError, OnnxUnavailableError
 from safeguard_nn.export.function import (
     PATH_COLUMNS,
     GuidanceFunction,
     example_inputs,
 )
-from safeguard_nn.export.onnx_format import ONNX_OPSET, OnnxUnavailableError, onnx_bytes
+from safeguard_nn.export.onnx_format import ONNX_OPSET, onnx_bytes
 from safeguard_nn.guidance.law import GuidanceParameters
-from safeguard_nn.saturation.checkpoint import CheckpointError, load_checkpoint, load_saturation
+from safeguard_nn.saturation.checkpoint import load_checkpoint, load_saturation
 from safeguard_nn.saturation.laws import Saturation, TanhSaturation
 
 __all__ = ["FORMATS", "ONNX_OPSET", "ExportError", "export_guidance", "main", "spec"]
 
 FORMATS = ("onnx", "torchscript")
-SPEC_FORMAT = "safeguard_nn.export.artifacts/1"
+SPEC_FORMAT = "safeguard_nn.export/1"
 _KEYS = (
     "checkpoint",
     "format",
@@ -77,10 +78,6 @@ _OUTPUTS = [
     _io("barrier", ["B"], "m", "B = r + margin - |p - p_o| of the most critical obstacle, eq. 12"),
     _io("sigma", ["B"], "1", "saturation sigma(B, y) in (-1, 1), eqs. 20/21"),
 ]
-
-
-class ExportError(ValueError):
-    """A bad export argument (unknown key or format, missing value, missing exporter package)."""
 
 
 def spec(

@@ -24,6 +24,7 @@ from typing import Any
 import torch
 from torch import Tensor
 
+from safeguard_nn.errors import OnnxUnavailableError
 from safeguard_nn.export.function import INPUT_NAMES, OUTPUT_NAMES, GuidanceFunction
 
 __all__ = ["ONNX_OPSET", "OnnxUnavailableError", "onnx_bytes"]
@@ -31,10 +32,6 @@ __all__ = ["ONNX_OPSET", "OnnxUnavailableError", "onnx_bytes"]
 #: ONNX opset of the exported graph
 ONNX_OPSET = 18
 _FLOAT, _INT32, _INT64, _DOUBLE = 1, 6, 7, 11  # onnx.TensorProto data types
-
-
-class OnnxUnavailableError(ImportError):
-    """onnx or onnxscript is not installed."""
 
 
 def _opset() -> Any:

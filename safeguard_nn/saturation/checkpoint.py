@@ -3,7 +3,7 @@
 A checkpoint is a ``dict`` saved with ``torch.save`` and loaded with
 ``torch.load(path, weights_only=True)``. It holds at least:
 
-- ``format``: ``"safeguard_nn.saturation.checkpoint/1"``,
+- ``format``: ``"safeguard_nn.checkpoint/1"``,
 - ``model``: the saturation network's ``state_dict``,
 - ``saturation``: its constructor arguments (kind, a_max, hidden, activations),
 - ``optimizer``: the optimiser's ``state_dict`` (training checkpoints),
@@ -24,6 +24,7 @@ from typing import Any
 import torch
 
 from safeguard_nn.common.files import atomic_open
+from safeguard_nn.errors import CheckpointError
 from safeguard_nn.saturation.laws import NeuralSaturation
 
 __all__ = [
@@ -34,12 +35,8 @@ __all__ = [
     "save_checkpoint",
 ]
 
-FORMAT = "safeguard_nn.saturation.checkpoint/1"
+FORMAT = "safeguard_nn.checkpoint/1"
 REQUIRED_KEYS = ("format", "model", "saturation", "iteration")
-
-
-class CheckpointError(RuntimeError):
-    """A checkpoint is missing, truncated, foreign, unsafe or does not fit the config."""
 
 
 def _first_line(err: BaseException) -> str:

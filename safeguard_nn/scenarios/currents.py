@@ -30,7 +30,7 @@ import torch
 from omegaconf import DictConfig
 from torch import Tensor
 
-from safeguard_nn.config.build import ConfigError
+from safeguard_nn.errors import ConfigError
 from safeguard_nn.geometry.paths import concat
 from safeguard_nn.geometry.plane import rotate_T, unit
 from safeguard_nn.scenarios.sets import ScenarioSet

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from safeguard_nn.config.build import ConfigError
+from safeguard_nn.errors import ConfigError
 from safeguard_nn.geometry import paths
 from safeguard_nn.geometry.paths import Path
 from safeguard_nn.scenarios.sets import ScenarioSet

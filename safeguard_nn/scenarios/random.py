@@ -30,7 +30,7 @@ from collections.abc import Callable
 import torch
 from torch import Tensor
 
-from safeguard_nn.config.build import ConfigError
+from safeguard_nn.errors import ConfigError
 from safeguard_nn.geometry import paths
 from safeguard_nn.geometry.paths import Path
 from safeguard_nn.scenarios.encounter_set import Encounter, encounter_scenario_set

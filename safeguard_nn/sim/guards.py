@@ -30,6 +30,7 @@ from typing import Any
 import torch
 from torch import Tensor
 
+from safeguard_nn.errors import SimulationError
 from safeguard_nn.vehicles.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
@@ -56,10 +57,6 @@ CENTRE_FRACTION = 1e-3
 LOW_SPEED_MPS = 0.05
 #: How many scenarios one warning line lists.
 LISTED = 5
-
-
-class SimulationError(RuntimeError):
-    """A simulation produced unusable states; the message names the scenario and the time."""
 
 
 @dataclass(frozen=True)

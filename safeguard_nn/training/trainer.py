@@ -19,8 +19,9 @@ from typing import Any
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from safeguard_nn.config.build import ConfigError, SimulationSetup, build_setup
+from safeguard_nn.config.build import SimulationSetup, build_setup
 from safeguard_nn.config.validate import validate_config
+from safeguard_nn.errors import ConfigError, SimulationError, TrainingError
 from safeguard_nn.geometry.clearance import min_clearance
 from safeguard_nn.saturation.checkpoint import (
     FORMAT,
@@ -31,7 +32,7 @@ from safeguard_nn.saturation.checkpoint import (
 from safeguard_nn.saturation.laws import NeuralSaturation
 from safeguard_nn.scenarios.currents import apply_current, random_currents, randomisation
 from safeguard_nn.scoring.loss import LossBreakdown, LossWeights, closed_loop_loss
-from safeguard_nn.sim.guards import SimulationError, check_metrics, check_trajectory
+from safeguard_nn.sim.guards import check_metrics, check_trajectory
 from safeguard_nn.sim.solve import simulate
 from safeguard_nn.training.tensorboard import TrainLogger
 from safeguard_nn.vehicles.trajectory import Trajectory
@@ -39,10 +40,6 @@ from safeguard_nn.vehicles.trajectory import Trajectory
 log = logging.getLogger(__name__)
 
 __all__ = ["TrainResult", "TrainingError", "evaluate_loss", "learning_rates", "train"]
-
-
-class TrainingError(RuntimeError):
-    """Training cannot go on (non-finite loss or gradient); the message says where."""
 
 
 @dataclass
