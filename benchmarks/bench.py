@@ -5,7 +5,7 @@ command line) and measures, as medians over ``--repeats`` after one warm-up:
 
 * ``forward_s``: simulate the 81 training scenarios without gradient;
 * ``train_iteration_s``: forward + loss + backward through
-  :func:`safeguard_nn.training.trainer.evaluate_loss` with the NeuralSaturation;
+  :func:`safeguard_nn.scoring.loss.evaluate_loss` with the NeuralSaturation;
 * ``full_training_s``: estimated as start-up (build + compile + first call) + 130 iterations;
   with ``--full`` also ``full_training_measured_s``: ``python train.py`` timed end to end;
 * ``unicycle_10k_s``: 10,000 random unicycle encounters over 60 s, forward; its accuracy
@@ -50,10 +50,12 @@ from hydra import compose, initialize_config_dir
 from omegaconf import DictConfig
 from torch import Tensor
 
-from safeguard_nn.config.build import SimulationSetup, build_setup, uses_fused
+from safeguard_nn.config.build import build_loss_weights, build_setup, uses_fused
 from safeguard_nn.config.schema import register_configs
+from safeguard_nn.scoring.loss import evaluate_loss
 from safeguard_nn.sim._fused.aoti import cache_dir
-from safeguard_nn.training.trainer import evaluate_loss, loss_weights, run_setup
+from safeguard_nn.sim.setup import SimulationSetup
+from safeguard_nn.sim.solve import run_setup
 
 log = logging.getLogger("bench")
 
@@ -98,7 +100,7 @@ def train_iteration(setup: SimulationSetup, cfg: DictConfig) -> float:
     """One forward + loss + backward; returns the loss."""
     for p in setup.saturation.parameters():
         p.grad = None
-    _, lb = evaluate_loss(setup, loss_weights(cfg))
+    _, lb = evaluate_loss(setup, build_loss_weights(cfg))
     lb.total.backward()
     return float(lb.total.detach())
 

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
-from hydra import compose, initialize_config_dir
 from omegaconf import DictConfig
 
-from safeguard_nn.config.schema import register_configs
+from safeguard_nn.config.compose import compose, to_typed
 
 ROOT = Path(__file__).resolve().parents[1]
 CONF = ROOT / "conf"
@@ -23,17 +23,12 @@ SHRINK = [
 ]
 
 
-def compose_config(
-    name: str = "train", overrides: list[str] | None = None, return_hydra_config: bool = False
-) -> DictConfig:
-    """Compose ``conf/<name>.yaml`` with ``overrides`` exactly as the entry point would.
+def compose_config(name: str = "train", overrides: list[str] | None = None) -> Any:
+    """``conf/<name>.yaml`` with ``overrides``, typed, exactly as the entry point builds it
+    (:func:`safeguard_nn.config.compose.compose`, then :func:`~safeguard_nn.config.compose.to_typed`)."""
+    return to_typed(compose(name, list(overrides or []), config_dir=CONF))
 
-    ``return_hydra_config=True`` keeps the ``hydra`` node (launcher, sweeper, callbacks).
-    """
-    register_configs()
-    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        return compose(
-            config_name=name,
-            overrides=list(overrides or []),
-            return_hydra_config=return_hydra_config,
-        )
+
+def compose_hydra_config(name: str = "train", overrides: list[str] | None = None) -> DictConfig:
+    """The composed ``DictConfig`` with its ``hydra`` node (launcher, sweeper, callbacks)."""
+    return compose(name, list(overrides or []), config_dir=CONF, return_hydra_config=True)

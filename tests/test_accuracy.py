@@ -28,7 +28,7 @@ from safeguard_nn.config.build import build_scenarios, build_setup
 from safeguard_nn.saturation.checkpoint import load_saturation
 from safeguard_nn.saturation.laws import Saturation, TanhSaturation
 from safeguard_nn.scenarios.sets import ScenarioSet
-from safeguard_nn.training.trainer import run_setup
+from safeguard_nn.sim.solve import run_setup
 from tests.hydra_config import compose_config
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -11,8 +11,7 @@ from safeguard_nn.config.build import build_guidance, build_scenarios, build_set
 from safeguard_nn.geometry.clearance import min_clearance
 from safeguard_nn.saturation.laws import NeuralSaturation, TanhSaturation
 from safeguard_nn.scenarios.sets import PAPER_OBSTACLE, PAPER_STARTS_EAST_M, PAPER_SURGE_FORCES_N
-from safeguard_nn.sim.solve import simulate
-from safeguard_nn.training.trainer import run_setup
+from safeguard_nn.sim.solve import run_setup, simulate
 from safeguard_nn.vehicles.otter.autopilot import CourseAutopilot
 from safeguard_nn.vehicles.otter.equilibrium import steady_state
 from safeguard_nn.vehicles.otter.model import Otter

@@ -18,7 +18,7 @@ from safeguard_nn.errors import ConfigError
 from safeguard_nn.scenarios.files import load_encounters
 from safeguard_nn.scenarios.random import MIN_GAP_M, random_encounters
 from safeguard_nn.scenarios.sets import ScenarioSet
-from safeguard_nn.training.trainer import run_setup
+from safeguard_nn.sim.solve import run_setup
 from safeguard_nn.vehicles.otter.equilibrium import steady_speed
 from safeguard_nn.vehicles.otter.model import Otter
 from safeguard_nn.vehicles.otter.parameters import OtterParameters

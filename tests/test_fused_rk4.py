@@ -22,12 +22,13 @@ import torch
 from torch import Tensor, nn
 from torchdiffeq import odeint
 
-from safeguard_nn.config.build import build_scenarios, build_setup, uses_fused
+from safeguard_nn.config.build import build_loss_weights, build_scenarios, build_setup, uses_fused
 from safeguard_nn.saturation.checkpoint import load_saturation
 from safeguard_nn.saturation.laws import TanhSaturation
+from safeguard_nn.scoring.loss import evaluate_loss
 from safeguard_nn.sim._fused.aoti import TensorSlots
 from safeguard_nn.sim._fused.rk4 import FusedRK4, step_indices
-from safeguard_nn.training.trainer import evaluate_loss, loss_weights, run_setup
+from safeguard_nn.sim.solve import run_setup
 from safeguard_nn.vehicles.trajectory import Trajectory
 from tests.hydra_config import compose_config
 
@@ -156,7 +157,7 @@ def _otter(engine: str, horizon: float) -> tuple[Tensor, Tensor, float, Trajecto
     sc = build_scenarios(cfg).subset(SCENARIOS)
     setup = build_setup(cfg, scenarios=sc, saturation=load_saturation(CHECKPOINT))
     assert (setup.fused is not None) == (engine == "fused")
-    traj, lb = evaluate_loss(setup, loss_weights(cfg))
+    traj, lb = evaluate_loss(setup, build_loss_weights(cfg))
     lb.total.backward()
     grad = torch.cat([p.grad.reshape(-1) for p in setup.saturation.parameters()])  # type: ignore[union-attr]
     with torch.no_grad():  # fused: every guidance field from the records, ε included
@@ -242,12 +243,12 @@ def test_small_batches_compile_single_threaded_kernels_and_key_on_it() -> None:
     # the cache key carries the thread count the kernels are compiled for, not torch's
     import torch._inductor.config as inductor_config
 
-    from safeguard_nn.sim._fused import aoti
+    from safeguard_nn.sim._fused import aoti, torch_internals
 
     with inductor_config.patch({"cpp.threads": 1}):
-        one = aoti._machine().split("|")[2]
+        one = torch_internals.machine_tag().split("|")[2]
     with inductor_config.patch({"cpp.threads": 3}):
-        three = aoti._machine().split("|")[2]
+        three = torch_internals.machine_tag().split("|")[2]
     assert (one, three) == ("1", "3")
     system, x0, _ = _linear()
     fns = aoti.CompiledFunctions(system, x0)  # 2 rows < PARALLEL_MIN_ROWS

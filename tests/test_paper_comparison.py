@@ -13,6 +13,7 @@ from matplotlib.figure import Figure
 from safeguard_nn.config.build import build_scenarios, build_setup
 from safeguard_nn.geometry.clearance import min_clearance
 from safeguard_nn.saturation.laws import TanhSaturation
+from safeguard_nn.sim.solve import run_setup
 from safeguard_nn.studies.paper_comparison import (
     ComparisonResult,
     a_values,
@@ -22,7 +23,6 @@ from safeguard_nn.studies.paper_comparison import (
     paper_comparison,
     save_comparison,
 )
-from safeguard_nn.training.trainer import run_setup
 
 TINY = ["sim.horizon_s=8.0", "sim.samples=81"]
 SUBSET = [3, 5]  # starts E = -2 m and +2 m

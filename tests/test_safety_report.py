@@ -16,6 +16,7 @@ import torch
 
 from safeguard_nn.config.build import build_scenarios, build_setup
 from safeguard_nn.saturation.laws import TanhSaturation
+from safeguard_nn.sim.solve import run_setup
 from safeguard_nn.studies.safety import (
     ENTRY_TOLERANCE_M,
     count_entries,
@@ -32,7 +33,6 @@ from safeguard_nn.studies.safety_report import (
     safety_report,
     unicycle_section,
 )
-from safeguard_nn.training.trainer import run_setup
 from tests.hydra_config import ROOT, compose_config
 
 #: One obstacle (centre 30 m North, radius 5 m) ahead of three starts on northbound lines.

@@ -14,7 +14,7 @@ from hydra.utils import instantiate
 
 from safeguard_nn.cli.sweep import RETURN_FILE, collect_returns
 from safeguard_nn.saturation.checkpoint import load_checkpoint
-from tests.hydra_config import ROOT, SHRINK, compose_config
+from tests.hydra_config import ROOT, SHRINK, compose_config, compose_hydra_config
 
 
 def test_joblib_sweep_runs_two_jobs_in_parallel(tmp_path: Path) -> None:
@@ -58,10 +58,9 @@ def test_joblib_sweep_runs_two_jobs_in_parallel(tmp_path: Path) -> None:
 
 
 def test_slurm_launcher_composes_with_overridable_defaults() -> None:
-    cfg = compose_config(
+    cfg = compose_hydra_config(
         "train",
         ["hydra/launcher=slurm", "hydra.launcher.partition=cpu", "hydra.launcher.mem_gb=16"],
-        return_hydra_config=True,
     )
     launcher = cfg.hydra.launcher
     assert launcher._target_.endswith("submitit_launcher.SlurmLauncher")
@@ -76,7 +75,7 @@ def test_slurm_launcher_composes_with_overridable_defaults() -> None:
 
 
 def test_sweep_experiment_selects_joblib_and_its_grid() -> None:
-    cfg = compose_config("train", ["experiment=sweep_loss_weights"], return_hydra_config=True)
+    cfg = compose_hydra_config("train", ["experiment=sweep_loss_weights"])
     assert cfg.hydra.launcher._target_.endswith("joblib_launcher.JoblibLauncher")
     assert cfg.hydra.launcher.n_jobs == 2
     assert set(cfg.hydra.sweeper.params) == {"loss.c1", "loss.c2"}

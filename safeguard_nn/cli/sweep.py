@@ -24,6 +24,7 @@ from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
 from safeguard_nn.common.files import atomic_write_text
+from safeguard_nn.config.schema import RunConfig
 
 if TYPE_CHECKING:
     from safeguard_nn.evaluation.evaluator import EvaluationResult
@@ -73,20 +74,15 @@ def evaluate_objective(result: EvaluationResult) -> float:
     return _finite_or_nan(total)
 
 
-def configure_threads(cfg: DictConfig) -> int:
+def configure_threads(cfg: RunConfig) -> int:
     """Apply ``torch_threads`` (null: keep torch's default) and return the thread count in use.
 
     Under ``hydra/launcher=joblib`` each job runs in a loky worker process whose
     ``OMP_NUM_THREADS`` joblib sets to ``cpu_count // n_jobs``, which torch adopts; set
     ``torch_threads`` to override that (e.g. ``torch_threads=1`` for many small jobs).
     """
-    threads = cfg.get("torch_threads")
-    if threads is not None:
-        if int(threads) < 1:
-            from safeguard_nn.errors import ConfigError
-
-            raise ConfigError(f"torch_threads must be >= 1 or null, got {threads}")
-        torch.set_num_threads(int(threads))
+    if cfg.torch_threads is not None:  # range: validate_config
+        torch.set_num_threads(int(cfg.torch_threads))
     n = torch.get_num_threads()
     log.info("torch intra-op threads: %d", n)
     return n

@@ -1,4 +1,4 @@
-"""Build the package's objects from a (validated) Hydra/OmegaConf config.
+"""Build the package's objects from a typed (validated) run config.
 
 These are the library functions behind ``train.py`` and ``evaluate.py``; tests call them
 directly with configs composed from ``conf/``.
@@ -8,37 +8,60 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import asdict, replace
 from pathlib import PurePath
 from typing import Any
 
 import torch
-from omegaconf import DictConfig, OmegaConf
 from torch import Tensor, nn
 
+from safeguard_nn.config.schema import SATURATIONS, VEHICLES, RunConfig
+from safeguard_nn.config.validate import validate_scenarios
 from safeguard_nn.errors import ConfigError
 from safeguard_nn.guidance.law import GuidanceParameters
 from safeguard_nn.saturation.laws import NeuralSaturation, Saturation, TanhSaturation
+from safeguard_nn.scenarios.currents import (
+    configured_currents,
+    random_currents,
+    start_in_current,
+    with_currents,
+)
+from safeguard_nn.scenarios.curved import curved_training_set
+from safeguard_nn.scenarios.encounter_set import encounter_scenario_set
+from safeguard_nn.scenarios.files import load_encounters
+from safeguard_nn.scenarios.random import random_encounter_set
 from safeguard_nn.scenarios.sets import ScenarioSet, paper_evaluation_set, paper_training_set
+from safeguard_nn.scoring.loss import LossWeights
 from safeguard_nn.sim._fused.rk4 import FusedRK4, step_indices
+from safeguard_nn.sim.setup import SimulationSetup
+from safeguard_nn.vehicles.otter.autopilot import CourseAutopilot
+from safeguard_nn.vehicles.otter.equilibrium import (
+    steady_speed,
+    steady_state,
+    surge_force_for_speed,
+)
+from safeguard_nn.vehicles.otter.model import Otter
+from safeguard_nn.vehicles.otter.parameters import OtterParameters
+from safeguard_nn.vehicles.otter_closed_loop import OtterClosedLoop
 from safeguard_nn.vehicles.unicycle import UnicycleClosedLoop
 
 __all__ = [
     "ConfigError",
     "SimulationSetup",
     "build_guidance",
+    "build_loss_weights",
     "build_saturation",
     "build_scenarios",
     "build_setup",
+    "configure_currents",
+    "randomisation",
     "dtype_of",
     "time_grid",
 ]
 
-VEHICLES = ("otter", "unicycle")
-SATURATIONS = ("tanh", "neural")
 
 
-def dtype_of(cfg: DictConfig) -> torch.dtype:
+def dtype_of(cfg: RunConfig) -> torch.dtype:
     """The simulation dtype of ``sim.dtype``."""
     name = str(cfg.sim.dtype)
     if name not in ("float64", "float32"):
@@ -46,12 +69,12 @@ def dtype_of(cfg: DictConfig) -> torch.dtype:
     return torch.float64 if name == "float64" else torch.float32
 
 
-def time_grid(cfg: DictConfig) -> Tensor:
+def time_grid(cfg: RunConfig) -> Tensor:
     """The N output times on [0, T] of ``sim.horizon_s`` and ``sim.samples`` [s]."""
     return torch.linspace(0.0, float(cfg.sim.horizon_s), int(cfg.sim.samples), dtype=dtype_of(cfg))
 
 
-def build_saturation(cfg: DictConfig) -> Saturation:
+def build_saturation(cfg: RunConfig) -> Saturation:
     """σ from the ``saturation`` group (invalid values raise :class:`ConfigError`)."""
     sat = cfg.saturation
     try:
@@ -69,7 +92,7 @@ def build_saturation(cfg: DictConfig) -> Saturation:
     raise ConfigError(f"saturation.kind must be one of {SATURATIONS}, got {sat.kind!r}")
 
 
-def build_guidance(cfg: DictConfig) -> GuidanceParameters:
+def build_guidance(cfg: RunConfig) -> GuidanceParameters:
     """Δ, μ and the guidance margin from the ``guidance`` group."""
     g = cfg.guidance
     try:
@@ -77,19 +100,15 @@ def build_guidance(cfg: DictConfig) -> GuidanceParameters:
             float(g.lookahead_m),
             float(g.mu),
             float(g.safety_margin_m),
-            float(g.get("side_tolerance", GuidanceParameters.side_tolerance)),
+            float(g.side_tolerance),
         )
     except ValueError as err:
         raise ConfigError(str(err)) from err
 
 
-def _otter(cfg: DictConfig, dtype: torch.dtype | None = None) -> Any:
-    from safeguard_nn.vehicles.otter.model import Otter
-    from safeguard_nn.vehicles.otter.parameters import OtterParameters
+def _otter(cfg: RunConfig, dtype: torch.dtype | None = None) -> Any:
 
-    raw = cfg.vehicle.get("parameters")
-    overrides = OmegaConf.to_container(raw, resolve=True) if OmegaConf.is_config(raw) else {}
-    assert isinstance(overrides, dict)
+    overrides = dict(cfg.vehicle.parameters)
     try:
         params = OtterParameters.from_dict({str(k): v for k, v in overrides.items()})
     except ValueError as err:
@@ -97,7 +116,7 @@ def _otter(cfg: DictConfig, dtype: torch.dtype | None = None) -> Any:
     return Otter(params, dtype=dtype or dtype_of(cfg))
 
 
-def build_scenarios(cfg: DictConfig) -> ScenarioSet:
+def build_scenarios(cfg: RunConfig) -> ScenarioSet:
     """The scenario set of the ``scenario`` group (for either vehicle).
 
     ``paper_train``, ``paper_eval`` (at ``scenario.speed_mps``), ``file`` (an encounter file at
@@ -106,17 +125,13 @@ def build_scenarios(cfg: DictConfig) -> ScenarioSet:
     the configured Otter's steady state (also for the unicycle, so that both vehicles see the
     same speeds on the same set). ``curved_train``: obstacles on path bends
     (:mod:`safeguard_nn.scenarios.curved`). Then ``scenario.currents`` / ``scenario.randomise_current``
-    (:func:`safeguard_nn.scenarios.currents.configure_currents`).
+    (:func:`configure_currents`).
     """
-    from safeguard_nn.scenarios.currents import configure_currents
-
     return configure_currents(cfg, _base_scenarios(cfg))
 
 
-def _base_scenarios(cfg: DictConfig) -> ScenarioSet:
+def _base_scenarios(cfg: RunConfig) -> ScenarioSet:
     """:func:`build_scenarios` before ``scenario.currents`` / ``scenario.randomise_current``."""
-    from safeguard_nn.scenarios.curved import curved_training_set
-    from safeguard_nn.vehicles.otter.equilibrium import steady_speed, surge_force_for_speed
 
     sc = cfg.scenario
     otter = _otter(cfg, torch.float64)
@@ -139,14 +154,11 @@ def _base_scenarios(cfg: DictConfig) -> ScenarioSet:
 
 
 def _encounter_scenarios(
-    cfg: DictConfig,
+    cfg: RunConfig,
     steady_speed: Callable[[Tensor], Tensor],
     force_for_speed: Callable[[Tensor], Tensor],
 ) -> ScenarioSet:
     """``scenario=file`` (an encounter file) or ``scenario=random_encounters``."""
-    from safeguard_nn.scenarios.encounter_set import encounter_scenario_set
-    from safeguard_nn.scenarios.files import load_encounters
-    from safeguard_nn.scenarios.random import random_encounter_set
 
     sc, vehicle = cfg.scenario, str(cfg.vehicle.name)
     if sc.name == "random_encounters":
@@ -158,7 +170,7 @@ def _encounter_scenarios(
             force_for_speed,
             vehicle,
         )
-    if not sc.get("path"):
+    if not sc.path:
         raise ConfigError("scenario=file needs scenario.path=FILE (a YAML or JSON encounter file)")
     encounters = load_encounters(str(sc.path))
     name = f"file_{PurePath(str(sc.path)).stem}"
@@ -167,37 +179,14 @@ def _encounter_scenarios(
     )
 
 
-@dataclass
-class SimulationSetup:
-    """A ready-to-simulate closed loop: the ODE function, x₀, the output times, solver args."""
-
-    system: nn.Module
-    x0: Tensor
-    t: Tensor
-    scenarios: ScenarioSet
-    saturation: Saturation
-    method: str
-    options: dict[str, Any] | None
-    rtol: float
-    atol: float
-    adjoint: bool
-    rhs: Callable[[Tensor, Tensor], Tensor] | None = None
-    fused: FusedRK4 | None = None
-
-    def __post_init__(self) -> None:
-        if self.rhs is None:
-            self.rhs = self.system
-
-
 def build_setup(
-    cfg: DictConfig, scenarios: ScenarioSet | None = None, saturation: Saturation | None = None
+    cfg: RunConfig, scenarios: ScenarioSet | None = None, saturation: Saturation | None = None
 ) -> SimulationSetup:
     """Closed loop, initial state and solver settings for ``vehicle`` on ``scenario``.
 
     The scenario set is checked by :func:`safeguard_nn.config.validate.validate_scenarios` (empty
     set, non-finite numbers, radii and speeds ≤ 0, starts inside obstacles: ConfigError).
     """
-    from safeguard_nn.config.validate import validate_scenarios
 
     dtype = dtype_of(cfg)
     sc = (scenarios if scenarios is not None else build_scenarios(cfg)).to(dtype)
@@ -217,7 +206,7 @@ def build_setup(
     options = None if step is None else {"step_size": float(step)}
     if step is not None and not (math.isfinite(float(step)) and float(step) > 0):
         raise ConfigError(f"sim.step_s must be > 0, got {step}")
-    compile_ = bool(cfg.sim.get("compile", False))
+    compile_ = bool(cfg.sim.compile)
     fused = None
     if uses_fused(cfg):
         fused = FusedRK4(system, float(step))
@@ -237,16 +226,16 @@ def build_setup(
     )
 
 
-def uses_fused(cfg: DictConfig) -> bool:
+def uses_fused(cfg: RunConfig) -> bool:
     """Whether ``sim`` selects the fused integrator (:mod:`safeguard_nn.sim._fused.rk4`).
 
     ``sim.engine=fused`` applies to ``sim.method=rk4`` with a fixed step, ``sim.adjoint=false``,
     ``sim.compile=true`` and output times on the step grid; otherwise torchdiffeq runs.
     """
     sim = cfg.sim
-    if str(sim.get("engine", "fused")) != "fused" or str(sim.method) != "rk4":
+    if str(sim.engine) != "fused" or str(sim.method) != "rk4":
         return False
-    if not bool(sim.get("compile", False)):
+    if not bool(sim.compile):
         return False
     if sim.step_s is None or bool(sim.adjoint):
         return False
@@ -269,15 +258,11 @@ def _compiled(system: nn.Module) -> Callable[[Tensor, Tensor], Tensor]:
 
 
 def _otter_setup(
-    cfg: DictConfig, sc: ScenarioSet, sat: Saturation, guidance: GuidanceParameters
+    cfg: RunConfig, sc: ScenarioSet, sat: Saturation, guidance: GuidanceParameters
 ) -> tuple[nn.Module, Tensor]:
-    from safeguard_nn.scenarios.currents import start_in_current
-    from safeguard_nn.vehicles.otter.autopilot import CourseAutopilot
-    from safeguard_nn.vehicles.otter.equilibrium import steady_state
-    from safeguard_nn.vehicles.otter_closed_loop import OtterClosedLoop
 
     otter = _otter(cfg)
-    ap_cfg = {k: v for k, v in dict(cfg.vehicle.autopilot).items() if v is not None}
+    ap_cfg = {k: v for k, v in asdict(cfg.vehicle.autopilot).items() if v is not None}
     autopilot = CourseAutopilot(otter, **{k: float(v) for k, v in ap_cfg.items()})
     current = sc.current if bool((sc.current != 0).any()) else None
     loop = OtterClosedLoop(
@@ -287,3 +272,64 @@ def _otter_setup(
     if current is not None:  # start in the steady state relative to the water
         x_otter = start_in_current(x_otter, current, sc.heading)
     return loop, loop.initial_state(x_otter, sc.theta0)
+
+
+def randomisation(cfg: RunConfig) -> tuple[float, int] | None:
+    """``(max_speed_mps, seed)`` of ``scenario.randomise_current``, or None if it is off.
+
+    Raises:
+        ConfigError: max_speed_mps not > 0 (or not finite).
+    """
+    rnd = cfg.scenario.randomise_current
+    if rnd is None:
+        return None
+    v = float(rnd.max_speed_mps)
+    if not (math.isfinite(v) and v > 0):
+        raise ConfigError(f"scenario.randomise_current.max_speed_mps must be > 0, got {v}")
+    return v, int(rnd.seed)
+
+
+def configure_currents(cfg: RunConfig, sc: ScenarioSet) -> ScenarioSet:
+    """Apply ``scenario.currents`` (tiling) or ``scenario.randomise_current`` to a built set.
+
+    With ``randomise_current`` the set's currents are the draw of iteration 0 (what
+    ``evaluate.py`` simulates); :func:`safeguard_nn.training.trainer.train` redraws them every iteration.
+
+    Raises:
+        ConfigError: currents with a vehicle other than the Otter, both keys set, or a set that
+            already has its own currents (an encounter file with currents, random encounters
+            with ``current_speed_max`` > 0).
+    """
+    entries = list(cfg.scenario.currents or [])
+    rnd = randomisation(cfg)
+    if not entries and rnd is None:
+        return sc
+    keys = "scenario.currents" if entries else "scenario.randomise_current"
+    if str(cfg.vehicle.name) != "otter":
+        raise ConfigError(f"{keys} needs vehicle=otter (the unicycle has no current)")
+    if entries and rnd is not None:
+        raise ConfigError("set either scenario.currents or scenario.randomise_current, not both")
+    if bool((sc.current != 0).any()):
+        raise ConfigError(f"{keys}: the scenario set {sc.name!r} already has its own currents")
+    if entries:
+        try:
+            return with_currents(sc, configured_currents(entries))
+        except ValueError as err:
+            raise ConfigError(str(err)) from err
+    assert rnd is not None
+    current = random_currents(len(sc), rnd[0], rnd[1], 0, sc.current.dtype)
+    return replace(sc, name=f"{sc.name}_random_current", current=current)
+
+
+def build_loss_weights(cfg: RunConfig) -> LossWeights:
+    """The loss weights of the ``loss`` group."""
+    try:
+        return LossWeights(
+            float(cfg.loss.c1),
+            float(cfg.loss.c2),
+            float(cfg.loss.c3),
+            str(cfg.loss.turn_rate_unit),
+            float(cfg.loss.c_entry),
+        )
+    except ValueError as err:
+        raise ConfigError(str(err)) from err

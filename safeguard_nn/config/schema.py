@@ -15,6 +15,8 @@ from typing import Any
 from hydra.core.config_store import ConfigStore
 
 __all__ = [
+    "SATURATIONS",
+    "VEHICLES",
     "AutopilotConfig",
     "CurrentConfig",
     "EvaluateConfig",
@@ -32,6 +34,11 @@ __all__ = [
     "VehicleConfig",
     "register_configs",
 ]
+
+#: The ``vehicle.name`` values.
+VEHICLES = ("otter", "unicycle")
+#: The ``saturation.kind`` values.
+SATURATIONS = ("tanh", "neural")
 
 
 @dataclass

@@ -19,13 +19,26 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Iterator
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
 import torch
-from omegaconf import DictConfig, OmegaConf
 
-from safeguard_nn.config.build import SATURATIONS, VEHICLES
+from safeguard_nn.config.schema import (
+    SATURATIONS,
+    VEHICLES,
+    EvaluateConfig,
+    GuidanceConfig,
+    LossConfig,
+    OptimConfig,
+    RunConfig,
+    SaturationConfig,
+    ScenarioConfig,
+    SimConfig,
+    TrainConfig,
+    VehicleConfig,
+)
 from safeguard_nn.errors import CheckpointError, ConfigError
 from safeguard_nn.scenarios.sets import ScenarioSet
 
@@ -94,14 +107,14 @@ def _choice(value: Any, key: str, allowed: tuple[str, ...]) -> str:
     return str(value)
 
 
-def _finite_everywhere(cfg: DictConfig) -> None:
+def _finite_everywhere(cfg: RunConfig) -> None:
     """No NaN or ±inf in any numeric leaf of the config."""
-    for key, value in _leaves(OmegaConf.to_container(cfg, resolve=True), ""):
+    for key, value in _leaves(asdict(cfg), ""):
         if isinstance(value, float) and not math.isfinite(value):
             raise ConfigError(f"{key} must be finite, got {value}")
 
 
-def _guidance(g: DictConfig) -> None:
+def _guidance(g: GuidanceConfig) -> None:
     _positive(g.lookahead_m, "guidance.lookahead_m")
     _non_negative(g.mu, "guidance.mu")
     _non_negative(g.safety_margin_m, "guidance.safety_margin_m")
@@ -110,7 +123,7 @@ def _guidance(g: DictConfig) -> None:
         raise ConfigError(f"guidance.side_tolerance must be < 1, got {g.side_tolerance}")
 
 
-def _saturation(s: DictConfig) -> None:
+def _saturation(s: SaturationConfig) -> None:
     from safeguard_nn.saturation.laws import NeuralSaturation
 
     _choice(s.kind, "saturation.kind", SATURATIONS)
@@ -128,11 +141,11 @@ def _saturation(s: DictConfig) -> None:
         raise ConfigError(f"{where}{msg}") from err
 
 
-def _sim(sim: DictConfig) -> None:
+def _sim(sim: SimConfig) -> None:
     horizon = _positive(sim.horizon_s, "sim.horizon_s")
     _integer(sim.samples, "sim.samples", 2)
     _choice(sim.method, "sim.method", solver_methods())
-    _choice(sim.get("engine", "fused"), "sim.engine", ("fused", "torchdiffeq"))
+    _choice(sim.engine, "sim.engine", ("fused", "torchdiffeq"))
     if sim.step_s is not None:
         step = _positive(sim.step_s, "sim.step_s")
         if step > horizon:
@@ -144,7 +157,7 @@ def _sim(sim: DictConfig) -> None:
     _choice(sim.dtype, "sim.dtype", DTYPES)
 
 
-def _scenario(sc: DictConfig) -> None:
+def _scenario(sc: ScenarioConfig) -> None:
     name = str(sc.name)  # unknown names: build_scenarios raises (before any simulation)
     if name == "paper_eval":
         if sc.speed_mps is None:
@@ -154,7 +167,7 @@ def _scenario(sc: DictConfig) -> None:
         _integer(sc.count, "scenario.count", 1)
         _non_negative(sc.current_speed_max, "scenario.current_speed_max")
     if name == "file":
-        if not sc.get("path"):
+        if not sc.path:
             raise ConfigError(
                 "scenario=file needs scenario.path=FILE (a YAML or JSON encounter file)"
             )
@@ -162,13 +175,11 @@ def _scenario(sc: DictConfig) -> None:
             raise ConfigError(f"scenario.path: encounter file not found: {sc.path}")
 
 
-def _vehicle(v: DictConfig) -> None:
+def _vehicle(v: VehicleConfig) -> None:
     from safeguard_nn.vehicles.otter.parameters import OtterParameters
 
     _choice(v.name, "vehicle.name", VEHICLES)
-    raw = v.get("parameters")
-    overrides = OmegaConf.to_container(raw, resolve=True) if OmegaConf.is_config(raw) else {}
-    assert isinstance(overrides, dict)
+    overrides = dict(v.parameters)
     try:
         OtterParameters.from_dict({str(k): x for k, x in overrides.items()})
     except ValueError as err:
@@ -180,19 +191,19 @@ def _vehicle(v: DictConfig) -> None:
     if ap.kp is not None:
         _positive(ap.kp, "vehicle.autopilot.kp")
     for gain in ("ki", "kd"):
-        if ap[gain] is not None:
-            _non_negative(ap[gain], f"vehicle.autopilot.{gain}")
+        if getattr(ap, gain) is not None:
+            _non_negative(getattr(ap, gain), f"vehicle.autopilot.{gain}")
     if ap.u6_max is not None:
         _positive(ap.u6_max, "vehicle.autopilot.u6_max")
 
 
-def _loss(loss: DictConfig) -> None:
+def _loss(loss: LossConfig) -> None:
     for weight in ("c1", "c2", "c3", "c_entry"):
-        _non_negative(loss[weight], f"loss.{weight}")
+        _non_negative(getattr(loss, weight), f"loss.{weight}")
     _choice(loss.turn_rate_unit, "loss.turn_rate_unit", TURN_RATE_UNITS)
 
 
-def _optim(optim: DictConfig) -> None:
+def _optim(optim: OptimConfig) -> None:
     _choice(optim.name, "optim.name", OPTIMIZERS)
     for i, phase in enumerate(optim.phases):
         _positive(phase.lr, f"optim.phases[{i}].lr")
@@ -208,8 +219,9 @@ def _file(value: Any, key: str) -> None:
         raise CheckpointError(f"{key}={value}: checkpoint not found")
 
 
-def validate_config(cfg: DictConfig) -> None:
-    """Check every value of a composed ``conf/train.yaml`` or ``conf/evaluate.yaml``.
+def validate_config(cfg: RunConfig) -> None:
+    """Check every value of a composed ``conf/train.yaml`` or ``conf/evaluate.yaml``, typed
+    (:func:`safeguard_nn.config.compose.to_typed`).
 
     Cheap (no scenario is built, nothing is simulated); call it before any work.
 
@@ -225,12 +237,15 @@ def validate_config(cfg: DictConfig) -> None:
     _vehicle(cfg.vehicle)
     _loss(cfg.loss)
     _integer(cfg.logger.figure_every, "logger.figure_every", 0)
-    if cfg.get("torch_threads") is not None:
+    if cfg.torch_threads is not None:
         _integer(cfg.torch_threads, "torch_threads", 1)
-    if "optim" in cfg:
+    if isinstance(cfg, TrainConfig):
         _optim(cfg.optim)
-    _file(cfg.get("resume"), "resume")
-    _file(cfg.get("checkpoint"), "checkpoint")
+    _file(getattr(cfg, "resume", None), "resume")
+    _file(getattr(cfg, "checkpoint", None), "checkpoint")
+    if isinstance(cfg, EvaluateConfig) and cfg.animate:
+        for key in ("animate_max", "animate_stride", "animate_fps", "animate_dpi"):
+            _integer(getattr(cfg, key), key, 1)
 
 
 def _first_bad(mask: torch.Tensor) -> int | None:

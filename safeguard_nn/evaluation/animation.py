@@ -38,9 +38,11 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Polygon
 from matplotlib.quiver import Quiver
 from matplotlib.text import Text
-from omegaconf import DictConfig
 
 from safeguard_nn.common.files import TMP_SUFFIX
+from safeguard_nn.config.schema import EvaluateConfig
+from safeguard_nn.errors import ConfigError
+from safeguard_nn.vehicles.otter.parameters import OtterParameters
 from safeguard_nn.scoring.metrics import Array
 
 log = logging.getLogger(__name__)
@@ -50,7 +52,6 @@ __all__ = [
     "NOMINAL_COLOR",
     "animate",
     "animate_evaluation",
-    "check_config",
     "frame_indices",
     "hull_outline",
 ]
@@ -274,23 +275,21 @@ def animate(
 
 
 def animate_evaluation(
-    cfg: DictConfig, arrays: dict[str, Array], run_dir: str | os.PathLike[str], title: str = ""
+    cfg: EvaluateConfig, arrays: dict[str, Array], run_dir: str | os.PathLike[str], title: str = ""
 ) -> dict[str, Path]:
     """``evaluate.py animate=true``: :func:`animate` into ``run_dir/animation.gif`` (and
     ``.mp4``) with the ``animate_*`` keys of ``cfg`` and the hull of ``vehicle.parameters``."""
-    from safeguard_nn.errors import ConfigError
-    from safeguard_nn.vehicles.otter.parameters import OtterParameters
 
     default = OtterParameters()
-    params = cfg.vehicle.get("parameters") or {}
+    params = dict(cfg.vehicle.parameters)
     try:
         return animate(
             arrays,
             Path(run_dir) / "animation.gif",
-            fps=int(cfg.get("animate_fps", 10)),
-            stride=int(cfg.get("animate_stride", 5)),
-            max_encounters=int(cfg.get("animate_max", 4)),
-            dpi=int(cfg.get("animate_dpi", 80)),
+            fps=int(cfg.animate_fps),
+            stride=int(cfg.animate_stride),
+            max_encounters=int(cfg.animate_max),
+            dpi=int(cfg.animate_dpi),
             length_m=float(params.get("length", default.length)),
             beam_m=float(params.get("beam", default.beam)),
             safety_margin_m=float(cfg.guidance.safety_margin_m),
@@ -298,13 +297,3 @@ def animate_evaluation(
         )
     except ValueError as err:
         raise ConfigError(f"animate_*: {err}") from err
-
-
-def check_config(cfg: DictConfig) -> None:
-    """Raise :class:`~safeguard_nn.config.build.ConfigError` for ``animate_*`` keys below 1."""
-    from safeguard_nn.errors import ConfigError
-
-    for key in ("animate_max", "animate_stride", "animate_fps", "animate_dpi"):
-        value = cfg.get(key)
-        if value is not None and int(value) < 1:
-            raise ConfigError(f"{key} must be >= 1, got {value}")

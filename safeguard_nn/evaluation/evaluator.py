@@ -28,7 +28,7 @@ import random
 import shutil
 import tempfile
 import time
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -36,10 +36,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 import torch
 from matplotlib.figure import Figure
-from omegaconf import DictConfig, OmegaConf
 
 from safeguard_nn.common.files import atomic_replace_dir, atomic_write_bytes, atomic_write_text
-from safeguard_nn.config.build import build_saturation, build_setup, dtype_of
+from safeguard_nn.config.build import build_loss_weights, build_saturation, build_setup, dtype_of
+from safeguard_nn.config.schema import EvaluateConfig
 from safeguard_nn.config.validate import validate_config
 from safeguard_nn.errors import ConfigError
 from safeguard_nn.plotting.plots import plot_trajectories
@@ -54,7 +54,7 @@ from safeguard_nn.scoring.metrics import (
     summarize,
 )
 from safeguard_nn.sim.guards import check_metric_rows, check_trajectory
-from safeguard_nn.training.trainer import loss_weights, run_setup
+from safeguard_nn.sim.solve import run_setup
 from safeguard_nn.vehicles.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
@@ -85,14 +85,14 @@ class EvaluationResult:
     wall_s: float = 0.0
 
 
-def build_variant(cfg: DictConfig) -> tuple[Saturation, str]:
+def build_variant(cfg: EvaluateConfig) -> tuple[Saturation, str]:
     """The σ to evaluate and a one-line description of it.
 
     Raises:
         ConfigError: ``checkpoint`` set together with ``saturation=tanh``.
         CheckpointError: unusable checkpoint or one whose network shape differs from the config.
     """
-    ckpt = cfg.get("checkpoint")
+    ckpt = cfg.checkpoint
     kind = str(cfg.saturation.kind)
     if ckpt:
         if kind != "neural":
@@ -223,19 +223,11 @@ def _remove_outputs(run_dir: Path) -> None:
     shutil.rmtree(run_dir / "tensorboard", ignore_errors=True)
 
 
-def _check_animation(cfg: DictConfig) -> None:
-    """The ``animate_*`` keys (the rest of the config: :func:`validate_config`)."""
-    if bool(cfg.get("animate", False)):
-        from safeguard_nn.evaluation.animation import check_config
-
-        check_config(cfg)
-
-
-def evaluate(cfg: DictConfig, run_dir: str | Path) -> EvaluationResult:
+def evaluate(cfg: EvaluateConfig, run_dir: str | Path) -> EvaluationResult:
     """Simulate the configured variant on the configured scenarios and write the outputs.
 
     Args:
-        cfg: a composed ``conf/evaluate.yaml``.
+        cfg: a typed ``conf/evaluate.yaml`` (:func:`safeguard_nn.config.load_config`).
         run_dir: output folder (created if needed).
 
     Returns:
@@ -255,8 +247,7 @@ def evaluate(cfg: DictConfig, run_dir: str | Path) -> EvaluationResult:
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     validate_config(cfg)
-    _check_animation(cfg)
-    weights = loss_weights(cfg)
+    weights = build_loss_weights(cfg)
     torch.manual_seed(int(cfg.seed))
     random.seed(int(cfg.seed))
     sat, variant = build_variant(cfg)
@@ -287,7 +278,7 @@ def evaluate(cfg: DictConfig, run_dir: str | Path) -> EvaluationResult:
             "horizon_s": float(arrays["t"][-1]),
             "sample_spacing_s": sample_spacing_s(arrays["t"]),
             "return_threshold_m": RETURN_THRESHOLD_M,
-            "loss_weights": OmegaConf.to_container(cfg.loss, resolve=True),
+            "loss_weights": asdict(cfg.loss),
             "warnings": [w.as_dict() for w in warnings],
         }
         metrics = {"meta": meta, "scenarios": rows, "summary": summary}
@@ -307,7 +298,7 @@ def evaluate(cfg: DictConfig, run_dir: str | Path) -> EvaluationResult:
         for name, data in payload.items():
             atomic_write_bytes(run_dir / name, data)
         animated: dict[str, Path] = {}
-        if bool(cfg.get("animate", False)):  # docs/animation.md
+        if cfg.animate:  # docs/animation.md
             from safeguard_nn.evaluation.animation import animate_evaluation
 
             animated = animate_evaluation(cfg, arrays, run_dir, variant)

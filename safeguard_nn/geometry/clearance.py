@@ -1,12 +1,28 @@
-"""Safety and tracking metrics computed from trajectories (true obstacle radii, no margin)."""
+"""Clearance to the obstacles and the one definition of "entered" (true radii, no margin).
+
+- **Clearance** is min over the obstacles of |p − p_o| − r [m] with the *true* radius r
+  (``guidance.safety_margin_m`` only inflates the radius inside the guidance law); negative
+  inside an obstacle.
+- A scenario has **entered** an obstacle when its minimum clearance is below
+  −:data:`ENTRY_TOLERANCE_M` (1 µm). The tolerance absorbs the integrator's error on a
+  trajectory that, in exact arithmetic, touches the boundary (Theorem 2 allows B → 0): a
+  fixed-step rk4 solution grazes it by ~1e-7 m. Training logs, ``metrics.json``, the run-time
+  guards and the safety report all count entries with :func:`entered`.
+"""
 
 from __future__ import annotations
 
+from typing import TypeVar
+
+import numpy as np
 from torch import Tensor
 
 from safeguard_nn.geometry.plane import safe_norm
 
-__all__ = ["clearance", "min_clearance"]
+__all__ = ["ENTRY_TOLERANCE_M", "clearance", "entered", "min_clearance"]
+
+#: A clearance below −ENTRY_TOLERANCE_M [m] counts as an entry into the obstacle.
+ENTRY_TOLERANCE_M = 1e-6
 
 
 def clearance(p: Tensor, obstacles: Tensor) -> Tensor:
@@ -23,3 +39,14 @@ def clearance(p: Tensor, obstacles: Tensor) -> Tensor:
 def min_clearance(p: Tensor, obstacles: Tensor) -> Tensor:
     """Minimum over time of :func:`clearance`, per scenario (S,) [m]."""
     return clearance(p, obstacles).min(dim=0).values
+
+
+A = TypeVar("A", Tensor, np.ndarray)
+
+
+def entered(min_clearance_m: A) -> A:
+    """Whether each clearance [m] is an entry: below −:data:`ENTRY_TOLERANCE_M`, or NaN.
+
+    Works elementwise on a tensor or a numpy array and returns a boolean one of the same kind.
+    """
+    return ~(min_clearance_m >= -ENTRY_TOLERANCE_M)

@@ -27,10 +27,8 @@ from typing import Any
 
 import numpy as np
 import torch
-from omegaconf import DictConfig
 from torch import Tensor
 
-from safeguard_nn.errors import ConfigError
 from safeguard_nn.geometry.paths import concat
 from safeguard_nn.geometry.plane import rotate_T, unit
 from safeguard_nn.scenarios.sets import ScenarioSet
@@ -39,11 +37,9 @@ log = logging.getLogger(__name__)
 
 __all__ = [
     "apply_current",
-    "configure_currents",
     "configured_currents",
     "current_vector",
     "random_currents",
-    "randomisation",
     "relative_steady_velocity",
     "start_in_current",
     "with_currents",
@@ -145,7 +141,7 @@ def apply_current(setup: Any, current: Tensor) -> None:
     ``torch.compile`` recompilation); ``setup.scenarios`` is replaced with the new currents.
 
     Args:
-        setup: a :class:`safeguard_nn.config.build.SimulationSetup` of the Otter built with non-zero
+        setup: a :class:`safeguard_nn.sim.setup.SimulationSetup` of the Otter built with non-zero
             currents (so that its closed loop holds a current tensor).
         current: (S, 2) NED currents [m/s].
 
@@ -181,50 +177,3 @@ def start_in_current(x_otter: Tensor, current: Tensor, heading: Tensor) -> Tenso
     uv = OtterState.NU.start
     x[..., uv : uv + 2] += relative_steady_velocity(current.to(x.dtype), heading.to(x.dtype))
     return x
-
-
-def randomisation(cfg: DictConfig) -> tuple[float, int] | None:
-    """``(max_speed_mps, seed)`` of ``scenario.randomise_current``, or None if it is off.
-
-    Raises:
-        ConfigError: max_speed_mps not > 0 (or not finite).
-    """
-    rnd = cfg.scenario.get("randomise_current")
-    if rnd is None:
-        return None
-    v = float(rnd.max_speed_mps)
-    if not (math.isfinite(v) and v > 0):
-        raise ConfigError(f"scenario.randomise_current.max_speed_mps must be > 0, got {v}")
-    return v, int(rnd.seed)
-
-
-def configure_currents(cfg: DictConfig, sc: ScenarioSet) -> ScenarioSet:
-    """Apply ``scenario.currents`` (tiling) or ``scenario.randomise_current`` to a built set.
-
-    With ``randomise_current`` the set's currents are the draw of iteration 0 (what
-    ``evaluate.py`` simulates); :func:`safeguard_nn.training.trainer.train` redraws them every iteration.
-
-    Raises:
-        ConfigError: currents with a vehicle other than the Otter, both keys set, or a set that
-            already has its own currents (an encounter file with currents, random encounters
-            with ``current_speed_max`` > 0).
-    """
-    entries = list(cfg.scenario.get("currents") or [])
-    rnd = randomisation(cfg)
-    if not entries and rnd is None:
-        return sc
-    keys = "scenario.currents" if entries else "scenario.randomise_current"
-    if str(cfg.vehicle.name) != "otter":
-        raise ConfigError(f"{keys} needs vehicle=otter (the unicycle has no current)")
-    if entries and rnd is not None:
-        raise ConfigError("set either scenario.currents or scenario.randomise_current, not both")
-    if bool((sc.current != 0).any()):
-        raise ConfigError(f"{keys}: the scenario set {sc.name!r} already has its own currents")
-    if entries:
-        try:
-            return with_currents(sc, configured_currents(entries))
-        except ValueError as err:
-            raise ConfigError(str(err)) from err
-    assert rnd is not None
-    current = random_currents(len(sc), rnd[0], rnd[1], 0, sc.current.dtype)
-    return replace(sc, name=f"{sc.name}_random_current", current=current)

@@ -20,9 +20,11 @@ import torch
 from torch import Tensor
 
 from safeguard_nn.geometry.clearance import clearance
+from safeguard_nn.sim.setup import SimulationSetup
+from safeguard_nn.sim.solve import run_setup
 from safeguard_nn.vehicles.trajectory import Trajectory
 
-__all__ = ["LossBreakdown", "LossWeights", "closed_loop_loss"]
+__all__ = ["LossBreakdown", "LossWeights", "closed_loop_loss", "evaluate_loss"]
 
 _TURN_RATE_SCALE = {"rad_s": 1.0, "deg_s": 180.0 / math.pi}
 
@@ -115,3 +117,16 @@ def closed_loop_loss(
         penalised_fraction=penalised.sum() / n,
         evasive_fraction=evasive.sum() / n,
     )
+
+
+def evaluate_loss(setup: SimulationSetup, weights: LossWeights) -> tuple[Trajectory, LossBreakdown]:
+    """Simulate and evaluate the loss (28) (with gradients if the saturation has parameters).
+
+    The loss differentiates only ε, ω and p (and reads the membership of 𝒩), so the
+    trajectory is assembled with ``constant_guidance=True``: with the fused integrator the
+    Otter's guidance outputs (course command, σ, B, u₆, ...) carry no gradient (the unicycle's
+    course and turn rate are guidance outputs, so it re-evaluates them). For a loss of your
+    own on those fields use :func:`run_setup`.
+    """
+    traj = run_setup(setup, constant_guidance=True)
+    return traj, closed_loop_loss(traj, weights, setup.scenarios.obstacles)

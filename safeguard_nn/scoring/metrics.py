@@ -7,7 +7,8 @@ stores in ``trajectories.npz`` (shapes (S, N, ...), float64), so that anyone can
 Definitions (t_k, k = 0 … N−1, evenly spaced by Δt = (t_{N−1} − t_0)/(N − 1)):
 
 - ``min_clearance_m``: min over k and obstacles of |p_k − p_o| − r with the *true* radius r
-  (no guidance margin); negative = inside an obstacle. ``entered``: ``min_clearance_m < 0``.
+  (no guidance margin); negative = inside an obstacle. ``entered``: below
+  −``ENTRY_TOLERANCE_M`` (1 µm, :func:`safeguard_nn.geometry.clearance.entered`).
 - ``max_barrier_m``: max over k of B (the barrier of the most critical obstacle with the
   guidance radius r + margin); > 0 means the guidance's safe set was left.
 - ``max_abs_cross_track_m``: max over k of |ε₂|.
@@ -34,7 +35,7 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from safeguard_nn.geometry.clearance import clearance
+from safeguard_nn.geometry.clearance import clearance, entered
 from safeguard_nn.scoring.loss import LossWeights, closed_loop_loss
 from safeguard_nn.vehicles.trajectory import Trajectory
 
@@ -180,7 +181,7 @@ def scenario_metrics(arrays: Mapping[str, Array], weights: LossWeights) -> list[
     loss = loss_parts(arrays, weights)
     rows = []
     for s, label in enumerate(arrays["labels"].tolist()):
-        row: dict[str, Any] = {"index": s, "label": str(label), "entered": bool(clear[s] < 0)}
+        row: dict[str, Any] = {"index": s, "label": str(label), "entered": bool(entered(clear[s : s + 1])[0])}
         row.update({k: _value(v[s]) for k, v in columns.items()})
         row["loss"] = {k: _value(loss[k][s]) for k in LOSS_PARTS}
         rows.append(row)

@@ -10,7 +10,7 @@ guard                     kind     condition
 ``non_finite``            error    any NaN/inf in the state or a derived quantity
 ``quaternion_drift``      error    | |q| − 1 | > :data:`QUATERNION_TOLERANCE` (Otter)
 ``obstacle_centre``       error    |p − p_o| < :data:`CENTRE_FRACTION` · r (z_o undefined)
-``entered``               warning  |p − p_o| < r (true radius): inside an obstacle
+``entered``               warning  |p − p_o| < r − ENTRY_TOLERANCE_M (true radius, 1 µm)
 ``low_speed``             warning  speed over ground < :data:`LOW_SPEED_MPS` at some t > 0
 ========================  =======  =========================================================
 
@@ -31,6 +31,7 @@ import torch
 from torch import Tensor
 
 from safeguard_nn.errors import SimulationError
+from safeguard_nn.geometry.clearance import ENTRY_TOLERANCE_M
 from safeguard_nn.vehicles.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
@@ -199,7 +200,7 @@ def check_trajectory(
         depth = (radius - dist).max(dim=-1).values
         findings += [
             GuardFinding("entered", s, _label(labels, s), when, v)
-            for s, when, v in _samples(t, depth > 0, depth)
+            for s, when, v in _samples(t, depth > ENTRY_TOLERANCE_M, depth)
         ]
     moving = t > t[0]
     slow = (traj.speed < LOW_SPEED_MPS) & moving.unsqueeze(-1)

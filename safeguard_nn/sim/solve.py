@@ -7,9 +7,10 @@ from typing import Any, Protocol
 from torch import Tensor
 from torchdiffeq import odeint, odeint_adjoint
 
+from safeguard_nn.sim.setup import SimulationSetup
 from safeguard_nn.vehicles.trajectory import Trajectory
 
-__all__ = ["ClosedLoop", "simulate"]
+__all__ = ["ClosedLoop", "run_setup", "simulate"]
 
 
 class ClosedLoop(Protocol):
@@ -57,3 +58,28 @@ def simulate(
     else:
         xs = odeint(system, x0, t, rtol=rtol, atol=atol, method=method, options=options)
     return system.trajectory(t, xs)
+
+
+def run_setup(setup: SimulationSetup, constant_guidance: bool = False) -> Trajectory:
+    """Simulate a :class:`SimulationSetup` (with its fused integrator when it has one).
+
+    ``constant_guidance``: with the fused integrator and a recorded graph, the Otter
+    trajectory's guidance outputs are the solver's records, without gradient (the closed
+    loop's ``trajectory``; the unicycle always re-evaluates them); the default differentiates
+    every field.
+    """
+    if setup.fused is not None:
+        xs, rec = setup.fused.solve_with_record(setup.x0, setup.t)
+        return setup.system.trajectory(  # type: ignore[operator]
+            setup.t, xs, rec, constant_guidance=constant_guidance
+        )
+    return simulate(
+        setup.rhs,  # type: ignore[arg-type]
+        setup.x0,
+        setup.t,
+        method=setup.method,
+        options=setup.options,
+        rtol=setup.rtol,
+        atol=setup.atol,
+        adjoint=setup.adjoint,
+    )

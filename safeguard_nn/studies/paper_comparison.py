@@ -39,14 +39,14 @@ from hydra import compose, initialize_config_dir
 from omegaconf import DictConfig
 
 from safeguard_nn.common.files import atomic_write_bytes, atomic_write_text
-from safeguard_nn.config.build import build_scenarios, build_setup
+from safeguard_nn.config.build import build_loss_weights, build_scenarios, build_setup
 from safeguard_nn.config.schema import register_configs
 from safeguard_nn.evaluation.evaluator import trajectory_arrays
 from safeguard_nn.saturation.checkpoint import load_saturation
 from safeguard_nn.saturation.laws import Saturation, TanhSaturation
 from safeguard_nn.scenarios.sets import ScenarioSet
 from safeguard_nn.scoring.metrics import Array, scenario_metrics, summarize
-from safeguard_nn.training.trainer import loss_weights, run_setup
+from safeguard_nn.sim.solve import run_setup
 
 __all__ = [
     "ComparisonResult",
@@ -128,7 +128,7 @@ def simulate_variant(
     with torch.no_grad():
         traj = run_setup(setup)
     arrays = trajectory_arrays(traj, setup.scenarios, str(cfg.vehicle.name))
-    s = summarize(scenario_metrics(arrays, loss_weights(cfg)))
+    s = summarize(scenario_metrics(arrays, build_loss_weights(cfg)))
     a = float(saturation.a) if isinstance(saturation, TanhSaturation) else None
     row = {
         "variant": name,

@@ -5,7 +5,7 @@ docs/safety.md):
 
 - :func:`simulate_clearance` simulates a :class:`~safeguard_nn.scenarios.sets.ScenarioSet` in chunks
   through the library's normal path (:func:`~safeguard_nn.config.build.build_setup` +
-  :func:`~safeguard_nn.training.trainer.run_setup`) and keeps, per scenario, only the minimum clearance
+  :func:`~safeguard_nn.sim.solve.run_setup`) and keeps, per scenario, only the minimum clearance
   over the output samples, its time and whether the vehicle passed all its obstacles.
 - **Clearance** is min over samples and obstacles of |p − p_o| − r with the **true** radius r of
   ``scenarios.obstacles`` (:func:`safeguard_nn.geometry.clearance.clearance`); ``guidance.safety_margin_m``
@@ -32,11 +32,11 @@ from numpy.typing import NDArray
 from omegaconf import DictConfig, OmegaConf
 
 from safeguard_nn.config.build import build_setup
-from safeguard_nn.geometry.clearance import clearance
+from safeguard_nn.geometry.clearance import ENTRY_TOLERANCE_M, clearance, entered
 from safeguard_nn.geometry.plane import ssa
 from safeguard_nn.saturation.laws import Saturation
 from safeguard_nn.scenarios.sets import ScenarioSet
-from safeguard_nn.training.trainer import run_setup
+from safeguard_nn.sim.solve import run_setup
 
 log = logging.getLogger(__name__)
 
@@ -54,8 +54,6 @@ __all__ = [
     "with_overrides",
 ]
 
-#: A scenario *enters* an obstacle if its minimum clearance is below −ENTRY_TOLERANCE_M [m].
-ENTRY_TOLERANCE_M = 1e-6
 
 FloatArray = NDArray[np.float64]
 
@@ -84,10 +82,9 @@ class ClearanceResult:
         return count_entries(self.min_clearance_m)
 
 
-def count_entries(min_clearance_m: FloatArray, tolerance_m: float = ENTRY_TOLERANCE_M) -> int:
-    """Number of clearances below ``−tolerance_m`` [m] (NaN counts as an entry)."""
-    c = np.asarray(min_clearance_m, dtype=np.float64)
-    return int(np.sum(~(c >= -tolerance_m)))
+def count_entries(min_clearance_m: FloatArray) -> int:
+    """Number of entries (:func:`safeguard_nn.geometry.clearance.entered`; NaN counts)."""
+    return int(np.sum(entered(np.asarray(min_clearance_m, dtype=np.float64))))
 
 
 def with_overrides(cfg: DictConfig, **keys: float | int | bool | str | None) -> DictConfig:

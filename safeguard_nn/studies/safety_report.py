@@ -17,7 +17,7 @@
    join the candidates and the search repeats, at most three rounds).
 
 Every simulation goes through :func:`safeguard_nn.config.build.build_setup` and
-:func:`safeguard_nn.training.trainer.run_setup` on ``conf/evaluate.yaml``, with one output sample per
+:func:`safeguard_nn.sim.solve.run_setup` on ``conf/evaluate.yaml``, with one output sample per
 integrator step (``sim.samples = T/h + 1``), so clearances are evaluated at every rk4 node.
 """
 

@@ -22,12 +22,12 @@ import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import DictConfig
 
-from safeguard_nn.config.build import build_setup
+from safeguard_nn.config.build import build_loss_weights, build_setup
 from safeguard_nn.config.schema import register_configs
 from safeguard_nn.geometry.clearance import min_clearance
 from safeguard_nn.saturation.checkpoint import load_saturation
 from safeguard_nn.saturation.laws import Saturation, TanhSaturation
-from safeguard_nn.training.trainer import evaluate_loss, loss_weights
+from safeguard_nn.scoring.loss import evaluate_loss
 
 log = logging.getLogger(__name__)
 
@@ -38,7 +38,7 @@ def score(cfg: DictConfig, saturation: Saturation) -> dict[str, float]:
     """Total loss, its parts, min clearance and entries of ``saturation`` on ``cfg``'s scenarios."""
     setup = build_setup(cfg, saturation=saturation.to(torch.float64))
     with torch.no_grad():
-        traj, lb = evaluate_loss(setup, loss_weights(cfg))
+        traj, lb = evaluate_loss(setup, build_loss_weights(cfg))
     clear = min_clearance(traj.p, setup.scenarios.obstacles)
     return {
         "loss_total": float(lb.total),

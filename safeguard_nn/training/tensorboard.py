@@ -8,10 +8,10 @@ from pathlib import Path
 from typing import Any
 
 import matplotlib.pyplot as plt
-from omegaconf import DictConfig
 from torch.utils.tensorboard import SummaryWriter
 from tqdm import tqdm
 
+from safeguard_nn.config.schema import TrainConfig
 from safeguard_nn.plotting.plots import plot_sigma_surface, plot_trajectories
 from safeguard_nn.saturation.laws import Saturation
 from safeguard_nn.vehicles.trajectory import Trajectory
@@ -21,7 +21,7 @@ log = logging.getLogger(__name__)
 __all__ = ["TrainLogger", "hparams_of"]
 
 
-def hparams_of(cfg: DictConfig) -> dict[str, Any]:
+def hparams_of(cfg: TrainConfig) -> dict[str, Any]:
     """The run's main hyper-parameters as a flat dict for TensorBoard's HPARAMS tab."""
     return {
         "vehicle": str(cfg.vehicle.name),
@@ -44,7 +44,7 @@ def hparams_of(cfg: DictConfig) -> dict[str, Any]:
 class TrainLogger:
     """Writes per-iteration scalars (and figures every ``logger.figure_every`` iterations)."""
 
-    def __init__(self, cfg: DictConfig, run_dir: Path, total: int, initial: int = 0) -> None:
+    def __init__(self, cfg: TrainConfig, run_dir: Path, total: int, initial: int = 0) -> None:
         self.cfg = cfg
         self.every = int(cfg.logger.figure_every)
         self.writer = (

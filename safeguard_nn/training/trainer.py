@@ -17,29 +17,31 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from omegaconf import DictConfig, OmegaConf
 
-from safeguard_nn.config.build import SimulationSetup, build_setup
+from safeguard_nn.common.rng import rng_state, set_rng_state
+from safeguard_nn.config.compose import to_yaml
+from safeguard_nn.config.schema import TrainConfig
+from safeguard_nn.config.build import build_loss_weights, build_setup, randomisation
 from safeguard_nn.config.validate import validate_config
 from safeguard_nn.errors import ConfigError, SimulationError, TrainingError
-from safeguard_nn.geometry.clearance import min_clearance
+from safeguard_nn.geometry.clearance import entered, min_clearance
 from safeguard_nn.saturation.checkpoint import (
     FORMAT,
     CheckpointError,
     load_checkpoint,
+    saturation_spec,
     save_checkpoint,
 )
 from safeguard_nn.saturation.laws import NeuralSaturation
-from safeguard_nn.scenarios.currents import apply_current, random_currents, randomisation
-from safeguard_nn.scoring.loss import LossBreakdown, LossWeights, closed_loop_loss
+from safeguard_nn.scenarios.currents import apply_current, random_currents
+from safeguard_nn.scoring.loss import evaluate_loss
 from safeguard_nn.sim.guards import check_metrics, check_trajectory
-from safeguard_nn.sim.solve import simulate
 from safeguard_nn.training.tensorboard import TrainLogger
 from safeguard_nn.vehicles.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
 
-__all__ = ["TrainResult", "TrainingError", "evaluate_loss", "learning_rates", "train"]
+__all__ = ["TrainResult", "learning_rates", "train"]
 
 
 @dataclass
@@ -63,7 +65,7 @@ class TrainResult:
     wall_s: float = 0.0
 
 
-def learning_rates(cfg: DictConfig) -> list[float]:
+def learning_rates(cfg: TrainConfig) -> list[float]:
     """Per-iteration learning rates from ``optim.phases``, capped by ``optim.max_iterations``."""
     lrs: list[float] = []
     for i, phase in enumerate(cfg.optim.phases):
@@ -77,58 +79,6 @@ def learning_rates(cfg: DictConfig) -> list[float]:
             raise ConfigError(f"optim.max_iterations must be >= 0, got {cap}")
         lrs = lrs[: int(cap)]
     return lrs
-
-
-def loss_weights(cfg: DictConfig) -> LossWeights:
-    """The loss weights of the ``loss`` group."""
-    try:
-        return LossWeights(
-            float(cfg.loss.c1),
-            float(cfg.loss.c2),
-            float(cfg.loss.c3),
-            str(cfg.loss.turn_rate_unit),
-            float(cfg.loss.c_entry),
-        )
-    except ValueError as err:
-        raise ConfigError(str(err)) from err
-
-
-def run_setup(setup: SimulationSetup, constant_guidance: bool = False) -> Trajectory:
-    """Simulate a :class:`SimulationSetup` (with its fused integrator when it has one).
-
-    ``constant_guidance``: with the fused integrator and a recorded graph, the Otter
-    trajectory's guidance outputs are the solver's records, without gradient (the closed
-    loop's ``trajectory``; the unicycle always re-evaluates them); the default differentiates
-    every field.
-    """
-    if setup.fused is not None:
-        xs, rec = setup.fused.solve_with_record(setup.x0, setup.t)
-        return setup.system.trajectory(  # type: ignore[operator]
-            setup.t, xs, rec, constant_guidance=constant_guidance
-        )
-    return simulate(
-        setup.rhs,  # type: ignore[arg-type]
-        setup.x0,
-        setup.t,
-        method=setup.method,
-        options=setup.options,
-        rtol=setup.rtol,
-        atol=setup.atol,
-        adjoint=setup.adjoint,
-    )
-
-
-def evaluate_loss(setup: SimulationSetup, weights: LossWeights) -> tuple[Trajectory, LossBreakdown]:
-    """Simulate and evaluate the loss (28) (with gradients if the saturation has parameters).
-
-    The loss differentiates only ε, ω and p (and reads the membership of 𝒩), so the
-    trajectory is assembled with ``constant_guidance=True``: with the fused integrator the
-    Otter's guidance outputs (course command, σ, B, u₆, ...) carry no gradient (the unicycle's
-    course and turn rate are guidance outputs, so it re-evaluates them). For a loss of your
-    own on those fields use :func:`run_setup`.
-    """
-    traj = run_setup(setup, constant_guidance=True)
-    return traj, closed_loop_loss(traj, weights, setup.scenarios.obstacles)
 
 
 def _locate_nonfinite(traj: Trajectory) -> str:
@@ -149,27 +99,8 @@ def _guard(it: int, run_dir: Path, check: Callable[..., object], *args: Any, **k
         ) from err
 
 
-def _rng_state() -> dict[str, Any]:
-    return {"torch": torch.get_rng_state(), "python": random.getstate()}
-
-
-def _set_rng_state(state: dict[str, Any]) -> None:
-    torch.set_rng_state(state["torch"])
-    py = state["python"]
-    random.setstate((py[0], tuple(py[1]), py[2]))
-
-
-def _saturation_spec(sat: NeuralSaturation) -> dict[str, Any]:
-    return {
-        "kind": "neural",
-        "a_max": sat.a_max,
-        "hidden": list(sat.hidden),
-        "activations": list(sat.activations),
-    }
-
-
-def train(cfg: DictConfig, run_dir: str | Path) -> TrainResult:
-    """Train a_φ as configured by ``cfg`` (a composed ``conf/train.yaml``), writing to ``run_dir``.
+def train(cfg: TrainConfig, run_dir: str | Path) -> TrainResult:
+    """Train a_φ as configured by ``cfg`` (a typed ``conf/train.yaml``: :func:`safeguard_nn.config.load_config`), writing to ``run_dir``.
 
     Writes ``last.ckpt`` (every iteration) and ``best.ckpt`` (lowest loss) atomically, and
     TensorBoard events under ``run_dir/tensorboard``. Resumes from ``cfg.resume`` if set.
@@ -189,7 +120,7 @@ def train(cfg: DictConfig, run_dir: str | Path) -> TrainResult:
             f"training needs saturation=neural, got saturation.kind={cfg.saturation.kind!r}"
         )
     lrs = learning_rates(cfg)
-    weights = loss_weights(cfg)
+    weights = build_loss_weights(cfg)
     seed = int(cfg.seed)
     torch.manual_seed(seed)
     random.seed(seed)
@@ -199,19 +130,19 @@ def train(cfg: DictConfig, run_dir: str | Path) -> TrainResult:
     assert isinstance(sat, NeuralSaturation)
     optimizer = torch.optim.Adam(sat.parameters(), lr=lrs[0] if lrs else 1e-3)
     start, best = 0, math.inf
-    config_yaml = OmegaConf.to_yaml(cfg, resolve=True)
+    config_yaml = to_yaml(cfg)
     if cfg.resume:
         state = load_checkpoint(str(cfg.resume))
         if "optimizer" not in state:
             raise CheckpointError(f"{cfg.resume} has no optimizer state: not a training checkpoint")
-        if state["saturation"] != _saturation_spec(sat):
+        if state["saturation"] != saturation_spec(sat):
             raise CheckpointError(
                 f"checkpoint {cfg.resume} holds saturation {state['saturation']}, "
-                f"but the config asks for {_saturation_spec(sat)}"
+                f"but the config asks for {saturation_spec(sat)}"
             )
         sat.load_state_dict(state["model"])
         optimizer.load_state_dict(state["optimizer"])
-        _set_rng_state(state["rng"])
+        set_rng_state(state["rng"])
         start, best = int(state["iteration"]), float(state.get("best_loss", math.inf))
         log.info("resumed from %s at iteration %d", cfg.resume, start)
     tracker = TrainLogger(cfg, run_dir, total=len(lrs), initial=start)
@@ -224,10 +155,10 @@ def train(cfg: DictConfig, run_dir: str | Path) -> TrainResult:
             {
                 "format": FORMAT,
                 "model": model,
-                "saturation": _saturation_spec(sat),
+                "saturation": saturation_spec(sat),
                 "optimizer": optimizer.state_dict(),
                 "iteration": iteration,
-                "rng": _rng_state(),
+                "rng": rng_state(),
                 "config": config_yaml,
                 "metrics": metrics,
                 "best_loss": best,
@@ -278,7 +209,7 @@ def train(cfg: DictConfig, run_dir: str | Path) -> TrainResult:
                 "loss/penalised_fraction": float(lb.penalised_fraction),
                 "loss/evasive_fraction": float(lb.evasive_fraction),
                 "safety/min_clearance_m": float(clear.min()),
-                "safety/entered": float((clear < 0).sum()),
+                "safety/entered": float(entered(clear).sum()),
                 "train/grad_norm": grad_norm,
                 "train/lr": lrs[it],
                 "train/iteration_s": time.perf_counter() - t0,

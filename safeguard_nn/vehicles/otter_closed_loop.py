@@ -151,7 +151,7 @@ class OtterClosedLoop(nn.Module):
                 re-evaluate only ε from (p, θ) (eq. 5): the fields that are functions of the
                 state (x, p, θ, ε, course, heading, turn rate, speed) keep their gradients.
                 The training loss (25)–(28) needs no more
-                (:func:`~safeguard_nn.training.trainer.evaluate_loss`).
+                (:func:`~safeguard_nn.scoring.loss.evaluate_loss`).
         """
         xo, theta, nu, heading, vel_ned = self._parts(xs)
         p = xo[..., OtterState.NE]
