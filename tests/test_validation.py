@@ -102,6 +102,20 @@ MORE_CASES = [
     (["scenario=paper_eval_3_5", "scenario.speed_mps=null"], r"scenario\.speed_mps > 0, got null"),
     (["scenario=random_encounters", "scenario.current_speed_max=-1"], r"current_speed_max.*>= 0"),
     (["scenario=random_encounters", "scenario.current_speed_max=nan"], r"finite, got nan"),
+    (["scenario.name=nowhere"], r"scenario\.name must be one of paper_train, .*'nowhere'"),
+    (["scenario=paper_train_current", "vehicle=unicycle"], r"currents needs vehicle=otter"),
+    (
+        ["experiment=current_training", "scenario=paper_train_current"],
+        r"either scenario\.currents or scenario\.randomise_current, not both",
+    ),
+    (
+        ["experiment=current_training", "scenario.randomise_current.max_speed_mps=0"],
+        r"scenario\.randomise_current\.max_speed_mps must be > 0, got 0",
+    ),
+    (
+        ["scenario=paper_train_current", "scenario.currents.0.speed_mps=-1"],
+        r"scenario\.currents\[0\]\.speed_mps must be >= 0, got -1",
+    ),
 ]
 
 

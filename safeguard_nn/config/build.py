@@ -6,7 +6,6 @@ directly with configs composed from ``conf/``.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import asdict, replace
 from pathlib import PurePath
@@ -32,8 +31,7 @@ from safeguard_nn.scenarios.files import load_encounters
 from safeguard_nn.scenarios.random import random_encounter_set
 from safeguard_nn.scenarios.sets import ScenarioSet, paper_evaluation_set, paper_training_set
 from safeguard_nn.scoring.loss import LossWeights
-from safeguard_nn.sim._fused.rk4 import FusedRK4, step_indices
-from safeguard_nn.sim.setup import SimulationSetup
+from safeguard_nn.sim.setup import SimulationSetup, fused_engine, on_step_grid
 from safeguard_nn.vehicles.otter.autopilot import CourseAutopilot
 from safeguard_nn.vehicles.otter.equilibrium import (
     steady_speed,
@@ -54,19 +52,15 @@ __all__ = [
     "build_scenarios",
     "build_setup",
     "configure_currents",
-    "randomisation",
     "dtype_of",
+    "randomisation",
     "time_grid",
 ]
 
 
-
 def dtype_of(cfg: RunConfig) -> torch.dtype:
     """The simulation dtype of ``sim.dtype``."""
-    name = str(cfg.sim.dtype)
-    if name not in ("float64", "float32"):
-        raise ConfigError(f"sim.dtype must be float64 or float32, got {name!r}")
-    return torch.float64 if name == "float64" else torch.float32
+    return torch.float64 if str(cfg.sim.dtype) == "float64" else torch.float32
 
 
 def time_grid(cfg: RunConfig) -> Tensor:
@@ -140,17 +134,13 @@ def _base_scenarios(cfg: RunConfig) -> ScenarioSet:
     if sc.name == "curved_train":
         return curved_training_set(lambda f: steady_speed(otter, f))
     if sc.name == "paper_eval":
-        if sc.speed_mps is None or not float(sc.speed_mps) > 0:
-            raise ConfigError(f"scenario.speed_mps must be > 0, got {sc.speed_mps}")
+        assert sc.speed_mps is not None  # validate_config
         return paper_evaluation_set(float(sc.speed_mps), lambda v: surge_force_for_speed(otter, v))
     if sc.name in ("file", "random_encounters"):
         return _encounter_scenarios(
             cfg, lambda f: steady_speed(otter, f), lambda v: surge_force_for_speed(otter, v)
         )
-    raise ConfigError(
-        "scenario.name must be one of paper_train, paper_eval, file, random_encounters, "
-        f"curved_train; got {sc.name!r}"
-    )
+    raise ConfigError(f"unknown scenario.name {sc.name!r} (validate_config lists the names)")
 
 
 def _encounter_scenarios(
@@ -170,8 +160,7 @@ def _encounter_scenarios(
             force_for_speed,
             vehicle,
         )
-    if not sc.path:
-        raise ConfigError("scenario=file needs scenario.path=FILE (a YAML or JSON encounter file)")
+    assert sc.path  # validate_config
     encounters = load_encounters(str(sc.path))
     name = f"file_{PurePath(str(sc.path)).stem}"
     return encounter_scenario_set(
@@ -204,12 +193,11 @@ def build_setup(
         raise ConfigError(f"vehicle.name must be one of {VEHICLES}, got {name!r}")
     step = cfg.sim.step_s
     options = None if step is None else {"step_size": float(step)}
-    if step is not None and not (math.isfinite(float(step)) and float(step) > 0):
-        raise ConfigError(f"sim.step_s must be > 0, got {step}")
     compile_ = bool(cfg.sim.compile)
     fused = None
     if uses_fused(cfg):
-        fused = FusedRK4(system, float(step))
+        assert step is not None  # uses_fused
+        fused = fused_engine(system, float(step))
     return SimulationSetup(
         system=system,
         x0=x0,
@@ -239,11 +227,7 @@ def uses_fused(cfg: RunConfig) -> bool:
         return False
     if sim.step_s is None or bool(sim.adjoint):
         return False
-    try:  # the rule the solver itself applies to the output times
-        step_indices(time_grid(cfg), float(sim.step_s))
-    except ValueError:
-        return False
-    return True
+    return on_step_grid(time_grid(cfg), float(sim.step_s))  # the solver's own rule
 
 
 def _compiled(system: nn.Module) -> Callable[[Tensor, Tensor], Tensor]:
@@ -276,17 +260,12 @@ def _otter_setup(
 
 def randomisation(cfg: RunConfig) -> tuple[float, int] | None:
     """``(max_speed_mps, seed)`` of ``scenario.randomise_current``, or None if it is off.
-
-    Raises:
-        ConfigError: max_speed_mps not > 0 (or not finite).
+    Its range is checked by :func:`~safeguard_nn.config.validate.validate_config`.
     """
     rnd = cfg.scenario.randomise_current
     if rnd is None:
         return None
-    v = float(rnd.max_speed_mps)
-    if not (math.isfinite(v) and v > 0):
-        raise ConfigError(f"scenario.randomise_current.max_speed_mps must be > 0, got {v}")
-    return v, int(rnd.seed)
+    return float(rnd.max_speed_mps), int(rnd.seed)
 
 
 def configure_currents(cfg: RunConfig, sc: ScenarioSet) -> ScenarioSet:
@@ -296,8 +275,7 @@ def configure_currents(cfg: RunConfig, sc: ScenarioSet) -> ScenarioSet:
     ``evaluate.py`` simulates); :func:`safeguard_nn.training.trainer.train` redraws them every iteration.
 
     Raises:
-        ConfigError: currents with a vehicle other than the Otter, both keys set, or a set that
-            already has its own currents (an encounter file with currents, random encounters
+        ConfigError: a set that already has its own currents (an encounter file with currents, random encounters
             with ``current_speed_max`` > 0).
     """
     entries = list(cfg.scenario.currents or [])
@@ -305,10 +283,6 @@ def configure_currents(cfg: RunConfig, sc: ScenarioSet) -> ScenarioSet:
     if not entries and rnd is None:
         return sc
     keys = "scenario.currents" if entries else "scenario.randomise_current"
-    if str(cfg.vehicle.name) != "otter":
-        raise ConfigError(f"{keys} needs vehicle=otter (the unicycle has no current)")
-    if entries and rnd is not None:
-        raise ConfigError("set either scenario.currents or scenario.randomise_current, not both")
     if bool((sc.current != 0).any()):
         raise ConfigError(f"{keys}: the scenario set {sc.name!r} already has its own currents")
     if entries:

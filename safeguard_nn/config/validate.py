@@ -47,6 +47,7 @@ log = logging.getLogger(__name__)
 __all__ = ["solver_methods", "validate_config", "validate_scenarios"]
 
 DTYPES = ("float64", "float32")
+SCENARIOS = ("paper_train", "paper_eval", "file", "random_encounters", "curved_train")
 TURN_RATE_UNITS = ("rad_s", "deg_s")
 OPTIMIZERS = ("adam",)
 
@@ -157,8 +158,8 @@ def _sim(sim: SimConfig) -> None:
     _choice(sim.dtype, "sim.dtype", DTYPES)
 
 
-def _scenario(sc: ScenarioConfig) -> None:
-    name = str(sc.name)  # unknown names: build_scenarios raises (before any simulation)
+def _scenario(sc: ScenarioConfig, vehicle: str) -> None:
+    name = _choice(sc.name, "scenario.name", SCENARIOS)
     if name == "paper_eval":
         if sc.speed_mps is None:
             raise ConfigError("scenario=paper_eval needs scenario.speed_mps > 0, got null")
@@ -173,6 +174,19 @@ def _scenario(sc: ScenarioConfig) -> None:
             )
         if not Path(str(sc.path)).is_file():
             raise ConfigError(f"scenario.path: encounter file not found: {sc.path}")
+    if sc.currents or sc.randomise_current is not None:
+        keys = "scenario.currents" if sc.currents else "scenario.randomise_current"
+        if vehicle != "otter":
+            raise ConfigError(f"{keys} needs vehicle=otter (the unicycle has no current)")
+        if sc.currents and sc.randomise_current is not None:
+            raise ConfigError(
+                "set either scenario.currents or scenario.randomise_current, not both"
+            )
+    for i, entry in enumerate(sc.currents):
+        _non_negative(entry.speed_mps, f"scenario.currents[{i}].speed_mps")
+        _number(entry.direction_deg, f"scenario.currents[{i}].direction_deg")
+    if sc.randomise_current is not None:
+        _positive(sc.randomise_current.max_speed_mps, "scenario.randomise_current.max_speed_mps")
 
 
 def _vehicle(v: VehicleConfig) -> None:
@@ -233,7 +247,7 @@ def validate_config(cfg: RunConfig) -> None:
     _guidance(cfg.guidance)
     _saturation(cfg.saturation)
     _sim(cfg.sim)
-    _scenario(cfg.scenario)
+    _scenario(cfg.scenario, str(cfg.vehicle.name))
     _vehicle(cfg.vehicle)
     _loss(cfg.loss)
     _integer(cfg.logger.figure_every, "logger.figure_every", 0)

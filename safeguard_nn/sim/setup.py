@@ -1,4 +1,5 @@
-"""A ready-to-simulate closed loop: what :func:`safeguard_nn.sim.solve.run_setup` runs."""
+"""A ready-to-simulate closed loop (what :func:`safeguard_nn.sim.solve.run_setup` runs), and the
+public door to the private fused engine: :func:`fused_engine` and :func:`on_step_grid`."""
 
 from __future__ import annotations
 
@@ -10,9 +11,23 @@ from torch import Tensor, nn
 
 from safeguard_nn.saturation.laws import Saturation
 from safeguard_nn.scenarios.sets import ScenarioSet
-from safeguard_nn.sim._fused.rk4 import FusedRK4
+from safeguard_nn.sim._fused.rk4 import FusedRK4, step_indices
 
-__all__ = ["SimulationSetup"]
+__all__ = ["SimulationSetup", "fused_engine", "on_step_grid"]
+
+
+def fused_engine(system: nn.Module, step_s: float) -> FusedRK4:
+    """The fused rk4 engine (AOT-compiled stages, discrete adjoint) for ``system`` at step h."""
+    return FusedRK4(system, step_s)
+
+
+def on_step_grid(t: Tensor, step_s: float) -> bool:
+    """Whether the output times ``t`` lie on the grid t₀ + k h the fused engine needs."""
+    try:
+        step_indices(t, step_s)
+    except ValueError:
+        return False
+    return True
 
 
 @dataclass

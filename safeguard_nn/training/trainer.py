@@ -19,9 +19,9 @@ from typing import Any
 import torch
 
 from safeguard_nn.common.rng import rng_state, set_rng_state
+from safeguard_nn.config.build import build_loss_weights, build_setup, randomisation
 from safeguard_nn.config.compose import to_yaml
 from safeguard_nn.config.schema import TrainConfig
-from safeguard_nn.config.build import build_loss_weights, build_setup, randomisation
 from safeguard_nn.config.validate import validate_config
 from safeguard_nn.errors import ConfigError, SimulationError, TrainingError
 from safeguard_nn.geometry.clearance import entered, min_clearance
@@ -68,15 +68,10 @@ class TrainResult:
 def learning_rates(cfg: TrainConfig) -> list[float]:
     """Per-iteration learning rates from ``optim.phases``, capped by ``optim.max_iterations``."""
     lrs: list[float] = []
-    for i, phase in enumerate(cfg.optim.phases):
-        lr, n = float(phase.lr), int(phase.iterations)
-        if not (math.isfinite(lr) and lr > 0) or n < 0:
-            raise ConfigError(f"optim.phases[{i}] needs lr > 0 and iterations >= 0, got {phase}")
-        lrs += [lr] * n
+    for phase in cfg.optim.phases:
+        lrs += [float(phase.lr)] * int(phase.iterations)  # ranges: validate_config
     cap = cfg.optim.max_iterations
     if cap is not None:
-        if int(cap) < 0:
-            raise ConfigError(f"optim.max_iterations must be >= 0, got {cap}")
         lrs = lrs[: int(cap)]
     return lrs
 
