@@ -1,10 +1,14 @@
-"""The handle-free buffer rewrite of AOTInductor wrappers (:mod:`safeguard_nn.sim._fused.wrapper_rewrite`).
+"""The handle-free buffer rewrite of AOTInductor wrappers.
+
+:mod:`safeguard_nn.sim._fused.wrapper_rewrite`, hooked in by
+:func:`safeguard_nn.sim._fused.torch_internals.rewriting_wrappers`:
 
 * on a hand-written ``run_impl`` in the generated code's form: which buffers become pointers
   (byte offsets into their pool, element offsets of views times the element size), which keep
   their handles (extern kernels, outputs, the bases of kept views, both names of a move,
   anything not in pool memory, views of unknown element size);
-* the compile falls back to the generated wrapper only when the rewrite changed something;
+* the compile falls back to the generated wrapper only when the rewrite changed something, and
+  a rewrite that raises leaves the wrapper as generated;
 * a compiled graph with concatenations (views) and matrix products (extern kernels), with and
   without memory planning: the rewrite removes handles (only with planning: pointers go only
   into pools), and the package computes what eager PyTorch computes.
@@ -24,7 +28,10 @@ import torch._inductor.config as inductor_config
 from torch import Tensor
 from torch.fx.experimental.proxy_tensor import make_fx
 
-from safeguard_nn.sim._fused.wrapper_rewrite import rewriting_wrappers, slim_wrapper
+from safeguard_nn.sim._fused import packages
+from safeguard_nn.sim._fused import torch_internals as internals
+from safeguard_nn.sim._fused.torch_internals import rewriting_wrappers
+from safeguard_nn.sim._fused.wrapper_rewrite import slim_wrapper
 
 RUN_IMPL = """\
 // header: buf9 outside run_impl is left alone
@@ -142,7 +149,10 @@ def test_a_rewritten_package_computes_what_eager_pytorch_computes(planning: bool
     ep = torch.export.export(make_fx(f)(x, w), (x, w), strict=False)
     with tempfile.TemporaryDirectory() as tmp:
         path = str(Path(tmp) / "f.pt2")
-        with rewriting_wrappers() as removed, inductor_config.patch(memory_planning=planning):
+        with (
+            rewriting_wrappers(slim_wrapper) as removed,
+            inductor_config.patch(memory_planning=planning),
+        ):
             torch._inductor.aoti_compile_and_package(ep, package_path=path)
         run = torch._inductor.aoti_load_package(path).loader.run
         x2 = torch.randn(7, 5, dtype=torch.float64, generator=gen)
@@ -156,8 +166,6 @@ def test_a_rewritten_package_computes_what_eager_pytorch_computes(planning: bool
 def test_a_failing_rewritten_compile_is_retried_as_generated_only_if_it_rewrote(
     monkeypatch: pytest.MonkeyPatch, tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
-    from safeguard_nn.sim._fused import aoti
-
     calls: list[int] = []
 
     def compile_and_package(ep: object, package_path: str) -> None:
@@ -166,24 +174,44 @@ def test_a_failing_rewritten_compile_is_retried_as_generated_only_if_it_rewrote(
             raise RuntimeError("g++ failed")
         Path(package_path).write_text("package")
 
-    def rewriting(n: int) -> Callable[[], AbstractContextManager[list[int]]]:
+    def rewriting(n: int) -> Callable[..., AbstractContextManager[list[int]]]:
         @contextmanager
-        def ctx() -> Iterator[list[int]]:
+        def ctx(rewrite: object) -> Iterator[list[int]]:
             yield [n]  # the handles "removed" by the rewrite
 
         return ctx
 
-    monkeypatch.setenv("SAFEGUARD_NN_CACHE_DIR", str(tmp_path))
     monkeypatch.setattr(torch._inductor, "aoti_compile_and_package", compile_and_package)
-    monkeypatch.setattr(torch._inductor, "aoti_load_package", lambda path: path)
-    monkeypatch.setattr(torch.export, "export", lambda *a, **k: None)
-    gm = make_fx(lambda x: x * 2.0)(torch.ones(3))
-    monkeypatch.setattr(aoti, "rewriting_wrappers", rewriting(0))  # nothing rewritten: raise
+    tmp = str(tmp_path / "t.pt2")
+    monkeypatch.setattr(internals, "rewriting_wrappers", rewriting(0))  # nothing rewritten: raise
     with pytest.raises(RuntimeError, match="g\\+\\+ failed"):
-        aoti._aoti_inner(gm, [torch.ones(3)], "t1")
+        packages._compile(None, tmp, "t1", rewrite=True)  # type: ignore[arg-type]
     calls.clear()
-    monkeypatch.setattr(aoti, "rewriting_wrappers", rewriting(7))  # rewritten: compiled as is
-    with caplog.at_level("WARNING", logger="safeguard_nn.sim._fused.aoti"):
-        out = aoti._aoti_inner(gm, [torch.ones(3)], "t2")
-    assert len(calls) == 2 and Path(out).read_text() == "package"
+    monkeypatch.setattr(internals, "rewriting_wrappers", rewriting(7))  # rewritten: as generated
+    with caplog.at_level("WARNING", logger="safeguard_nn.sim._fused.packages"):
+        rewritten = packages._compile(None, tmp, "t2", rewrite=True)  # type: ignore[arg-type]
+    assert len(calls) == 2 and Path(tmp).read_text() == "package" and not rewritten
     assert "compiled and cached as generated" in caplog.text
+
+
+def test_a_raising_rewrite_leaves_the_wrapper_as_generated(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    """A bug in the rewrite (an exception inside the hook) costs only the rewrite."""
+    from torch._inductor.codecache import AotCodeCompiler
+
+    def broken(code: str) -> tuple[str, int]:
+        raise IndexError("unexpected line")
+
+    gen = torch.Generator().manual_seed(1)
+    x = torch.randn(4, 3, dtype=torch.float64, generator=gen)
+    ep = torch.export.export(make_fx(lambda x: (x.sin() * 2.0,))(x), (x,), strict=False)
+    original = AotCodeCompiler.__dict__["compile"]
+    with tempfile.TemporaryDirectory() as tmp:
+        path = str(Path(tmp) / "f.pt2")
+        with caplog.at_level("WARNING"), rewriting_wrappers(broken) as removed:
+            torch._inductor.aoti_compile_and_package(ep, package_path=path)
+        run = torch._inductor.aoti_load_package(path).loader.run
+        assert float((run([x])[0] - x.sin() * 2.0).abs().max()) < 1e-14
+    assert removed == [0] and "wrapper rewrite failed" in caplog.text
+    assert AotCodeCompiler.__dict__["compile"] is original  # the hook is removed again

@@ -25,33 +25,28 @@ integrator re-traces when one changes (:meth:`TensorSlots.signature`). The close
 autonomous, so f is traced at t = 0.
 
 Compiled packages are cached on disk under ``$SAFEGUARD_NN_CACHE_DIR`` (default
-``~/.cache/safeguard_nn/aoti``), keyed by the traced graph, every constant in it, the input
-shapes and dtypes, the CPU's vector ISA, the thread count and the torch version; a cold compile
+``~/.cache/safeguard_nn/aoti``) by :mod:`safeguard_nn.sim._fused.packages`, which checks every
+freshly compiled one against eager evaluation of its graph first (at the traced state and slot
+tensors, with seeded random k's / cotangents), keyed by the traced graph, every constant in it,
+the input shapes and dtypes, the CPU's vector ISA, the thread count, the torch version and
+whether the wrapper rewrite is on (private torch internals:
+:mod:`safeguard_nn.sim._fused.torch_internals`); a cold compile
 takes ≈ 17 s (stage) + 23 s (VJP) on two cores for the Otter closed loop, a warm start (trace +
 load) ≈ 5 s. Delete the folder to reclaim its space (a few MB per shape).
 """
 
 from __future__ import annotations
 
-import hashlib
-import logging
-import os
-import platform
-import tempfile
-import warnings
 from collections.abc import Callable, Mapping, Sequence
-from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
 import torch
 from torch import Tensor, nn
 
-from safeguard_nn.sim._fused import wrapper_rewrite as aoti_wrapper
+from safeguard_nn.sim._fused import torch_internals as internals
+from safeguard_nn.sim._fused.packages import cache_dir, load_or_compile
 from safeguard_nn.sim._fused.slots import TensorSlots
-from safeguard_nn.sim._fused.wrapper_rewrite import rewriting_wrappers
-
-log = logging.getLogger(__name__)
 
 __all__ = [
     "CompiledFunctions",
@@ -62,8 +57,6 @@ __all__ = [
     "stage_options",
 ]
 
-#: Bump when the traced functions' calling convention changes.
-_CACHE_VERSION = "3"
 #: Inductor options of the VJP: scalar code. Its fused kernels loop over the scenarios with
 #: inner dimensions of 2–21, where 16-lane masked vectors cost more than they save (VJP
 #: 277 → 212 µs per call on the 81 paper scenarios; the right-hand side keeps vectorisation:
@@ -81,6 +74,10 @@ STAGE_INDUCTOR_OPTIONS: Mapping[str, Any] = MappingProxyType({"memory_planning":
 #: more than it shares (docs/benchmarks.md), while the eager parts around the solver (trajectory,
 #: loss) still use every thread. Larger batches (e.g. 10,000 unicycles) use torch's threads.
 PARALLEL_MIN_ROWS = 1024
+#: Weights w of the check of a freshly compiled stage (small: ỹ stays near the traced state)
+#: and of its VJP (:mod:`safeguard_nn.sim._fused.packages`).
+_STAGE_CHECK_W = (1e-3, 2e-3, 3e-3, 4e-3)
+_VJP_CHECK_W = (1.0, 0.5, 0.25, 0.125)
 
 
 def stage_options(system: nn.Module, rows: int) -> dict[str, Any]:
@@ -125,13 +122,13 @@ class CompiledFunctions:
         lead = [*_distinct(self.x, 5), self.x.new_zeros(4)]
         gm = _trace_stage(system, self.slots, lead, values)
         self.stage_inputs = _prune(gm, len(lead))
-        self._stage = _aoti(
-            gm,
-            [*lead, *(values[i] for i in self.stage_inputs)],
-            "stage",
-            stage_options(system, rows),
+        tail = [values[i] for i in self.stage_inputs]
+        # checked at ỹ = x + Σ wᵢ kᵢ near x, so that the combination is checked too
+        check = [self.x, *_probe(self.x, 4), self.x.new_tensor(_STAGE_CHECK_W), *tail]
+        self._stage = load_or_compile(
+            gm, [*lead, *tail], check, "stage", stage_options(system, rows)
         )
-        self._vjp: Any = None
+        self._vjp: internals.Runner | None = None
         self.vjp_inputs: list[int] = []
 
     def ensure_vjp(self) -> None:
@@ -143,13 +140,17 @@ class CompiledFunctions:
         lead = [x, a, g_a, g_b, g_c, self.x.new_zeros(4), acc, self.x.new_zeros(self.n_flat)]
         gm = _trace_vjp(self.system, self.slots, self.grad_indices, lead, values)
         self.vjp_inputs = _prune(gm, len(lead))
-        args = [*lead, *(values[i] for i in self.vjp_inputs)]
-        self._vjp = _aoti(gm, args, "vjp", {**VJP_INDUCTOR_OPTIONS, **self._threads})
+        tail = [values[i] for i in self.vjp_inputs]
+        a, g_a, g_b, g_c, acc = _probe(self.x, 5)  # a zero cotangent would check nothing
+        w = self.x.new_tensor(_VJP_CHECK_W)
+        check = [self.x, a, g_a, g_b, g_c, w, acc, _probe(lead[-1], 1)[0], *tail]
+        opts = {**VJP_INDUCTOR_OPTIONS, **self._threads}
+        self._vjp = load_or_compile(gm, [*lead, *tail], check, "vjp", opts)
 
     def bind(self, values: Sequence[Tensor]) -> Callable[..., list[Tensor]]:
         """``stage(y, k₁, k₂, k₃, k₄, w) -> [ỹ, f(ỹ)]`` (``[ỹ, f(ỹ), record(ỹ)]`` when
         :attr:`records`), ỹ = y + Σ wᵢ kᵢ (w: (4,)), with the slot tensors ``values``."""
-        run, vf = self._stage.loader.run, [values[i] for i in self.stage_inputs]
+        run, vf = self._stage, [values[i] for i in self.stage_inputs]
 
         def stage(*lead: Tensor) -> list[Tensor]:
             out: list[Tensor] = run([*lead, *vf])
@@ -162,41 +163,14 @@ class CompiledFunctions:
         ct = w₀a + w₁g_A + w₂g_B + w₃g_C and g = ctᵀ∂f/∂y, with the slot tensors ``values``
         (q has :attr:`n_flat` entries)."""
         self.ensure_vjp()
-        run, vv = self._vjp.loader.run, [values[i] for i in self.vjp_inputs]
+        assert self._vjp is not None
+        run, vv = self._vjp, [values[i] for i in self.vjp_inputs]
 
         def vjp(*lead: Tensor) -> list[Tensor]:
             out: list[Tensor] = run([*lead, *vv])
             return out
 
         return vjp
-
-
-def cache_dir() -> Path:
-    """Where compiled packages are kept: ``$SAFEGUARD_NN_CACHE_DIR``, else
-    ``~/.cache/safeguard_nn/aoti``, else (home not writable) a folder in the temp directory."""
-    env = os.environ.get("SAFEGUARD_NN_CACHE_DIR")
-    for path in ([Path(env)] if env else []) + [Path.home() / ".cache" / "safeguard_nn" / "aoti"]:
-        try:
-            path.mkdir(parents=True, exist_ok=True)
-            if os.access(path, os.W_OK):
-                return path
-        except OSError:
-            pass
-    private = Path(tempfile.gettempdir()) / f"safeguard_nn_aoti_{os.getuid()}"
-    private.mkdir(mode=0o700, exist_ok=True)
-    if private.stat().st_uid != os.getuid():
-        raise PermissionError(f"{private} belongs to another user; set SAFEGUARD_NN_CACHE_DIR")
-    return private
-
-
-def _machine() -> str:
-    """What the generated code depends on besides the graph: CPU ISA, the threads its kernels
-    are compiled for (Inductor's ``cpp.threads``, else torch's), torch."""
-    from torch._inductor.cpu_vec_isa import pick_vec_isa
-
-    threads = torch._inductor.config.cpp.threads
-    threads = threads if threads > 0 else torch.get_num_threads()
-    return f"{platform.machine()}|{pick_vec_isa()}|{threads}|{torch.__version__}"
 
 
 def has_record(system: nn.Module) -> bool:
@@ -219,6 +193,13 @@ def _rhs_fn(
             return (system(t0, x),)
 
     return rhs
+
+
+def _probe(x: Tensor, n: int) -> list[Tensor]:
+    """n seeded random tensors like x: the inputs besides x and the slots at which a freshly
+    compiled package is checked against eager evaluation (:mod:`.packages`)."""
+    gen = torch.Generator(device=x.device).manual_seed(0)
+    return [torch.randn(x.shape, generator=gen, dtype=x.dtype, device=x.device) for _ in range(n)]
 
 
 def _distinct(x: Tensor, n: int) -> list[Tensor]:
@@ -306,94 +287,5 @@ def _prune(gm: torch.fx.GraphModule, leading: int) -> list[int]:
             keep.append(i)
         else:
             gm.graph.erase_node(node)
-    gm.graph._codegen = torch.fx.graph.CodeGen()  # plain positional signature
-    gm.recompile()
+    internals.plain_signature(gm)
     return keep
-
-
-def _key(gm: torch.fx.GraphModule, args: Sequence[Tensor]) -> str:
-    h = hashlib.sha256()
-    h.update(f"{_CACHE_VERSION}|{aoti_wrapper.VERSION}|{_machine()}|".encode())
-    h.update(gm.code.encode())
-    for name, buf in sorted({**dict(gm.named_buffers()), **_constants(gm)}.items()):
-        h.update(name.encode())
-        h.update(str((tuple(buf.shape), buf.dtype)).encode())
-        h.update(buf.detach().cpu().contiguous().numpy().tobytes())
-    for a in args:
-        h.update(str((tuple(a.shape), a.dtype, a.device.type)).encode())
-    return h.hexdigest()[:32]
-
-
-def _constants(gm: torch.fx.GraphModule) -> dict[str, Tensor]:
-    out = {}
-    for node in gm.graph.nodes:
-        if node.op == "get_attr":
-            val = getattr(gm, str(node.target))
-            if isinstance(val, Tensor):
-                out[str(node.target)] = val
-    return out
-
-
-class _DropIsaNotice(logging.Filter):
-    """Hide the loader's ISA-mismatch notice for packages compiled without vectorisation."""
-
-    def filter(self, record: logging.LogRecord) -> bool:
-        return "INVALID_VEC_ISA" not in record.getMessage()
-
-
-def _aoti(
-    gm: torch.fx.GraphModule,
-    args: Sequence[Tensor],
-    what: str,
-    options: Mapping[str, Any] | None = None,
-) -> Any:
-    """Compile ``gm`` with AOTInductor (Inductor ``options`` patched in), or load it."""
-    opts = dict(options or {})
-    loader_log = logging.getLogger("torch.export.pt2_archive._package")
-    notice = _DropIsaNotice()
-    loader_log.addFilter(notice)
-    try:
-        with warnings.catch_warnings(), torch._inductor.config.patch(opts):
-            # torch-internal deprecation notices of export / packaging
-            warnings.simplefilter("ignore", FutureWarning)
-            warnings.simplefilter("ignore", DeprecationWarning)
-            return _aoti_inner(gm, args, f"{what}{_options_tag(opts)}")
-    finally:
-        loader_log.removeFilter(notice)
-
-
-def _options_tag(opts: dict[str, Any]) -> str:
-    return "".join(f"-{k.split('.')[-1]}{v}" for k, v in sorted(opts.items()))
-
-
-def _aoti_inner(gm: torch.fx.GraphModule, args: Sequence[Tensor], what: str) -> Any:
-    key = _key(gm, args)
-    path = cache_dir() / f"{what}-{key}.pt2"
-    if not path.exists():
-        log.info("AOTInductor: compiling the %s (cached as %s)", what, path)
-        ep = torch.export.export(gm, tuple(args), strict=False)
-        fd, tmp = tempfile.mkstemp(suffix=".pt2", dir=path.parent)
-        os.close(fd)
-        try:
-            removed: list[int] = []
-            try:
-                with rewriting_wrappers() as removed:
-                    torch._inductor.aoti_compile_and_package(ep, package_path=tmp)
-                log.debug("AOTInductor: %s tensor handles per call removed", removed)
-            except Exception as err:  # the rewrite is an optimisation: never the reason to fail
-                if not any(removed):
-                    raise  # nothing was rewritten: the rewrite is not the cause
-                log.warning(
-                    "AOTInductor: the rewritten wrapper failed (%s); %s is compiled and cached "
-                    "as generated (slower; delete it to retry)",
-                    err,
-                    path.name,
-                )
-                torch._inductor.aoti_compile_and_package(ep, package_path=tmp)
-            os.replace(tmp, path)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-    else:
-        log.info("AOTInductor: %s loaded from %s", what, path)
-    return torch._inductor.aoti_load_package(str(path))

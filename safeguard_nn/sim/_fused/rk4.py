@@ -7,17 +7,19 @@ closed loop with the same scheme as torchdiffeq's ``rk4`` — the 3/8-rule Runge
     k1 = f(y),  k2 = f(y + h k1/3),  k3 = f(y + h (k2 − k1/3)),  k4 = f(y + h (k1 − k2 + k3)),
     y⁺ = y + h (k1 + 3 k2 + 3 k3 + k4) / 8
 
-but calls f through the AOTInductor-compiled functions of :mod:`safeguard_nn.sim._fused.aoti` (each call
-one stage, its state combination y + h Σ aᵢⱼ kⱼ included, so the loop runs no per-stage tensor
-operation) and differentiates the solution with the **discrete adjoint** of exactly this
-scheme (reverse sweep over the stored stage states, one compiled VJP per stage, its cotangent
-combination included), so the gradient equals autograd's through the same steps to rounding
-error. It needs output times on the step grid
+but calls f through the AOTInductor-compiled functions of :mod:`safeguard_nn.sim._fused.aoti`
+(each call one stage, its state combination y + h Σ aᵢⱼ kⱼ included, so the loop runs no
+per-stage tensor operation) and differentiates the solution with the **discrete adjoint** of
+exactly this scheme (reverse sweep over the stored stage states, one compiled VJP per stage, its
+cotangent combination included), so the gradient equals autograd's through the same steps to
+rounding error. It needs output times on the step grid
 (tᵢ = t₀ + kᵢ h; :meth:`FusedRK4.solve` raises ValueError otherwise) and an autonomous closed
 loop (both of the package's are); :func:`safeguard_nn.config.build.uses_fused` sends every other
 configuration to torchdiffeq (:func:`safeguard_nn.sim.solve.simulate`). If compiling fails, the
-solver logs a warning and runs torchdiffeq's eager rk4 instead. docs/benchmarks.md has the
-figures.
+solver logs a warning and runs torchdiffeq's eager rk4 instead: that is, if AOTInductor itself
+fails or a compiled package differs from eager evaluation even with its wrapper as generated
+(a failing or differing wrapper rewrite only costs the rewrite:
+:mod:`safeguard_nn.sim._fused.packages`). docs/benchmarks.md has the figures.
 """
 
 from __future__ import annotations

@@ -1,4 +1,6 @@
-"""The tensors a closed loop holds, found and swapped for tracing (:mod:`safeguard_nn.sim._fused.aoti`).
+"""The tensors a closed loop holds, found and swapped for tracing.
+
+Used by :mod:`safeguard_nn.sim._fused.aoti`.
 
 Every tensor the module holds — parameters, buffers and plain tensor attributes such as a
 path's tables, the obstacles and the current — becomes an explicit input of the compiled

@@ -13,25 +13,21 @@ buffer it views). Buffers that reach an extern kernel (``mm``/``addmm``), an out
 use keep their handles, and so do the buffers they are views of; pointers go only into pool
 memory (which lives until the pool's own reset, after every use), so without Inductor's
 ``memory_planning`` nothing changes. The rewrite is textual and conservative: a line it does
-not recognise leaves the buffers in it as they are, and :mod:`safeguard_nn.sim._fused.aoti` compiles the
-wrapper as generated if the rewritten one fails. It is applied through
-:func:`rewriting_wrappers` while a package is compiled; ``tests/test_aoti_wrapper.py`` checks it
-on hand-written snippets and compiled packages against eager evaluation. Measured (81 paper
+not recognise leaves the buffers in it as they are. This module is pure string processing: it is
+hooked into AOTInductor by :func:`safeguard_nn.sim._fused.torch_internals.rewriting_wrappers`,
+only on the torch versions it was tested on, and :mod:`safeguard_nn.sim._fused.packages`
+compiles the wrapper as generated if the rewritten one fails to compile or its package differs
+from eager evaluation. ``tests/test_aoti_wrapper.py`` checks it on hand-written snippets and
+compiled packages against eager evaluation. Measured (81 paper
 scenarios, one call): right-hand side ≈ 82 → 60 µs, VJP ≈ 188 → 155 µs.
 """
 
 from __future__ import annotations
 
-import logging
 import re
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import Any
 
-log = logging.getLogger(__name__)
-
-__all__ = ["VERSION", "rewriting_wrappers", "slim_wrapper"]
+__all__ = ["VERSION", "slim_wrapper"]
 
 #: Part of the compiled packages' cache key: bump when the rewrite changes.
 VERSION = "1"
@@ -190,31 +186,3 @@ def _rewrite(lines: list[str], bufs: dict[str, _Buffer], convert: set[str]) -> l
             if text.strip() or not line.strip():  # drop lines that held only removed resets
                 out.append(text)
     return out
-
-
-@contextmanager
-def rewriting_wrappers() -> Iterator[list[int]]:
-    """While active, AOTInductor compiles :func:`slim_wrapper`-rewritten wrappers.
-
-    Yields a list that collects the number of handles removed per compiled wrapper. If this
-    torch has no ``AotCodeCompiler.compile`` to hook, nothing is rewritten (a debug message).
-    """
-    removed: list[int] = []
-    try:
-        from torch._inductor.codecache import AotCodeCompiler
-    except ImportError:  # pragma: no cover - other torch layouts
-        log.debug("no AotCodeCompiler in this torch: wrappers are compiled as generated")
-        yield removed
-        return
-    original = AotCodeCompiler.__dict__["compile"]
-
-    def compile(cls: Any, graph: Any, wrapper_code: str, *args: Any, **kwargs: Any) -> Any:
-        code, n = slim_wrapper(wrapper_code)
-        removed.append(n)
-        return original.__func__(cls, graph, code, *args, **kwargs)
-
-    AotCodeCompiler.compile = classmethod(compile)  # type: ignore[method-assign,assignment]
-    try:
-        yield removed
-    finally:
-        AotCodeCompiler.compile = original  # type: ignore[method-assign]
