@@ -42,16 +42,16 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import torch
-from hydra import compose, initialize_config_dir
-from omegaconf import DictConfig
 from torch import Tensor
 
 from safeguard_nn.config.build import build_loss_weights, build_setup, uses_fused
-from safeguard_nn.config.schema import register_configs
+from safeguard_nn.config.compose import CONF_DIR, compose, to_typed
+from safeguard_nn.config.schema import RunConfig, TrainConfig
 from safeguard_nn.scoring.loss import evaluate_loss
 from safeguard_nn.sim._fused.aoti import cache_dir
 from safeguard_nn.sim.setup import SimulationSetup
@@ -60,7 +60,6 @@ from safeguard_nn.sim.solve import run_setup
 log = logging.getLogger("bench")
 
 ROOT = Path(__file__).resolve().parents[1]
-CONF = ROOT / "conf"
 #: Paper training iterations (optim=paper).
 ITERATIONS = 130
 #: Starts East = 0 m of the paper training set (index 9·i_force + 4).
@@ -71,11 +70,9 @@ class ReferenceTimeoutError(RuntimeError):
     """The adaptive reference solver exceeded its time budget."""
 
 
-def compose_cfg(overrides: list[str]) -> DictConfig:
-    """Compose ``conf/train.yaml`` with ``overrides`` (as ``train.py`` would)."""
-    register_configs()
-    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        return compose(config_name="train", overrides=list(overrides))
+def compose_cfg(overrides: list[str]) -> TrainConfig:
+    """``conf/train.yaml`` with ``overrides``, typed (as ``train.py`` composes it)."""
+    return to_typed(compose("train", overrides, CONF_DIR), TrainConfig)
 
 
 def timed(fn: Callable[[], Any], repeats: int, warmup: int = 1) -> tuple[float, list[float]]:
@@ -96,7 +93,7 @@ def forward(setup: SimulationSetup) -> Tensor:
         return run_setup(setup).p
 
 
-def train_iteration(setup: SimulationSetup, cfg: DictConfig) -> float:
+def train_iteration(setup: SimulationSetup, cfg: RunConfig) -> float:
     """One forward + loss + backward; returns the loss."""
     for p in setup.saturation.parameters():
         p.grad = None
@@ -105,7 +102,7 @@ def train_iteration(setup: SimulationSetup, cfg: DictConfig) -> float:
     return float(lb.total.detach())
 
 
-def gradient(setup: SimulationSetup, cfg: DictConfig) -> Tensor:
+def gradient(setup: SimulationSetup, cfg: RunConfig) -> Tensor:
     """Flattened gradient of the training loss w.r.t. the saturation's parameters."""
     train_iteration(setup, cfg)
     return torch.cat(
@@ -136,38 +133,33 @@ def with_budget(setup: SimulationSetup, budget_s: float) -> SimulationSetup:
 
 
 def reference_setup(
-    base: list[str], cfg: DictConfig, method: str, step: float | None, compile_: bool
+    cfg: RunConfig, method: str, step: float | None, compile_: bool
 ) -> SimulationSetup:
-    """The default problem with the reference solver (float64, same network weights)."""
-    sim = [
-        f"sim.method={method}",
-        "sim.dtype=float64",
-        f"sim.compile={str(compile_).lower()}",
-        "sim.engine=torchdiffeq",  # the reference does not run the code under test
-    ]
+    """``cfg``'s problem with the reference solver (float64, same network weights).
+
+    dopri5 runs with rtol = atol = 1e-9 and no fixed step; rk4 with step ``step`` [s].
+    """
+    sim = replace(
+        cfg.sim,
+        method=method,
+        dtype="float64",
+        compile=compile_,
+        engine="torchdiffeq",  # the reference does not run the code under test
+    )
     if method == "dopri5":
-        sim += ["sim.step_s=null", "+sim.rtol=1e-9", "+sim.atol=1e-9"]
+        sim = replace(sim, step_s=None, rtol=1e-9, atol=1e-9)
     else:
-        sim += [f"sim.step_s={step}"]
-    rcfg = compose_cfg(_merge(base, sim))
-    return build_setup(rcfg)
+        sim = replace(sim, step_s=step)
+    return build_setup(replace(cfg, sim=sim))
 
 
 def _merge(base: list[str], extra: list[str]) -> list[str]:
+    """``base`` without the keys that ``extra`` sets, then ``extra`` (Hydra overrides)."""
     keys = {e.lstrip("+").split("=")[0] for e in extra}
-    kept = [b for b in base if b.lstrip("+").split("=")[0] not in keys]
-    return kept + [e if not _has(e) else e.lstrip("+") for e in extra]
+    return [b for b in base if b.lstrip("+").split("=")[0] not in keys] + extra
 
 
-def _has(override: str) -> bool:
-    """Whether the key of ``+key=value`` already exists in the schema (then drop the ``+``)."""
-    key = override.lstrip("+").split("=")[0]
-    return key in ("sim.rtol", "sim.atol")
-
-
-def accuracy(
-    cfg: DictConfig, base: list[str], setup: SimulationSetup, args: argparse.Namespace
-) -> dict[str, Any]:
+def accuracy(cfg: RunConfig, setup: SimulationSetup, args: argparse.Namespace) -> dict[str, Any]:
     """Position error and gradient cosine of ``setup`` against the reference solution."""
     out: dict[str, Any] = {}
     p_def = forward(setup).to(torch.float64)
@@ -175,7 +167,7 @@ def accuracy(
     state = {k: v.detach().clone() for k, v in setup.saturation.state_dict().items()}
     ref_name, p_ref = None, None
     if args.reference_timeout > 0:
-        rs = reference_setup(base, cfg, "dopri5", None, args.reference_compile)
+        rs = reference_setup(cfg, "dopri5", None, args.reference_compile)
         rs.saturation.load_state_dict(state)
         try:
             t0 = time.perf_counter()
@@ -185,7 +177,7 @@ def accuracy(
         except ReferenceTimeoutError as err:
             log.warning("%s; falling back to rk4 h=%g s", err, args.reference_step)
     if p_ref is None:
-        rs = reference_setup(base, cfg, "rk4", args.reference_step, args.reference_compile)
+        rs = reference_setup(cfg, "rk4", args.reference_step, args.reference_compile)
         rs.saturation.load_state_dict(state)
         t0 = time.perf_counter()
         p_ref = forward(rs)
@@ -199,7 +191,7 @@ def accuracy(
     out["max_position_error_m"] = float(per_s.max())
     out["max_position_error_m_excluding_head_on"] = float(per_s[keep].max())
     # Gradient reference: rk4 at a small step through autograd (dopri5 1e-9 backward is too slow).
-    gs = reference_setup(base, cfg, "rk4", args.reference_grad_step, args.reference_compile)
+    gs = reference_setup(cfg, "rk4", args.reference_grad_step, args.reference_compile)
     gs.saturation.load_state_dict(state)
     t0 = time.perf_counter()
     g_ref = gradient(gs, cfg)
@@ -256,8 +248,8 @@ def unicycle_accuracy(base: list[str], p_def: Tensor, args: argparse.Namespace) 
     maximum [m], the 99th percentile over encounters of each one's maximum [m], and how many
     encounters are more than 1 cm off."""
     count = int(p_def.shape[1])
-    over = _merge(base, unicycle_overrides(count))
-    rs = reference_setup(over, compose_cfg(over), "dopri5", None, args.reference_compile)
+    ucfg = compose_cfg(_merge(base, unicycle_overrides(count)))
+    rs = reference_setup(ucfg, "dopri5", None, args.reference_compile)
     t0 = time.perf_counter()
     try:
         p_ref = forward(with_budget(rs, args.reference_timeout))
@@ -359,7 +351,7 @@ def main(argv: list[str] | None = None) -> int:
             "horizon_s": float(cfg.sim.horizon_s),
             "samples": int(cfg.sim.samples),
             "dtype": str(cfg.sim.dtype),
-            "compile": bool(cfg.sim.get("compile", False)),
+            "compile": bool(cfg.sim.compile),
             "engine": "fused" if uses_fused(cfg) else "torchdiffeq",
             "adjoint": bool(cfg.sim.adjoint),
             "threads": torch.get_num_threads(),
@@ -398,7 +390,7 @@ def main(argv: list[str] | None = None) -> int:
         res.update(uni)
         log.info("unicycle %s", uni)
     if not args.no_accuracy:
-        res.update(accuracy(cfg, base, setup, args))
+        res.update(accuracy(cfg, setup, args))
         if p_uni is not None:
             res.update(unicycle_accuracy(base, p_uni, args))
         elif not args.no_unicycle:

@@ -30,8 +30,8 @@ from pathlib import Path
 import torch
 from torch import Tensor
 
-import safeguard_nn.config.build as builders_module
 import safeguard_nn.sim._fused.rk4 as fused_module
+import safeguard_nn.sim.setup as setup_module
 from safeguard_nn.config.build import build_setup
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -78,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
         "net_float32_s": solve_time(base, args.repeats, net_float32=True),
     }
     fused_module.step_indices = _grid_unchecked
-    builders_module.step_indices = _grid_unchecked
+    setup_module.step_indices = _grid_unchecked  # on_step_grid, behind config.build.uses_fused
     res["all_float32_s"] = solve_time([*base, "sim.dtype=float32"], args.repeats)
     res["network_s"] = res["default_s"] - res["tanh_s"]
     if args.json:

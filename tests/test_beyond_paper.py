@@ -12,6 +12,7 @@ import torch
 from torch import Tensor
 
 from safeguard_nn.config.build import build_scenarios, build_setup
+from safeguard_nn.config.validate import validate_config
 from safeguard_nn.errors import ConfigError
 from safeguard_nn.geometry.paths import Path as RefPath
 from safeguard_nn.saturation.checkpoint import load_checkpoint
@@ -60,15 +61,16 @@ def test_constant_current_vectors_by_hand() -> None:
 
 
 def test_current_config_errors() -> None:
+    """The currents rules are range checks: :func:`validate_config`, their one place."""
     with pytest.raises(ConfigError, match="vehicle=otter"):
         cfg = compose_config("train", ["scenario=paper_train_current", "vehicle=unicycle"])
-        build_scenarios(cfg)
+        validate_config(cfg)
     with pytest.raises(ConfigError, match="not both"):
-        build_scenarios(
+        validate_config(
             compose_config("train", ["scenario=paper_train_current", "experiment=current_training"])
         )
     with pytest.raises(ConfigError, match="max_speed_mps must be > 0"):
-        build_scenarios(
+        validate_config(
             compose_config(
                 "train",
                 ["experiment=current_training", "scenario.randomise_current.max_speed_mps=0"],

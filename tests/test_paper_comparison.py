@@ -99,3 +99,20 @@ def test_figures_return_figures() -> None:
     ):
         assert isinstance(fig, Figure)
         plt.close(fig)
+
+
+def test_table_formatting() -> None:
+    """The one table formatting (common.tables): "—" for no value, pipe tables with alignment."""
+    from safeguard_nn.common.tables import fmt, markdown_table
+
+    assert [fmt(None, ".3f"), fmt(math.nan, ".3f"), fmt(1.23456, ".3f"), fmt(2, "d")] == [
+        "—",
+        "—",
+        "1.235",
+        "2",
+    ]
+    assert markdown_table(["a", "b [m]"], "lr", [["x", fmt(0.5, ".2f")]]) == (
+        "| a | b [m] |\n| --- | ---: |\n| x | 0.50 |\n"
+    )
+    with pytest.raises(ValueError, match="align"):
+        markdown_table(["a"], "c", [])

@@ -15,10 +15,11 @@ import pytest
 import torch
 
 from safeguard_nn.config.build import build_scenarios, build_setup
+from safeguard_nn.errors import ConfigError
+from safeguard_nn.geometry.clearance import ENTRY_TOLERANCE_M, entered
 from safeguard_nn.saturation.laws import TanhSaturation
 from safeguard_nn.sim.solve import run_setup
 from safeguard_nn.studies.safety import (
-    ENTRY_TOLERANCE_M,
     count_entries,
     find_margin,
     simulate_clearance,
@@ -97,10 +98,24 @@ def test_margin_inflates_the_guidance_radius_only(tmp_path: Path) -> None:
     assert (c2 >= 2.0 - 1e-3).all() and c2.min() < 2.2
 
 
+def test_with_overrides_is_a_typed_replace(tmp_path: Path) -> None:
+    """Dotted keys on the typed config: a new config, the original unchanged, unknown keys fail."""
+    cfg = unicycle_file_cfg(tmp_path, step=0.1)
+    out = with_overrides(cfg, guidance__safety_margin_m=1.5, sim__compile=True)
+    assert type(out) is type(cfg) and out.guidance.safety_margin_m == 1.5 and out.sim.compile
+    assert cfg.guidance.safety_margin_m == 0.0 and not cfg.sim.compile
+    assert out.vehicle is cfg.vehicle  # untouched groups are shared
+    with pytest.raises(ConfigError, match="no field 'margin'"):
+        with_overrides(cfg, guidance__margin=1.0)
+
+
 def test_count_entries_and_tolerance() -> None:
     c = np.array([0.3, 0.0, -0.5 * ENTRY_TOLERANCE_M, -2 * ENTRY_TOLERANCE_M, math.nan])
     assert count_entries(c) == 2  # the deep one and NaN
-    assert count_entries(c, tolerance_m=0.0) == 3
+    # one definition (geometry.clearance.entered): the tolerance, not the sign, decides, so the
+    # clearance just below zero is not an entry although three values are below zero or NaN
+    assert entered(c).tolist() == [False, False, False, True, True]
+    assert int(np.sum(~(c >= 0.0))) == 3 and not entered(c[2:3]).any()
 
 
 def test_find_margin_grid_then_bisection() -> None:

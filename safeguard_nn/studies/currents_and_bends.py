@@ -12,11 +12,12 @@ evaluation starts, each in eight 0.5 m/s currents towards 0°, 45°, …, 315°)
 (default 2.2 and 3.5 m/s), and on the same starts in still water (``paper_eval``), side by side.
 
 ``curved``: on the bend set ``scenario=bend`` (``conf/encounters/bend.yaml``) the smallest safe a
-of tanh(B/a) by the bisection of :func:`safeguard_nn.studies.paper_comparison.find_a_min`, ten values
-a_k = a_min·(1 + 0.25 k), the *best safe tanh* (lowest total loss among the a values that never
-enter), and every model. Rows come from :func:`safeguard_nn.studies.paper_comparison.simulate_variant`
-(same columns and definitions as docs/paper_comparison.md). Further arguments are Hydra
-overrides of ``conf/evaluate.yaml`` (e.g. ``sim.horizon_s=60``).
+of tanh(B/a) by the bisection of :func:`safeguard_nn.studies.paper_comparison.tanh_a_min`, ten
+values a_k = a_min·(1 + 0.25 k), the *best safe tanh* (lowest total loss among the a values that
+never enter), and every model. Rows come from
+:func:`safeguard_nn.studies.paper_comparison.simulate_variant` (same columns and definitions as
+docs/paper_comparison.md). Further arguments are Hydra overrides of ``conf/evaluate.yaml``
+(e.g. ``sim.horizon_s=60``).
 """
 
 from __future__ import annotations
@@ -25,21 +26,29 @@ import argparse
 import json
 import math
 import os
+import random
 import sys
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import torch
-from hydra import compose, initialize_config_dir
-from omegaconf import DictConfig
 
 from safeguard_nn.common.files import atomic_write_text
+from safeguard_nn.common.rng import rng_state
+from safeguard_nn.common.tables import fmt, markdown_table
 from safeguard_nn.config.build import build_scenarios
-from safeguard_nn.config.schema import register_configs
-from safeguard_nn.saturation.checkpoint import load_saturation
+from safeguard_nn.config.compose import CONF_DIR, compose, to_typed
+from safeguard_nn.config.schema import EvaluateConfig
+from safeguard_nn.saturation.checkpoint import (
+    load_checkpoint,
+    load_saturation,
+    saturation_spec,
+    save_checkpoint,
+)
 from safeguard_nn.saturation.laws import TanhSaturation
-from safeguard_nn.studies.paper_comparison import a_values, find_a_min, simulate_variant
+from safeguard_nn.studies.paper_comparison import a_values, simulate_variant, tanh_a_min
 
 __all__ = [
     "bend_comparison",
@@ -50,15 +59,14 @@ __all__ = [
     "save_table",
 ]
 
-CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
 BASE_OVERRIDES = ("sim.compile=false", "logger.tensorboard=false", "logger.progress=false")
 
 
-def beyond_config(overrides: Sequence[str] = (), config_dir: str | Path = CONF_DIR) -> DictConfig:
-    """``conf/evaluate.yaml`` with ``overrides``, eager and without TensorBoard."""
-    register_configs()
-    with initialize_config_dir(config_dir=str(Path(config_dir).resolve()), version_base="1.3"):
-        return compose(config_name="evaluate", overrides=[*BASE_OVERRIDES, *overrides])
+def beyond_config(
+    overrides: Sequence[str] = (), config_dir: str | Path = CONF_DIR
+) -> EvaluateConfig:
+    """``conf/evaluate.yaml`` with ``overrides``, eager and without TensorBoard, typed."""
+    return to_typed(compose("evaluate", [*BASE_OVERRIDES, *overrides], config_dir), EvaluateConfig)
 
 
 def current_comparison(
@@ -66,20 +74,22 @@ def current_comparison(
 ) -> dict[str, Any]:
     """Every model (name → checkpoint) at every speed [m/s], in the currents and in still water.
 
+    Each set's config is composed once (``overrides`` apply to both); the speed is set with
+    :func:`dataclasses.replace`.
+
     Returns:
         ``{"meta": ..., "rows": [...]}``; each row is a :func:`simulate_variant` row plus
         ``set`` ("currents" or "still water") and ``speed_mps``.
     """
     rows: list[dict[str, Any]] = []
     meta: dict[str, Any] = {"models": dict(models), "speeds_mps": list(speeds)}
+    sets = {
+        "currents": beyond_config(["scenario=paper_eval_current", *overrides]),
+        "still water": beyond_config(["scenario=paper_eval_3_5", *overrides]),
+    }
     for speed in speeds:
-        for label, scenario in (
-            ("currents", "paper_eval_current"),
-            ("still water", "paper_eval_3_5"),
-        ):
-            cfg = beyond_config(
-                [f"scenario={scenario}", f"scenario.speed_mps={float(speed)}", *overrides]
-            )
+        for label, base in sets.items():
+            cfg = replace(base, scenario=replace(base.scenario, speed_mps=float(speed)))
             sc = build_scenarios(cfg)
             if label == "currents":
                 speeds_mps = sorted({round(float(v), 6) for v in sc.current.norm(dim=-1)})
@@ -110,12 +120,7 @@ def bend_comparison(
     """
     cfg = beyond_config(["scenario=bend", *overrides])
     sc = build_scenarios(cfg)
-
-    def clearance(a: float) -> float:
-        c = simulate_variant(cfg, sc, TanhSaturation(a), f"tanh a={a:.4g}").row["min_clearance_m"]
-        return math.nan if c is None else float(c)
-
-    a_min, history = find_a_min(clearance, *bracket)
+    a_min, history = tanh_a_min(cfg, sc, bracket)
     values = a_values(a_min, count, step)
     tanh = [simulate_variant(cfg, sc, TanhSaturation(a), f"tanh a={a:.4g} m").row for a in values]
     safe = [r for r in tanh if r["entered"] == 0 and r["loss_total"] is not None]
@@ -149,27 +154,17 @@ def fine_tune_start(source: str | Path, out: str | Path) -> Path:
     set with the configured schedule from its first iteration (the run's loss, best loss and
     learning rates start afresh; the network shape must match the config).
     """
-    import random
-
-    from safeguard_nn.saturation.checkpoint import load_checkpoint, save_checkpoint
-    from safeguard_nn.saturation.laws import NeuralSaturation
-
-    state = load_checkpoint(str(source))
-    spec = state["saturation"]
-    sat = NeuralSaturation(
-        a_max=float(spec["a_max"]),
-        hidden=tuple(int(h) for h in spec["hidden"]),
-        activations=tuple(str(a) for a in spec["activations"]),
-    ).to(torch.float64)
-    sat.load_state_dict(state["model"])
+    state = load_checkpoint(source)
+    sat = load_saturation(source)
     torch.manual_seed(0)
     random.seed(0)
     fresh = torch.optim.Adam(sat.parameters(), lr=1e-3).state_dict()
     new = {
         **state,
         "optimizer": fresh,
+        "saturation": saturation_spec(sat),
         "iteration": 0,
-        "rng": {"torch": torch.get_rng_state(), "python": random.getstate()},
+        "rng": rng_state(),
         "metrics": {},
         "best_loss": math.inf,
         "config": f"# fine-tuning start from {source}\n" + str(state.get("config", "")),
@@ -178,33 +173,41 @@ def fine_tune_start(source: str | Path, out: str | Path) -> Path:
     return Path(out)
 
 
-def _fmt(x: Any, spec: str) -> str:
-    return "—" if x is None else format(x, spec)
+#: The columns of :func:`markdown` after the leading ones (``set``, speed and variant for the
+#: currents; variant and a for the bend set).
+COLUMNS = (
+    "entered",
+    "min clearance [m]",
+    "total loss",
+    "max abs cross-track [m]",
+    "return time [s]",
+    "max abs turn rate [deg/s]",
+)
 
 
 def markdown(result: dict[str, Any]) -> str:
     """The rows of :func:`current_comparison` or :func:`bend_comparison` as a Markdown table."""
     rows = result["rows"]
     with_set = "set" in rows[0]
-    head = "| set | speed [m/s] | variant |" if with_set else "| variant | a [m] |"
-    head += (
-        " entered | min clearance [m] | total loss | max abs cross-track [m] | return time [s] "
-        "| max abs turn rate [deg/s] |\n"
+    lead, align = (
+        (("set", "speed [m/s]", "variant"), "lrl") if with_set else (("variant", "a [m]"), "lr")
     )
-    head += "| --- | ---: | --- |" if with_set else "| --- | ---: |"
-    head += " ---: | ---: | ---: | ---: | ---: | ---: |\n"
-    lines = []
+    cells = []
     for r in rows:
         name = r["variant"] + (" (best safe tanh)" if r.get("best") else "")
-        first = f"| {r['set']} | {r['speed_mps']:g} | {name} |" if with_set else f"| {name} |"
-        if not with_set:
-            first += f" {_fmt(r['a'], '.3f')} |"
-        lines.append(
-            f"{first} {r['entered']}/{r['scenarios']} | {_fmt(r['min_clearance_m'], '.3f')} "
-            f"| {_fmt(r['loss_total'], '.1f')} | {_fmt(r['max_abs_cross_track_m'], '.2f')} "
-            f"| {_fmt(r['return_time_s'], '.1f')} | {_fmt(r['max_abs_turn_rate_deg_s'], '.2f')} |"
+        first = [r["set"], f"{r['speed_mps']:g}", name] if with_set else [name, fmt(r["a"], ".3f")]
+        cells.append(
+            [
+                *first,
+                f"{r['entered']}/{r['scenarios']}",
+                fmt(r["min_clearance_m"], ".3f"),
+                fmt(r["loss_total"], ".1f"),
+                fmt(r["max_abs_cross_track_m"], ".2f"),
+                fmt(r["return_time_s"], ".1f"),
+                fmt(r["max_abs_turn_rate_deg_s"], ".2f"),
+            ]
         )
-    return head + "\n".join(lines) + "\n"
+    return markdown_table([*lead, *COLUMNS], align + "r" * len(COLUMNS), cells)
 
 
 def save_table(result: dict[str, Any], out_dir: str | Path, name: str) -> dict[str, Path]:

@@ -9,14 +9,14 @@
   (:func:`~safeguard_nn.scenarios.sets.paper_training_set`).
 - :func:`figure_4`: the learned σ over B and the angle of z_obs (:func:`plot_sigma_surface`).
 - :func:`figure_comparison`: Figs. 5–6 from a
-  :class:`~safeguard_nn.studies.paper_comparison.ComparisonResult`.
+  :class:`~safeguard_nn.studies.results.ComparisonResult` (plain data, so this module and
+  :mod:`~safeguard_nn.studies.paper_comparison` do not import each other).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
 
 import matplotlib
 
@@ -32,9 +32,7 @@ from safeguard_nn.guidance import barrier, in_nominal_set, obstacle_direction
 from safeguard_nn.plotting.plots import plot_sigma_surface, plot_trajectories
 from safeguard_nn.saturation.laws import Saturation, TanhSaturation
 from safeguard_nn.scenarios.sets import PAPER_OBSTACLE, paper_training_set
-
-if TYPE_CHECKING:
-    from safeguard_nn.studies.paper_comparison import ComparisonResult
+from safeguard_nn.studies.results import ComparisonResult
 
 __all__ = ["figure_1", "figure_2", "figure_3", "figure_4", "figure_comparison"]
 

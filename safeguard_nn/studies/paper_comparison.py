@@ -8,7 +8,10 @@ nine training starts at that speed, Otter):
    keeps σ(B) nearer 0 for B < 0, so the safeguard turns away earlier). The bisection keeps a
    bracket [a_lo, a_hi] with clearance(a_lo) < 0 ≤ clearance(a_hi) and stops when
    clearance(a_hi) ∈ [0, ``clearance_tol_m``] (1 cm) or a_hi − a_lo < ``a_tol_m`` (1 mm);
-   a_min = a_hi, so a_min is always a safe value.
+   a_min = a_hi, so a_min is always a safe value. The search is the package's one bisection,
+   :func:`safeguard_nn.studies.bisection.smallest_safe`; :func:`tanh_a_min` runs it on a
+   config and a scenario set (also for the bend set of
+   :mod:`~safeguard_nn.studies.currents_and_bends`).
 2. Ten values from a_min upwards with the spacing ``a_k = a_min·(1 + k·step)``, k = 0 … 9,
    ``step = 0.25`` by default (a_min … 3.25·a_min).
 3. Every tanh variant and the learned σ are simulated on the same scenarios and scored with
@@ -30,23 +33,26 @@ import math
 import os
 import sys
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
+import matplotlib.pyplot as plt
 import torch
-from hydra import compose, initialize_config_dir
-from omegaconf import DictConfig
 
 from safeguard_nn.common.files import atomic_write_bytes, atomic_write_text
+from safeguard_nn.common.tables import fmt
+from safeguard_nn.common.tables import markdown_table as pipe_table
 from safeguard_nn.config.build import build_loss_weights, build_scenarios, build_setup
-from safeguard_nn.config.schema import register_configs
+from safeguard_nn.config.compose import CONF_DIR, compose, to_typed
+from safeguard_nn.config.schema import EvaluateConfig, RunConfig
 from safeguard_nn.evaluation.evaluator import trajectory_arrays
 from safeguard_nn.saturation.checkpoint import load_saturation
 from safeguard_nn.saturation.laws import Saturation, TanhSaturation
 from safeguard_nn.scenarios.sets import ScenarioSet
-from safeguard_nn.scoring.metrics import Array, scenario_metrics, summarize
+from safeguard_nn.scoring.metrics import scenario_metrics, summarize
 from safeguard_nn.sim.solve import run_setup
+from safeguard_nn.studies.bisection import smallest_safe
+from safeguard_nn.studies.figures import figure_comparison
+from safeguard_nn.studies.results import ComparisonResult, VariantResult
 
 __all__ = [
     "ComparisonResult",
@@ -58,50 +64,14 @@ __all__ = [
     "paper_comparison",
     "save_comparison",
     "simulate_variant",
+    "tanh_a_min",
 ]
-
-CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
-
-
-@dataclass
-class VariantResult:
-    """One simulated variant: its table row and its ``trajectories.npz`` arrays."""
-
-    row: dict[str, Any]
-    arrays: dict[str, Array]
-
-
-@dataclass
-class ComparisonResult:
-    """Outcome of :func:`paper_comparison`.
-
-    Attributes:
-        speed_mps: the steady surge speed [m/s].
-        a_min: the smallest safe a found by bisection [m].
-        a_values: the ten (or ``count``) a values [m].
-        bisection: every bisection evaluation ``{"a": m, "min_clearance_m": m}`` in order.
-        tanh: one :class:`VariantResult` per a value.
-        learned: the learned σ's result.
-    """
-
-    speed_mps: float
-    a_min: float
-    a_values: list[float]
-    bisection: list[dict[str, float]]
-    tanh: list[VariantResult]
-    learned: VariantResult
-    meta: dict[str, Any] = field(default_factory=dict)
-
-    def rows(self) -> list[dict[str, Any]]:
-        """The table rows: the tanh variants in order of a, then the learned σ."""
-        return [v.row for v in self.tanh] + [self.learned.row]
 
 
 def comparison_config(
     speed_mps: float, overrides: Sequence[str] = (), config_dir: str | Path = CONF_DIR
-) -> DictConfig:
-    """``conf/evaluate.yaml`` on the paper's evaluation set at ``speed_mps`` [m/s], eager."""
-    register_configs()
+) -> EvaluateConfig:
+    """``conf/evaluate.yaml`` on the paper's evaluation set at ``speed_mps`` [m/s], eager, typed."""
     base = [
         "scenario=paper_eval_3_5",
         f"scenario.speed_mps={float(speed_mps)}",
@@ -109,12 +79,11 @@ def comparison_config(
         "logger.tensorboard=false",
         "logger.progress=false",
     ]
-    with initialize_config_dir(config_dir=str(Path(config_dir).resolve()), version_base="1.3"):
-        return compose(config_name="evaluate", overrides=base + list(overrides))
+    return to_typed(compose("evaluate", [*base, *overrides], config_dir), EvaluateConfig)
 
 
 def simulate_variant(
-    cfg: DictConfig, scenarios: ScenarioSet, saturation: Saturation, name: str
+    cfg: RunConfig, scenarios: ScenarioSet, saturation: Saturation, name: str
 ) -> VariantResult:
     """Simulate ``saturation`` on ``scenarios`` and summarise it as one table row.
 
@@ -127,7 +96,7 @@ def simulate_variant(
     setup = build_setup(cfg, scenarios=scenarios, saturation=saturation.to(torch.float64))
     with torch.no_grad():
         traj = run_setup(setup)
-    arrays = trajectory_arrays(traj, setup.scenarios, str(cfg.vehicle.name))
+    arrays = trajectory_arrays(traj, setup.scenarios, cfg.vehicle.name)
     s = summarize(scenario_metrics(arrays, build_loss_weights(cfg)))
     a = float(saturation.a) if isinstance(saturation, TanhSaturation) else None
     row = {
@@ -169,31 +138,34 @@ def find_a_min(
     Raises:
         RuntimeError: no safe a found within ``max_evaluations``.
     """
-    history: list[dict[str, float]] = []
+    search = smallest_safe(
+        lambda a: float(clearance(a)),
+        lambda c: c >= 0,  # NaN is unsafe
+        a_lo,
+        a_hi,
+        a_tol_m,
+        good_enough=lambda c: c <= clearance_tol_m,
+        max_evaluations=max_evaluations,
+        name="find_a_min",
+    )
+    assert search.value is not None  # smallest_safe always ends on a safe value
+    return search.value, [{"a": a, "min_clearance_m": c} for a, c in search.history]
 
-    def f(a: float) -> float:
-        if len(history) >= max_evaluations:
-            raise RuntimeError(f"find_a_min: no result within {max_evaluations} evaluations")
-        c = float(clearance(a))
-        history.append({"a": a, "min_clearance_m": c})
-        return c
 
-    c_hi = f(a_hi)
-    while not c_hi >= 0:  # also NaN
-        a_lo, a_hi = a_hi, 2 * a_hi
-        c_hi = f(a_hi)
-    while f(a_lo) >= 0:
-        if a_lo < a_tol_m:
-            return a_lo, history
-        a_hi, c_hi, a_lo = a_lo, history[-1]["min_clearance_m"], a_lo / 2
-    while c_hi > clearance_tol_m and a_hi - a_lo >= a_tol_m:
-        mid = 0.5 * (a_lo + a_hi)
-        c = f(mid)
-        if c >= 0:
-            a_hi, c_hi = mid, c
-        else:
-            a_lo = mid
-    return a_hi, history
+def tanh_a_min(
+    cfg: RunConfig,
+    scenarios: ScenarioSet,
+    bracket: tuple[float, float] = (1.0, 8.0),
+    clearance_tol_m: float = 0.01,
+    a_tol_m: float = 1e-3,
+) -> tuple[float, list[dict[str, float]]]:
+    """:func:`find_a_min` of tanh(B/a) on ``scenarios`` (clearances of :func:`simulate_variant`)."""
+
+    def clearance(a: float) -> float:
+        row = simulate_variant(cfg, scenarios, TanhSaturation(a), f"tanh a={a:.4g}").row
+        return math.nan if row["min_clearance_m"] is None else float(row["min_clearance_m"])
+
+    return find_a_min(clearance, *bracket, clearance_tol_m, a_tol_m)
 
 
 def a_values(a_min: float, count: int = 10, step: float = 0.25) -> list[float]:
@@ -227,12 +199,7 @@ def paper_comparison(
     if scenarios is not None:
         sc = sc.subset(list(scenarios))
 
-    def clearance(a: float) -> float:
-        row = simulate_variant(cfg, sc, TanhSaturation(a), f"tanh a={a:.4g}").row
-        c = row["min_clearance_m"]
-        return math.nan if c is None else float(c)
-
-    a_min, history = find_a_min(clearance, *bracket, clearance_tol_m, a_tol_m)
+    a_min, history = tanh_a_min(cfg, sc, bracket, clearance_tol_m, a_tol_m)
     values = a_values(a_min, count, step)
     tanh = [simulate_variant(cfg, sc, TanhSaturation(a), f"tanh a={a:.4g} m") for a in values]
     learned = simulate_variant(cfg, sc, load_saturation(str(checkpoint)), "learned σ_φ")
@@ -240,7 +207,7 @@ def paper_comparison(
         "speed_mps": speed_mps,
         "scenario_set": sc.name,
         "scenarios": len(sc),
-        "vehicle": str(cfg.vehicle.name),
+        "vehicle": cfg.vehicle.name,
         "horizon_s": float(cfg.sim.horizon_s),
         "checkpoint": str(checkpoint),
         "spacing": f"a_k = a_min*(1 + {step:g}*k), k = 0..{count - 1}",
@@ -250,25 +217,35 @@ def paper_comparison(
     return ComparisonResult(speed_mps, a_min, values, history, tanh, learned, meta)
 
 
-def _fmt(x: Any, spec: str) -> str:
-    return "—" if x is None else format(x, spec)
+#: The columns of :func:`markdown_table` (units in the header) and their alignment.
+HEADER = (
+    "variant",
+    "a [m]",
+    "total loss",
+    "max abs cross-track [m]",
+    "return time [s]",
+    "min clearance [m]",
+    "max abs turn rate [deg/s]",
+    "entered",
+)
 
 
 def markdown_table(result: ComparisonResult) -> str:
     """The comparison as a Markdown table (one row per variant, units in the header)."""
-    head = (
-        "| variant | a [m] | total loss | max abs cross-track [m] | return time [s] "
-        "| min clearance [m] | max abs turn rate [deg/s] | entered |\n"
-        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n"
-    )
-    lines = [
-        f"| {r['variant']} | {_fmt(r['a'], '.3f')} | {_fmt(r['loss_total'], '.1f')} "
-        f"| {_fmt(r['max_abs_cross_track_m'], '.2f')} | {_fmt(r['return_time_s'], '.1f')} "
-        f"| {_fmt(r['min_clearance_m'], '.3f')} | {_fmt(r['max_abs_turn_rate_deg_s'], '.2f')} "
-        f"| {r['entered']}/{r['scenarios']} |"
+    rows = [
+        [
+            r["variant"],
+            fmt(r["a"], ".3f"),
+            fmt(r["loss_total"], ".1f"),
+            fmt(r["max_abs_cross_track_m"], ".2f"),
+            fmt(r["return_time_s"], ".1f"),
+            fmt(r["min_clearance_m"], ".3f"),
+            fmt(r["max_abs_turn_rate_deg_s"], ".2f"),
+            f"{r['entered']}/{r['scenarios']}",
+        ]
         for r in result.rows()
     ]
-    return head + "\n".join(lines) + "\n"
+    return pipe_table(HEADER, "lrrrrrrr", rows)
 
 
 def _json(result: ComparisonResult) -> str:
@@ -284,10 +261,6 @@ def _json(result: ComparisonResult) -> str:
 
 def save_comparison(result: ComparisonResult, out_dir: str | Path) -> dict[str, Path]:
     """Write ``comparison_<speed>.{json,md,png,pdf}`` into ``out_dir``; returns name → path."""
-    import matplotlib.pyplot as plt
-
-    from safeguard_nn.studies.figures import figure_comparison
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     stem = f"comparison_{str(result.speed_mps).replace('.', '_')}"
@@ -295,10 +268,10 @@ def save_comparison(result: ComparisonResult, out_dir: str | Path) -> dict[str, 
     atomic_write_text(files["json"], _json(result))
     atomic_write_text(files["md"], markdown_table(result))
     fig = figure_comparison(result)
-    for fmt in ("png", "pdf"):
+    for kind in ("png", "pdf"):
         buf = io.BytesIO()
-        fig.savefig(buf, format=fmt, dpi=150, bbox_inches="tight")
-        atomic_write_bytes(files[fmt], buf.getvalue())
+        fig.savefig(buf, format=kind, dpi=150, bbox_inches="tight")
+        atomic_write_bytes(files[kind], buf.getvalue())
     plt.close(fig)
     return files
 

@@ -1,20 +1,23 @@
 """Safety checks on large random encounter sets: chunked simulation, clearance, margin search.
 
-The building blocks of :mod:`safeguard_nn.studies.safety_report` (``python -m safeguard_nn.studies.safety_report``,
-docs/safety.md):
+The building blocks of :mod:`safeguard_nn.studies.safety_report`
+(``python -m safeguard_nn.studies.safety_report``, docs/safety.md):
 
 - :func:`simulate_clearance` simulates a :class:`~safeguard_nn.scenarios.sets.ScenarioSet` in chunks
   through the library's normal path (:func:`~safeguard_nn.config.build.build_setup` +
   :func:`~safeguard_nn.sim.solve.run_setup`) and keeps, per scenario, only the minimum clearance
   over the output samples, its time and whether the vehicle passed all its obstacles.
 - **Clearance** is min over samples and obstacles of |p − p_o| − r with the **true** radius r of
-  ``scenarios.obstacles`` (:func:`safeguard_nn.geometry.clearance.clearance`); ``guidance.safety_margin_m``
-  only inflates the radius inside the guidance law (:mod:`safeguard_nn.guidance.law`).
+  ``scenarios.obstacles`` (:func:`safeguard_nn.geometry.clearance.clearance`);
+  ``guidance.safety_margin_m`` only inflates the radius inside the guidance law
+  (:mod:`safeguard_nn.guidance.law`).
 - An **entry** is a clearance below ``−ENTRY_TOLERANCE_M`` (1 µm): the fixed-step rk4 solution of
   a vehicle that slides along an obstacle's boundary (B → 0⁻, which Theorem 2 allows) leaves the
   disc by O(h⁴) (measured 4.3e-7 m at h = 0.02 s, 2.5e-8 m at 0.01 s, 1.4e-9 m at 0.005 s).
 - :func:`find_margin` searches the smallest guidance margin with zero entries (grid, then
-  bisection).
+  bisection: :func:`safeguard_nn.studies.bisection.smallest_safe_on_grid`).
+- :func:`with_overrides` varies a typed config by dotted keys (:func:`dataclasses.replace`,
+  :mod:`safeguard_nn.config.replace`).
 """
 
 from __future__ import annotations
@@ -24,19 +27,21 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import torch
 from numpy.typing import NDArray
-from omegaconf import DictConfig, OmegaConf
 
 from safeguard_nn.config.build import build_setup
+from safeguard_nn.config.replace import replace_paths
+from safeguard_nn.config.schema import RunConfig
 from safeguard_nn.geometry.clearance import ENTRY_TOLERANCE_M, clearance, entered
 from safeguard_nn.geometry.plane import ssa
 from safeguard_nn.saturation.laws import Saturation
 from safeguard_nn.scenarios.sets import ScenarioSet
 from safeguard_nn.sim.solve import run_setup
+from safeguard_nn.studies.bisection import smallest_safe_on_grid
 
 log = logging.getLogger(__name__)
 
@@ -56,6 +61,7 @@ __all__ = [
 
 
 FloatArray = NDArray[np.float64]
+C = TypeVar("C", bound=RunConfig)
 
 
 @dataclass
@@ -87,16 +93,13 @@ def count_entries(min_clearance_m: FloatArray) -> int:
     return int(np.sum(entered(np.asarray(min_clearance_m, dtype=np.float64))))
 
 
-def with_overrides(cfg: DictConfig, **keys: float | int | bool | str | None) -> DictConfig:
-    """A copy of ``cfg`` with dotted keys set, e.g. ``{"guidance.safety_margin_m": 1.0}``.
+def with_overrides(cfg: C, **keys: float | int | bool | str | None) -> C:
+    """A copy of the typed ``cfg`` with dotted keys set, e.g. ``guidance.safety_margin_m``.
 
-    Keyword names use ``__`` for the dot: ``with_overrides(cfg, guidance__safety_margin_m=1)``.
+    Keyword names use ``__`` for the dot: ``with_overrides(cfg, guidance__safety_margin_m=1.0)``
+    is ``replace(cfg, guidance=replace(cfg.guidance, safety_margin_m=1.0))``.
     """
-    out = cfg.copy()
-    OmegaConf.set_struct(out, False)
-    for key, value in keys.items():
-        OmegaConf.update(out, key.replace("__", "."), value, merge=False)
-    return out
+    return replace_paths(cfg, {key.replace("__", "."): value for key, value in keys.items()})
 
 
 def obstacle_progress(scenarios: ScenarioSet) -> torch.Tensor:
@@ -115,7 +118,7 @@ def obstacle_progress(scenarios: ScenarioSet) -> torch.Tensor:
 
 
 def simulate_clearance(
-    cfg: DictConfig,
+    cfg: RunConfig,
     scenarios: ScenarioSet,
     saturation: Saturation,
     chunk: int = 500,
@@ -123,7 +126,7 @@ def simulate_clearance(
     """Simulate ``scenarios`` with ``saturation`` in chunks and keep the clearance figures.
 
     Args:
-        cfg: a composed ``conf/evaluate.yaml`` (vehicle, guidance incl. the margin, sim).
+        cfg: a typed ``conf/evaluate.yaml`` (vehicle, guidance incl. the margin, sim).
         scenarios: the S scenarios.
         saturation: σ (used for every chunk).
         chunk: scenarios per simulated batch (bounds memory: the trajectory of a chunk holds
@@ -250,31 +253,17 @@ def find_margin(
         tol_m: bracket width at which the bisection stops [m].
         max_evaluations: bound on the calls of ``evaluate``.
     """
-    history: list[dict[str, float]] = []
 
-    def f(m: float) -> int:
-        if len(history) >= max_evaluations:
-            raise RuntimeError(f"find_margin: no result within {max_evaluations} evaluations")
+    def f(m: float) -> tuple[int, float]:
         entries, c = evaluate(m)
-        history.append({"margin_m": m, "entries": int(entries), "min_clearance_m": float(c)})
         log.info("margin %.4g m: %d entries, min clearance %.4g m", m, entries, c)
-        return int(entries)
+        return int(entries), float(c)
 
-    lo: float | None = None
-    hi: float | None = None
-    for m in sorted(float(g) for g in grid):
-        if f(m) == 0:
-            hi = m
-            break
-        lo = m
-    if hi is None:
-        return MarginSearch(None, lo, history)
-    if lo is None:
-        return MarginSearch(hi, None, history)
-    while hi - lo >= tol_m:
-        mid = 0.5 * (lo + hi)
-        if f(mid) == 0:
-            hi = mid
-        else:
-            lo = mid
-    return MarginSearch(hi, lo, history)
+    search = smallest_safe_on_grid(
+        f, lambda r: r[0] == 0, grid, tol_m, max_evaluations, name="find_margin"
+    )
+    history: list[dict[str, float]] = [
+        {"margin_m": m, "entries": entries, "min_clearance_m": c}
+        for m, (entries, c) in search.history
+    ]
+    return MarginSearch(search.value, search.lower, history)

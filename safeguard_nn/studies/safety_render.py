@@ -14,14 +14,29 @@ from typing import Any
 import numpy as np
 
 from safeguard_nn.common.files import atomic_write_bytes, atomic_write_text
+from safeguard_nn.common.tables import fmt, table_lines
 
 __all__ = ["FILES", "markdown_report", "save_report"]
 
 FILES = ("report.json", "report.md", "clearance_histogram.png")
 
 
-def _g(x: Any, spec: str = ".3g") -> str:
-    return "—" if x is None else format(x, spec)
+#: The columns of the report's tables.
+UNICYCLE_COLUMNS = (
+    "network",
+    "entries",
+    "clearance < 0",
+    "min clearance [m]",
+    "max excursion at h/2 [m]",
+    "passed all obstacles",
+    "wall [s]",
+)
+WORST_COLUMNS = (
+    *("label", "path", "obstacles", "radii [m]", "start offset [m]", "heading offset [deg]"),
+    *("speed [m/s]", "surge force [N]", "current [m/s]", "current dir [deg]"),
+    *("min clearance [m]", "at t [s]"),
+)
+MARGIN_COLUMNS = ("round", "margin [m]", "entries among the candidates", "min clearance [m]")
 
 
 def markdown_report(p: dict[str, Any]) -> str:
@@ -34,17 +49,23 @@ def markdown_report(p: dict[str, Any]) -> str:
         f"## Unicycle: {st['unicycle_count']} random encounters, "
         f"T = {st['unicycle_horizon_s']:g} s, "
         f"rk4 h = {st['unicycle_step_s']:g} s\n",
-        "| network | entries | clearance < 0 | min clearance [m] | max excursion at h/2 [m] "
-        "| passed all obstacles | wall [s] |",
-        "| --- | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
-    for r in p.get("unicycle", []):
-        ref = r["refinement"] or {}
-        out.append(
-            f"| {r['network']} | {r['entries']} | {r['below_zero']} | {r['min_clearance_m']:.3g} "
-            f"| {_g(ref.get('max_excursion_half_step_m'))} | {r['passed_all_obstacles']} "
-            f"| {r['wall_s']:.0f} |"
-        )
+    out += table_lines(
+        UNICYCLE_COLUMNS,
+        "lrrrrrr",
+        (
+            [
+                r["network"],
+                r["entries"],
+                r["below_zero"],
+                f"{r['min_clearance_m']:.3g}",
+                fmt((r["refinement"] or {}).get("max_excursion_half_step_m")),
+                r["passed_all_obstacles"],
+                f"{r['wall_s']:.0f}",
+            ]
+            for r in p.get("unicycle", [])
+        ),
+    )
     if not p["meta"].get("complete", True):
         out.insert(1, "**Partial report: the run has not finished.**\n")
     if "otter" not in p:
@@ -58,41 +79,53 @@ def markdown_report(p: dict[str, Any]) -> str:
         f"min clearance {o['min_clearance_m']:.3f} m; "
         f"median {o['clearance_quantiles_m']['p50']:.3f} m; passed all obstacles: "
         f"{o['passed_all_obstacles']}; wall {o['wall_s']:.0f} s.\n",
-        "| label | path | obstacles | radii [m] | start offset [m] | heading offset [deg] "
-        "| speed [m/s] | surge force [N] | current [m/s] | current dir [deg] | min clearance [m] "
-        "| at t [s] |",
-        "| --- | --- | ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
-    for w in o["worst"]:
-        radii = ", ".join(f"{x:.2f}" for x in w["radii_m"])
-        out.append(
-            f"| {w['label']} | {w['path']} | {w['obstacles']} | {radii} "
-            f"| {w['start_offset_m']:.2f} "
-            f"| {w['heading_offset_deg']:.1f} | {w['speed_mps']:.2f} | {w['surge_force_n']:.1f} "
-            f"| {w['current_mps']:.2f} | {w['current_direction_deg']:.0f} "
-            f"| {w['min_clearance_m']:.3f} | {w['time_s']:.1f} |"
-        )
+    out += table_lines(
+        WORST_COLUMNS,
+        "llrl" + "r" * 8,
+        (
+            [
+                w["label"],
+                w["path"],
+                w["obstacles"],
+                ", ".join(f"{x:.2f}" for x in w["radii_m"]),
+                f"{w['start_offset_m']:.2f}",
+                f"{w['heading_offset_deg']:.1f}",
+                f"{w['speed_mps']:.2f}",
+                f"{w['surge_force_n']:.1f}",
+                f"{w['current_mps']:.2f}",
+                f"{w['current_direction_deg']:.0f}",
+                f"{w['min_clearance_m']:.3f}",
+                f"{w['time_s']:.1f}",
+            ]
+            for w in o["worst"]
+        ),
+    )
     out += ["\n## Guidance margin (`guidance.safety_margin_m`, guidance radius only)\n"]
     if m is None:
         return "\n".join(out) + "\n"
     if m["margin_m"] is not None:
         out.append(
             f"Smallest margin with zero entries: **{m['margin_m']:.3f} m** (entries at "
-            f"{_g(m['largest_unsafe_m'], '.3f')} m); min clearance with it "
+            f"{fmt(m['largest_unsafe_m'], '.3f')} m); min clearance with it "
             f"{m['min_clearance_m']:.3f} m (true radius), verified on all {o['encounters']}.\n"
         )
     else:
         out.append("No margin of the grid removes every entry (see the evaluations below).\n")
-    out += [
-        "| round | margin [m] | entries among the candidates | min clearance [m] |",
-        "| ---: | ---: | ---: | ---: |",
-    ]
-    for k, rnd in enumerate(m["rounds"]):
-        for h in rnd["history"]:
-            out.append(
-                f"| {k} | {h['margin_m']:.3f} | {h['entries']}/{rnd['candidates']} "
-                f"| {h['min_clearance_m']:.3f} |"
-            )
+    out += table_lines(
+        MARGIN_COLUMNS,
+        "rrrr",
+        (
+            [
+                k,
+                f"{h['margin_m']:.3f}",
+                f"{h['entries']}/{rnd['candidates']}",
+                f"{h['min_clearance_m']:.3f}",
+            ]
+            for k, rnd in enumerate(m["rounds"])
+            for h in rnd["history"]
+        ),
+    )
     return "\n".join(out) + "\n"
 
 

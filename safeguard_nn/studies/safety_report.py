@@ -31,21 +31,19 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, replace
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
-from hydra import compose, initialize_config_dir
-from omegaconf import DictConfig
 
 from safeguard_nn.config.build import build_scenarios
-from safeguard_nn.config.schema import register_configs
+from safeguard_nn.config.compose import compose, to_typed
+from safeguard_nn.config.schema import EvaluateConfig, RunConfig
+from safeguard_nn.geometry.clearance import ENTRY_TOLERANCE_M, entered
 from safeguard_nn.saturation.checkpoint import load_saturation
 from safeguard_nn.saturation.laws import NeuralSaturation, Saturation
 from safeguard_nn.scenarios.sets import ScenarioSet
 from safeguard_nn.studies.safety import (
-    ENTRY_TOLERANCE_M,
     ClearanceResult,
     count_entries,
     find_margin,
@@ -69,7 +67,6 @@ __all__ = [
     "unicycle_section",
 ]
 
-CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
 #: The margin search lists the entering encounters' labels when there are at most this many.
 MAX_LISTED = 25
 
@@ -120,9 +117,8 @@ QUICK = ReportSettings(
 
 def report_config(
     vehicle: str, count: int, s: ReportSettings, step_s: float, horizon_s: float
-) -> DictConfig:
+) -> EvaluateConfig:
     """``conf/evaluate.yaml``: ``count`` random encounters of ``vehicle``, a sample per step."""
-    register_configs()
     current = s.current_speed_max if vehicle == "otter" else 0.0
     seed = s.seed if vehicle == "unicycle" else s.seed + 1
     base = [
@@ -140,8 +136,7 @@ def report_config(
         "logger.tensorboard=false",
         "logger.progress=false",
     ]
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        return compose(config_name="evaluate", overrides=base + list(s.overrides))
+    return to_typed(compose("evaluate", [*base, *s.overrides]), EvaluateConfig)
 
 
 def unicycle_section(
@@ -185,7 +180,7 @@ def unicycle_section(
 
 
 def _refine(
-    s: ReportSettings, cfg: DictConfig, sc: ScenarioSet, sat: Saturation, r: ClearanceResult
+    s: ReportSettings, cfg: RunConfig, sc: ScenarioSet, sat: Saturation, r: ClearanceResult
 ) -> dict[str, Any] | None:
     """Re-simulate the deepest sub-zero clearances at h/2 (rk4 error shrinks ≈ 16×)."""
     neg = np.flatnonzero(r.min_clearance_m < 0)
@@ -214,7 +209,7 @@ def _refine(
 
 def otter_section(
     s: ReportSettings, sat: Saturation
-) -> tuple[dict[str, Any], ClearanceResult, DictConfig, ScenarioSet]:
+) -> tuple[dict[str, Any], ClearanceResult, EvaluateConfig, ScenarioSet]:
     """The Otter with ``sat`` on the random set with currents: statistics and the 5 worst."""
     cfg = report_config("otter", s.otter_count, s, s.otter_step_s, s.otter_horizon_s)
     sc = build_scenarios(cfg)
@@ -228,7 +223,7 @@ def otter_section(
 
 def _margin_evaluator(
     s: ReportSettings,
-    cfg: DictConfig,
+    cfg: RunConfig,
     sub: ScenarioSet,
     sat: Saturation,
     clearance_at_zero: np.ndarray,
@@ -242,7 +237,7 @@ def _margin_evaluator(
         else:
             margin_cfg = with_overrides(cfg, guidance__safety_margin_m=m)
             c = simulate_clearance(margin_cfg, sub, sat, s.otter_chunk).min_clearance_m
-        bad = np.flatnonzero(~(c >= -ENTRY_TOLERANCE_M))
+        bad = np.flatnonzero(entered(c))
         if bad.size <= MAX_LISTED:
             entering[m] = [sub.labels[int(k)] for k in bad]
         return count_entries(c), float(c.min())
@@ -251,7 +246,7 @@ def _margin_evaluator(
 
 
 def margin_section(
-    s: ReportSettings, cfg: DictConfig, sc: ScenarioSet, sat: Saturation, base: ClearanceResult
+    s: ReportSettings, cfg: RunConfig, sc: ScenarioSet, sat: Saturation, base: ClearanceResult
 ) -> dict[str, Any]:
     """Smallest guidance margin with zero Otter entries on ``sc`` (module docstring, step 3)."""
     if base.entries == 0:
@@ -264,7 +259,7 @@ def margin_section(
             "rounds": [],
         }
     cand = set(np.flatnonzero(base.min_clearance_m < s.candidate_m).tolist())
-    cand |= set(np.flatnonzero(base.min_clearance_m < -ENTRY_TOLERANCE_M).tolist())
+    cand |= set(np.flatnonzero(entered(base.min_clearance_m)).tolist())
     rounds: list[dict[str, Any]] = []
     for _ in range(3):
         idx = sorted(cand)
@@ -284,7 +279,7 @@ def margin_section(
             with_overrides(cfg, guidance__safety_margin_m=search.margin_m), sc, sat, s.otter_chunk
         )
         entry["verification"] = summary_stats(full)
-        new = set(np.flatnonzero(full.min_clearance_m < -ENTRY_TOLERANCE_M).tolist()) - cand
+        new = set(np.flatnonzero(entered(full.min_clearance_m)).tolist()) - cand
         if full.entries == 0 or not new:
             break
         cand |= new

@@ -14,17 +14,15 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import os
 import sys
 from typing import Any
 
 import torch
-from hydra import compose, initialize_config_dir
-from omegaconf import DictConfig
 
 from safeguard_nn.config.build import build_loss_weights, build_setup
-from safeguard_nn.config.schema import register_configs
-from safeguard_nn.geometry.clearance import min_clearance
+from safeguard_nn.config.compose import CONF_DIR, compose, to_typed
+from safeguard_nn.config.schema import RunConfig
+from safeguard_nn.geometry.clearance import entered, min_clearance
 from safeguard_nn.saturation.checkpoint import load_saturation
 from safeguard_nn.saturation.laws import Saturation, TanhSaturation
 from safeguard_nn.scoring.loss import evaluate_loss
@@ -34,7 +32,7 @@ log = logging.getLogger(__name__)
 __all__ = ["compare", "score"]
 
 
-def score(cfg: DictConfig, saturation: Saturation) -> dict[str, float]:
+def score(cfg: RunConfig, saturation: Saturation) -> dict[str, float]:
     """Total loss, its parts, min clearance and entries of ``saturation`` on ``cfg``'s scenarios."""
     setup = build_setup(cfg, saturation=saturation.to(torch.float64))
     with torch.no_grad():
@@ -46,11 +44,11 @@ def score(cfg: DictConfig, saturation: Saturation) -> dict[str, float]:
         "loss_turn_rate": float(lb.turn_rate.sum()),
         "loss_entry": float(lb.entry.sum()),
         "min_clearance_m": float(clear.min()),
-        "entered": int((clear < 0).sum()),
+        "entered": int(entered(clear).sum()),
     }
 
 
-def compare(cfg: DictConfig, checkpoint: str, a_values: list[float]) -> list[dict[str, Any]]:
+def compare(cfg: RunConfig, checkpoint: str, a_values: list[float]) -> list[dict[str, Any]]:
     """Rows for the trained model and for tanh(B/a) for every a (same cfg, same loss)."""
     rows: list[dict[str, Any]] = [{"variant": "learned", **score(cfg, load_saturation(checkpoint))}]
     for a in a_values:
@@ -59,16 +57,14 @@ def compare(cfg: DictConfig, checkpoint: str, a_values: list[float]) -> list[dic
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     parser.add_argument("--checkpoint", default="pretrained/paper_otter.ckpt")
     parser.add_argument("--a", type=float, nargs="+", default=[2, 3, 4, 5, 6, 7, 8, 9, 10, 12])
-    parser.add_argument("--config-dir", default="conf")
+    parser.add_argument("--config-dir", default=str(CONF_DIR))
     parser.add_argument("--json", action="store_true", help="print one JSON list instead")
     parser.add_argument("overrides", nargs="*")
     args = parser.parse_args(argv)
-    register_configs()
-    with initialize_config_dir(config_dir=os.path.abspath(args.config_dir), version_base="1.3"):
-        cfg = compose(config_name="train", overrides=args.overrides)
+    cfg = to_typed(compose("train", args.overrides, args.config_dir))
     rows = compare(cfg, args.checkpoint, args.a)
     if args.json:
         sys.stdout.write(json.dumps(rows, indent=1) + "\n")
