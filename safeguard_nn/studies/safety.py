@@ -46,7 +46,6 @@ from safeguard_nn.studies.bisection import smallest_safe_on_grid
 log = logging.getLogger(__name__)
 
 __all__ = [
-    "ENTRY_TOLERANCE_M",
     "ClearanceResult",
     "MarginSearch",
     "count_entries",
