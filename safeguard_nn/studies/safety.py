@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 from safeguard_nn.config.build import build_setup
 from safeguard_nn.config.replace import replace_paths
 from safeguard_nn.config.schema import RunConfig
-from safeguard_nn.geometry.clearance import ENTRY_TOLERANCE_M, clearance, entered
+from safeguard_nn.geometry.clearance import clearance, entered
 from safeguard_nn.geometry.plane import ssa
 from safeguard_nn.saturation.laws import Saturation
 from safeguard_nn.scenarios.sets import ScenarioSet
