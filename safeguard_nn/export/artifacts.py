@@ -39,7 +39,11 @@ from safeguard_nn.export.function import (
 )
 from safeguard_nn.export.onnx_format import ONNX_OPSET, onnx_bytes
 from safeguard_nn.guidance.law import GuidanceParameters
-from safeguard_nn.saturation.checkpoint import load_checkpoint, load_saturation
+from safeguard_nn.saturation.checkpoint import (
+    load_checkpoint,
+    load_saturation,
+    resolve_checkpoint,
+)
 from safeguard_nn.saturation.laws import Saturation, TanhSaturation
 
 __all__ = ["FORMATS", "ONNX_OPSET", "ExportError", "export_guidance", "main", "spec"]
@@ -203,6 +207,8 @@ def run(argv: Sequence[str]) -> Path:
     if fmt not in FORMATS:
         raise ExportError(f"format must be one of {', '.join(FORMATS)}, got {fmt!r}")
     ckpt = opts.get("checkpoint") or None
+    if ckpt:  # pretrained/<name>: the shipped file from any working directory
+        ckpt = str(resolve_checkpoint(ckpt))
     kind = opts.get("saturation", "neural" if ckpt else "tanh")
     base = GuidanceParameters()
     defaults = _checkpoint_guidance(ckpt) if ckpt else {}

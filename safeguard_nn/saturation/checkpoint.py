@@ -11,6 +11,10 @@ A checkpoint is a ``dict`` saved with ``torch.save`` and loaded with
 - ``rng``: RNG states (``torch`` CPU generator and Python's ``random``),
 - ``config``: the resolved run config as a YAML string,
 - ``metrics``: the last iteration's scalar metrics.
+
+Paths are resolved by :func:`resolve_checkpoint`: ``pretrained/<name>`` names the checkpoint
+shipped inside the package when no such file exists relative to the working directory, so the
+defaults (``checkpoint: pretrained/paper_otter.ckpt``) work from any directory.
 """
 
 from __future__ import annotations
@@ -29,14 +33,38 @@ from safeguard_nn.saturation.laws import NeuralSaturation
 
 __all__ = [
     "FORMAT",
+    "PRETRAINED_DIR",
     "CheckpointError",
     "load_checkpoint",
     "load_saturation",
+    "resolve_checkpoint",
     "save_checkpoint",
 ]
 
 FORMAT = "safeguard_nn.checkpoint/1"
 REQUIRED_KEYS = ("format", "model", "saturation", "iteration")
+
+#: The checkpoints shipped with the package (``safeguard_nn/pretrained``, package data).
+PRETRAINED_DIR = Path(__file__).resolve().parents[1] / "pretrained"
+
+
+def resolve_checkpoint(path: str | os.PathLike[str]) -> Path:
+    """The file a checkpoint path names, independent of the working directory for shipped ones.
+
+    A path that exists as given wins (so a local ``pretrained/`` folder, e.g. the repository's,
+    is used as before). Otherwise a relative path ``pretrained/<name>`` resolves to the file of
+    that name in :data:`PRETRAINED_DIR` if it exists there. Anything else is returned as given,
+    so that a missing file is reported under the name the user wrote.
+    """
+    p = Path(path)
+    if p.exists() or p.is_absolute():
+        return p
+    parts = p.parts
+    if len(parts) >= 2 and parts[0] == "pretrained":
+        packaged = PRETRAINED_DIR.joinpath(*parts[1:])
+        if packaged.is_file():
+            return packaged
+    return p
 
 
 def _first_line(err: BaseException) -> str:
@@ -61,8 +89,10 @@ def load_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
         CheckpointError: with a clear message if the file is missing, truncated/corrupt, contains
             anything but plain tensors and containers (e.g. a pickle that would run code — it is
             refused and its code is never executed), or is not a safeguard_nn checkpoint.
+
+    ``path`` is resolved with :func:`resolve_checkpoint` (``pretrained/<name>`` works anywhere).
     """
-    p = Path(path)
+    p = resolve_checkpoint(path)
     if not p.is_file():
         raise CheckpointError(f"checkpoint not found: {p}")
     if p.stat().st_size == 0:
