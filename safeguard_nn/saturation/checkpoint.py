@@ -38,6 +38,7 @@ __all__ = [
     "load_checkpoint",
     "load_saturation",
     "resolve_checkpoint",
+    "saturation_spec",
     "save_checkpoint",
 ]
 
@@ -117,6 +118,16 @@ def load_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
     if missing:
         raise CheckpointError(f"checkpoint {p} lacks the key(s) {', '.join(missing)}")
     return state
+
+
+def saturation_spec(sat: NeuralSaturation) -> dict[str, Any]:
+    """The constructor arguments a checkpoint stores under ``saturation`` (kind, a_max, ...)."""
+    return {
+        "kind": "neural",
+        "a_max": sat.a_max,
+        "hidden": list(sat.hidden),
+        "activations": list(sat.activations),
+    }
 
 
 def load_saturation(
