@@ -46,7 +46,34 @@ _API = {
     "export_guidance": "safeguard_nn.export.artifacts",
 }
 
-__all__ = ["__version__", *sorted(_API)]
+__all__ = [
+    "ENTRY_TOLERANCE_M",
+    "CheckpointError",
+    "ConfigError",
+    "GuidanceParameters",
+    "LossWeights",
+    "NeuralSaturation",
+    "Otter",
+    "OtterClosedLoop",
+    "ScenarioSet",
+    "SimulationError",
+    "TanhSaturation",
+    "TrainingError",
+    "Trajectory",
+    "UnicycleClosedLoop",
+    "__version__",
+    "build_setup",
+    "closed_loop_loss",
+    "evaluate",
+    "export_guidance",
+    "load_config",
+    "load_encounters",
+    "load_saturation",
+    "run_setup",
+    "safe_guidance",
+    "simulate",
+    "train",
+]
 
 if TYPE_CHECKING:
     from safeguard_nn.config.build import build_setup

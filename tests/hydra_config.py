@@ -25,7 +25,8 @@ SHRINK = [
 
 def compose_config(name: str = "train", overrides: list[str] | None = None) -> Any:
     """``conf/<name>.yaml`` with ``overrides``, typed, exactly as the entry point builds it
-    (:func:`safeguard_nn.config.compose.compose`, then :func:`~safeguard_nn.config.compose.to_typed`)."""
+    (:func:`safeguard_nn.config.compose.compose`, then
+    :func:`~safeguard_nn.config.compose.to_typed`)."""
     return to_typed(compose(name, list(overrides or []), config_dir=CONF))
 
 

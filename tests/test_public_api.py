@@ -14,6 +14,7 @@ import safeguard_nn
 
 def test_every_public_name_resolves_to_its_defining_module() -> None:
     assert 15 <= len(safeguard_nn.__all__) <= 30
+    assert sorted(safeguard_nn.__all__) == sorted(["__version__", *safeguard_nn._API])
     for name in safeguard_nn.__all__:
         value = getattr(safeguard_nn, name)
         if name != "__version__":
@@ -22,7 +23,9 @@ def test_every_public_name_resolves_to_its_defining_module() -> None:
 
 
 def test_import_of_the_root_is_lazy() -> None:
-    code = "import sys, safeguard_nn; print(any(m.startswith('safeguard_nn.') for m in sys.modules))"
+    code = (
+        "import sys, safeguard_nn; print(any(m.startswith('safeguard_nn.') for m in sys.modules))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
 

@@ -14,7 +14,7 @@ from hydra.utils import instantiate
 
 from safeguard_nn.cli.sweep import RETURN_FILE, collect_returns
 from safeguard_nn.saturation.checkpoint import load_checkpoint
-from tests.hydra_config import ROOT, SHRINK, compose_config, compose_hydra_config
+from tests.hydra_config import ROOT, SHRINK, compose_hydra_config
 
 
 def test_joblib_sweep_runs_two_jobs_in_parallel(tmp_path: Path) -> None:

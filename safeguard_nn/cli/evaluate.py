@@ -28,7 +28,6 @@ from safeguard_nn.config.compose import CONF_DIR, to_typed
 from safeguard_nn.config.schema import EvaluateConfig, register_configs
 from safeguard_nn.config.validate import validate_config
 from safeguard_nn.evaluation.evaluator import EvaluationResult, evaluate
-from safeguard_nn.saturation.checkpoint import resolve_checkpoint
 
 register_configs()
 
@@ -43,11 +42,6 @@ __all__ = ["CONF_DIR", "console", "main"]
 def main(cfg: DictConfig) -> float:
     """Run one evaluation; returns its total loss 𝓛 (eq. 28; for Hydra sweepers, docs/sweeps.md)."""
     hydra_cfg = HydraConfig.get()
-    ckpt = cfg.get("checkpoint")
-    if ckpt:  # pretrained/<name> → the shipped file when there is none in the working directory
-        resolved = str(resolve_checkpoint(str(ckpt)))
-        if resolved != str(ckpt):
-            cfg.checkpoint = resolved
 
     def job() -> EvaluationResult:
         typed = to_typed(cfg, EvaluateConfig)

@@ -4,7 +4,8 @@ Every writer here writes to a temporary file *in the target's folder* (so that t
 never crosses a file system), flushes and fsyncs it, then ``os.replace``-s it onto the target
 and fsyncs the folder. On any exception, including ``KeyboardInterrupt``, the temporary file is
 removed and the target is left as it was (absent, or the previous complete version).
-:func:`safeguard_nn.saturation.checkpoint.save_checkpoint` writes torch files through :func:`atomic_open`.
+:func:`safeguard_nn.saturation.checkpoint.save_checkpoint` writes torch files through
+:func:`atomic_open`.
 """
 
 from __future__ import annotations

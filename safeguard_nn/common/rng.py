@@ -16,7 +16,8 @@ def rng_state() -> dict[str, Any]:
 
 
 def set_rng_state(state: dict[str, Any]) -> None:
-    """Restore a state of :func:`rng_state` (also after a ``weights_only`` load: tuples as lists)."""
+    """Restore a state of :func:`rng_state` (also after a ``weights_only`` load: tuples as
+    lists)."""
     torch.set_rng_state(state["torch"])
     py = state["python"]
     random.setstate((py[0], tuple(py[1]), py[2]))

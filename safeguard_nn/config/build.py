@@ -118,7 +118,8 @@ def build_scenarios(cfg: RunConfig) -> ScenarioSet:
     ``scenario.seed``, ``scenario.current_speed_max``). Forces and speeds are related through
     the configured Otter's steady state (also for the unicycle, so that both vehicles see the
     same speeds on the same set). ``curved_train``: obstacles on path bends
-    (:mod:`safeguard_nn.scenarios.curved`). Then ``scenario.currents`` / ``scenario.randomise_current``
+    (:mod:`safeguard_nn.scenarios.curved`). Then ``scenario.currents`` /
+    ``scenario.randomise_current``
     (:func:`configure_currents`).
     """
     return configure_currents(cfg, _base_scenarios(cfg))
@@ -272,10 +273,12 @@ def configure_currents(cfg: RunConfig, sc: ScenarioSet) -> ScenarioSet:
     """Apply ``scenario.currents`` (tiling) or ``scenario.randomise_current`` to a built set.
 
     With ``randomise_current`` the set's currents are the draw of iteration 0 (what
-    ``evaluate.py`` simulates); :func:`safeguard_nn.training.trainer.train` redraws them every iteration.
+    ``evaluate.py`` simulates); :func:`safeguard_nn.training.trainer.train` redraws them every
+    iteration.
 
     Raises:
-        ConfigError: a set that already has its own currents (an encounter file with currents, random encounters
+        ConfigError: a set that already has its own currents (an encounter file with currents,
+        random encounters
             with ``current_speed_max`` > 0).
     """
     entries = list(cfg.scenario.currents or [])

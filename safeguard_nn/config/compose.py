@@ -7,7 +7,8 @@
   ``evaluate.py`` compose it (the structured schemas registered first, so a misspelt key or a
   wrongly typed value fails here with Hydra's message).
 - :func:`to_typed`: the composed ``DictConfig`` as the schema's dataclasses
-  (:class:`~safeguard_nn.config.schema.TrainConfig` / :class:`~safeguard_nn.config.schema.EvaluateConfig`),
+  (:class:`~safeguard_nn.config.schema.TrainConfig` /
+  :class:`~safeguard_nn.config.schema.EvaluateConfig`),
   via ``OmegaConf.to_object``. The entry points call it once; nothing below them reads a
   ``DictConfig``. Value ranges are checked by :func:`safeguard_nn.config.validate.validate_config`,
   the one place for them, which the library's :func:`train` / :func:`evaluate` call first.

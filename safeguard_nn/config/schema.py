@@ -3,8 +3,8 @@
 Every YAML file under ``conf/`` is validated against these dataclasses when the config is
 composed: a misspelt key or a value of the wrong type fails at compose time with Hydra's message
 naming the key. Value ranges (e.g. Δ > 0) are checked by
-:func:`safeguard_nn.config.validate.validate_config` before any work starts (docs/reliability.md). See
-``docs/configuration.md`` for every key.
+:func:`safeguard_nn.config.validate.validate_config` before any work starts (docs/reliability.md).
+See ``docs/configuration.md`` for every key.
 """
 
 from __future__ import annotations

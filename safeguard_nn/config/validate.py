@@ -1,8 +1,9 @@
 """Validation of a composed run config and of a built scenario set, before any work starts.
 
-:func:`validate_config` is called once at the start of :func:`safeguard_nn.training.trainer.train` and
-:func:`safeguard_nn.evaluation.evaluator.evaluate`, before anything expensive is built; it checks every
-numeric field of the composed config (guidance, saturation, sim/solver, scenario, vehicle and
+:func:`validate_config` is called once at the start of
+:func:`safeguard_nn.training.trainer.train` and :func:`safeguard_nn.evaluation.evaluator.evaluate`
+(and by the entry points before they apply ``torch_threads``), before anything expensive is
+built; it checks every numeric field of the composed config (guidance, saturation, sim/solver, scenario, vehicle and
 its parameters, loss weights, optimiser, logger) and that the named files exist.
 :func:`validate_scenarios` checks a built :class:`~safeguard_nn.scenarios.sets.ScenarioSet` (it is
 called by :func:`safeguard_nn.config.build.build_setup`): at least one scenario, finite numbers,
@@ -40,6 +41,7 @@ from safeguard_nn.config.schema import (
     VehicleConfig,
 )
 from safeguard_nn.errors import CheckpointError, ConfigError
+from safeguard_nn.saturation.checkpoint import resolve_checkpoint
 from safeguard_nn.scenarios.sets import ScenarioSet
 
 log = logging.getLogger(__name__)
@@ -229,7 +231,7 @@ def _optim(optim: OptimConfig) -> None:
 
 
 def _file(value: Any, key: str) -> None:
-    if value and not Path(str(value)).is_file():
+    if value and not resolve_checkpoint(str(value)).is_file():
         raise CheckpointError(f"{key}={value}: checkpoint not found")
 
 

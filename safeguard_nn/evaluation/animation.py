@@ -1,8 +1,8 @@
 """Animations of evaluated encounters: ``evaluate.py animate=true`` (docs/animation.md).
 
 :func:`animate` draws, for each of the first ``max_encounters`` scenarios of the arrays of
-``trajectories.npz`` (:func:`safeguard_nn.evaluation.evaluator.trajectory_arrays`), one subplot in the
-North-up, East-right convention of :mod:`safeguard_nn.plotting.plots`:
+``trajectories.npz`` (:func:`safeguard_nn.evaluation.evaluator.trajectory_arrays`), one subplot in
+the North-up, East-right convention of :mod:`safeguard_nn.plotting.plots`:
 
 - the reference path (dashed grey), the obstacles with their true radius (grey discs) and, if
   ``safety_margin_m > 0``, the guidance radius r + margin (dashed circle);
@@ -42,8 +42,8 @@ from matplotlib.text import Text
 from safeguard_nn.common.files import TMP_SUFFIX
 from safeguard_nn.config.schema import EvaluateConfig
 from safeguard_nn.errors import ConfigError
-from safeguard_nn.vehicles.otter.parameters import OtterParameters
 from safeguard_nn.scoring.metrics import Array
+from safeguard_nn.vehicles.otter.parameters import OtterParameters
 
 log = logging.getLogger(__name__)
 

@@ -2,8 +2,8 @@
 
 Command line (``key=value`` arguments)::
 
-    python -m safeguard_nn.export.artifacts checkpoint=pretrained/paper_otter.ckpt format=onnx out=g.onnx
-    python -m safeguard_nn.export.artifacts saturation=tanh a=6 format=torchscript out=guidance.pt
+    python -m safeguard_nn.export checkpoint=pretrained/paper_otter.ckpt format=onnx out=g.onnx
+    python -m safeguard_nn.export saturation=tanh a=6 format=torchscript out=guidance.pt
 
 Keys: ``format`` (``onnx`` | ``torchscript``, required), ``out`` (default ``guidance.onnx`` /
 ``guidance.pt``), ``checkpoint`` (a trained σ_φ), ``saturation`` (``neural`` with a checkpoint,

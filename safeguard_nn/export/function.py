@@ -108,7 +108,8 @@ def path_table(path: Path) -> Tensor:
 
 
 def path_from_table(table: Tensor) -> Path:
-    """Inverse of :func:`path_table`: a :class:`~safeguard_nn.geometry.paths.Path` from (S, P, 5) rows."""
+    """Inverse of :func:`path_table`: a :class:`~safeguard_nn.geometry.paths.Path` from (S, P, 5)
+    rows."""
     return Path(table[..., 0], table[..., 1:3], table[..., 3], table[..., 4])
 
 

@@ -2,7 +2,8 @@
 
 torch's ONNX exporter needs three replacements here, given as a ``custom_translation_table``:
 
-- ``aten.searchsorted`` (used by :meth:`safeguard_nn.geometry.paths.Path.evaluate` to find the path piece
+- ``aten.searchsorted`` (used by :meth:`safeguard_nn.geometry.paths.Path.evaluate` to find the path
+  piece
   of θ) has no ONNX translation; it becomes an exact count of the piece starts ≤ θ.
 - ``aten.softplus`` and ``aten.sigmoid`` map to the ONNX ops of the same names, whose float64
   kernels in onnxruntime are not accurate to double precision (measured with onnxruntime 1.32:

@@ -1,6 +1,7 @@
 """Plane geometry (S, R(z), sgn, ssa), the batched C¹ paths, and clearance to obstacles.
 
-The lowest mathematical layer: it imports nothing else of the package but :mod:`safeguard_nn.errors`.
+The lowest mathematical layer: it imports nothing else of the package but
+:mod:`safeguard_nn.errors`.
 """
 
 from safeguard_nn.geometry.clearance import ENTRY_TOLERANCE_M, clearance, entered, min_clearance

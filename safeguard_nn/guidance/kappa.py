@@ -114,7 +114,8 @@ def safeguard(z: Tensor, zeta: Tensor, s: Tensor, side_tolerance: float = 0.0) -
         The safeguarded course (..., 2), a unit vector.
 
     Value and gradient are finite on the whole domain: √(1 − s²) is evaluated with
-    :func:`~safeguard_nn.geometry.plane.safe_sqrt` (finite slope at s = ±1) and sgn has zero gradient, so
+    :func:`~safeguard_nn.geometry.plane.safe_sqrt` (finite slope at s = ±1) and sgn has zero
+    gradient, so
     the branch that ``torch.where`` does not select never carries inf/NaN. At an exactly head-on
     course zᵀζ = −1 (outside Lemma 3's continuity set) zᵀSζ = 0 and sgn(0) = 1 picks the side +Sζ:
     for a vessel heading straight at the obstacle centre (z = −ζ) that is −Sz, i.e. it evades to

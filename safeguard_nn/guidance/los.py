@@ -2,7 +2,8 @@
 
 All functions are batched over leading dimensions; planar vectors have a trailing dim of 2.
 Units: positions and the lookahead distance Δ in metres, speeds in m/s, μ in 1/s per (m·|p_r'|),
-the path parameter θ in the path's own unit (metres for every path in :mod:`safeguard_nn.geometry.paths`).
+the path parameter θ in the path's own unit (metres for every path in
+:mod:`safeguard_nn.geometry.paths`).
 """
 
 from __future__ import annotations

@@ -1,4 +1,5 @@
-"""The guidance quantities a :class:`~safeguard_nn.vehicles.trajectory.Trajectory` records, in one tensor.
+"""The guidance quantities a :class:`~safeguard_nn.vehicles.trajectory.Trajectory` records, in one
+tensor.
 
 The fused integrator (:mod:`safeguard_nn.sim._fused.rk4`) evaluates the closed loop at every output
 state anyway (the first stage of the next step); a closed loop's ``forward_with_record(t, x)``

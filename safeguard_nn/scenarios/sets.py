@@ -4,9 +4,11 @@ A :class:`ScenarioSet` is a batch of S encounters that both vehicles can simulat
 ``surge_force`` (constant u₁, N) and starts in the steady state of that force; the unicycle uses
 ``speed`` (m/s). Each set carries both so one set serves both vehicles: where a set is defined by
 forces, the speed is the Otter's steady surge speed for that force
-(:func:`safeguard_nn.vehicles.otter.equilibrium.steady_speed`; 5–7 % above X/D₁₁ because the payload's
+(:func:`safeguard_nn.vehicles.otter.equilibrium.steady_speed`; 5–7 % above X/D₁₁ because the
+payload's
 weight has a surge component at the bow-down trim), and where it is defined by speeds, the force
-is the one with that steady speed (:func:`~safeguard_nn.vehicles.otter.equilibrium.surge_force_for_speed`).
+is the one with that steady speed
+(:func:`~safeguard_nn.vehicles.otter.equilibrium.surge_force_for_speed`).
 """
 
 from __future__ import annotations

@@ -181,7 +181,11 @@ def scenario_metrics(arrays: Mapping[str, Array], weights: LossWeights) -> list[
     loss = loss_parts(arrays, weights)
     rows = []
     for s, label in enumerate(arrays["labels"].tolist()):
-        row: dict[str, Any] = {"index": s, "label": str(label), "entered": bool(entered(clear[s : s + 1])[0])}
+        row: dict[str, Any] = {
+            "index": s,
+            "label": str(label),
+            "entered": bool(entered(clear[s : s + 1])[0]),
+        }
         row.update({k: _value(v[s]) for k, v in columns.items()})
         row["loss"] = {k: _value(loss[k][s]) for k in LOSS_PARTS}
         rows.append(row)

@@ -1,4 +1,5 @@
-"""Run-time guards: inspect a simulated :class:`~safeguard_nn.vehicles.trajectory.Trajectory` afterwards.
+"""Run-time guards: inspect a simulated :class:`~safeguard_nn.vehicles.trajectory.Trajectory`
+afterwards.
 
 The guards run once per simulation on the output samples (vectorised, no cost inside the ODE
 right-hand side). Each names the scenario (index and label) and the first time [s] at which it

@@ -95,7 +95,8 @@ def _guard(it: int, run_dir: Path, check: Callable[..., object], *args: Any, **k
 
 
 def train(cfg: TrainConfig, run_dir: str | Path) -> TrainResult:
-    """Train a_φ as configured by ``cfg`` (a typed ``conf/train.yaml``: :func:`safeguard_nn.config.load_config`), writing to ``run_dir``.
+    """Train a_φ as configured by ``cfg`` (a typed ``conf/train.yaml``:
+    :func:`safeguard_nn.config.load_config`), writing to ``run_dir``.
 
     Writes ``last.ckpt`` (every iteration) and ``best.ckpt`` (lowest loss) atomically, and
     TensorBoard events under ``run_dir/tensorboard``. Resumes from ``cfg.resume`` if set.

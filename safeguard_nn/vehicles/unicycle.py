@@ -53,7 +53,8 @@ class UnicycleClosedLoop(nn.Module):
     """
 
     #: Inductor options of the fused engine's compiled stage from ``aoti.PARALLEL_MIN_ROWS``
-    #: rows on (:func:`safeguard_nn.sim._fused.aoti.stage_options`): Inductor's tiling heuristic keeps
+    #: rows on (:func:`safeguard_nn.sim._fused.aoti.stage_options`): Inductor's tiling heuristic
+    #: keeps
     #: loops with many strided loads (the piece and obstacle tables) scalar; over 10,000
     #: unicycles vectorising them is faster (docs/benchmarks.md step 19), on Otter batches it
     #: is slower, so only this closed loop asks for it.

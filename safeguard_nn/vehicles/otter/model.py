@@ -24,7 +24,8 @@ generalised force (no propeller model, no thrust saturation):
   extracted from q), as PVS does; g₀(η) = [f; r_p × f], f = R(q)ᵀ (0, 0, m_p g), the payload weight.
 
 Kinematics: ṗ_ned = R(q) (u, v, w) and q̇ = ½ q ⊗ (0, ω) + (γ/2)(1 − |q|²) q, see
-:mod:`safeguard_nn.vehicles.quaternion` (γ = ``quat_gain``). The plant has no integrator and no controller
+:mod:`safeguard_nn.vehicles.quaternion` (γ = ``quat_gain``). The plant has no integrator and no
+controller
 state; time integration is the caller's (e.g. ``torchdiffeq.odeint(OtterODE(...), x0, t)``).
 """
 
@@ -117,7 +118,8 @@ class Otter(nn.Module):
         params: Physical parameters (defaults: PVS 2024-03).
         dtype: Floating dtype of the precomputed buffers (derived in float64, then cast).
         quat_gain: Normalisation-feedback gain γ of the quaternion kinematics [1/s]
-            (see :func:`safeguard_nn.vehicles.quaternion.quat_rate`). Default 0.2/s (5 s time constant):
+            (see :func:`safeguard_nn.vehicles.quaternion.quat_rate`). Default 0.2/s (5 s time
+            constant):
             with RK4 at 0.05 s the norm error of a stabilised solution settles at ≈ c γ² (a
             truncation effect of the feedback term itself), while numerical drift is removed at
             rate γ; 0.1…0.3/s minimised max| |q| − 1 | in 100 s turning runs (≈ 5e-11 with the

@@ -4,7 +4,8 @@ Values are those of Fossen's PythonVehicleSimulator (PVS), ``vehicles/otter.py``
 which the project pins as its reference model (paper eq. 23; Fossen 2021, Handbook of Marine Craft
 Hydrodynamics and Motion Control, 2nd ed.). Only *physical* data live here; every model matrix
 (M, C(ν), D, G, the payload load g₀(η), the cross-flow drag) is derived from them in
-:mod:`safeguard_nn.vehicles.otter.matrices`. Body axes: x forward, y starboard, z down, origin CO at the
+:mod:`safeguard_nn.vehicles.otter.matrices`. Body axes: x forward, y starboard, z down, origin CO
+at the
 midship waterline centre.
 """
 
