@@ -3,8 +3,9 @@
 :func:`validate_config` is called once at the start of
 :func:`safeguard_nn.training.trainer.train` and :func:`safeguard_nn.evaluation.evaluator.evaluate`
 (and by the entry points before they apply ``torch_threads``), before anything expensive is
-built; it checks every numeric field of the composed config (guidance, saturation, sim/solver, scenario, vehicle and
-its parameters, loss weights, optimiser, logger) and that the named files exist.
+built; it checks every numeric field of the composed config (guidance, saturation,
+sim/solver, scenario, vehicle and its parameters, loss weights, optimiser, logger) and that the
+named files exist.
 :func:`validate_scenarios` checks a built :class:`~safeguard_nn.scenarios.sets.ScenarioSet` (it is
 called by :func:`safeguard_nn.config.build.build_setup`): at least one scenario, finite numbers,
 positive radii and speeds, and no start inside an obstacle (true radius).
