@@ -202,7 +202,7 @@ def test_metrics_recomputed_from_npz_equal_metrics_json(tmp_path: Path, vehicle:
     result = evaluate(cfg, tmp_path / "run")
     metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
     assert metrics == json.loads(json.dumps(result.metrics))
-    w = {k: cfg.loss[k] for k in ("c1", "c2", "c3", "turn_rate_unit", "c_entry")}
+    w = {k: getattr(cfg.loss, k) for k in ("c1", "c2", "c3", "turn_rate_unit", "c_entry")}
     assert metrics["meta"]["loss_weights"] == w
     with np.load(tmp_path / "run" / "trajectories.npz", allow_pickle=False) as z:
         expected = reference_metrics(z, w)

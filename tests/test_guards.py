@@ -12,6 +12,8 @@ import torch
 
 from safeguard_nn.errors import SimulationError
 from safeguard_nn.evaluation import evaluator as evaluation
+from safeguard_nn.scoring import loss as loss_module
+from safeguard_nn.sim import solve
 from safeguard_nn.sim.guards import (
     check_metric_rows,
     check_metrics,
@@ -120,7 +122,7 @@ def test_metric_checks() -> None:
 
 
 def _patched(monkeypatch: pytest.MonkeyPatch, module: object, edit: object) -> None:
-    real = training.run_setup
+    real = solve.run_setup
 
     def run(setup: object, **kw: bool) -> Trajectory:
         traj = real(setup, **kw)  # type: ignore[arg-type]
@@ -179,7 +181,7 @@ def test_evaluate_lists_warnings_in_metrics(
 def test_training_stops_on_non_finite_states(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    _patched(monkeypatch, training, _nan_state)
+    _patched(monkeypatch, loss_module, _nan_state)  # the trainer simulates via evaluate_loss
     cfg = compose_config("train", [*FAST, "optim.max_iterations=2", "vehicle=unicycle"])
     expected = r"iteration 0: scenario 2 at t = 0\.800 s \(.*\): first non-finite"
     with pytest.raises(training.TrainingError, match=expected):

@@ -161,7 +161,8 @@ def _encounter_scenarios(
             force_for_speed,
             vehicle,
         )
-    assert sc.path  # validate_config
+    if not sc.path:  # validate_config says the same before any work
+        raise ConfigError("scenario=file needs scenario.path=FILE (a YAML or JSON encounter file)")
     encounters = load_encounters(str(sc.path))
     name = f"file_{PurePath(str(sc.path)).stem}"
     return encounter_scenario_set(
