@@ -23,7 +23,7 @@ _API = {
     "CheckpointError": "safeguard_nn.errors",
     "SimulationError": "safeguard_nn.errors",
     "TrainingError": "safeguard_nn.errors",
-    "ENTRY_TOLERANCE_M": "safeguard_nn.geometry.clearance",
+    "ENTRY_TOLERANCE_M": "safeguard_nn.geometry.obstacles",
     "GuidanceParameters": "safeguard_nn.guidance.law",
     "safe_guidance": "safeguard_nn.guidance.law",
     "TanhSaturation": "safeguard_nn.saturation.laws",
@@ -39,7 +39,7 @@ _API = {
     "run_setup": "safeguard_nn.sim.solve",
     "closed_loop_loss": "safeguard_nn.scoring.loss",
     "LossWeights": "safeguard_nn.scoring.loss",
-    "load_config": "safeguard_nn.config.compose",
+    "load_config": "safeguard_nn.config.composition",
     "build_setup": "safeguard_nn.config.build",
     "train": "safeguard_nn.training.trainer",
     "evaluate": "safeguard_nn.evaluation.evaluator",
@@ -77,11 +77,11 @@ __all__ = [
 
 if TYPE_CHECKING:
     from safeguard_nn.config.build import build_setup
-    from safeguard_nn.config.compose import load_config
+    from safeguard_nn.config.composition import load_config
     from safeguard_nn.errors import CheckpointError, ConfigError, SimulationError, TrainingError
     from safeguard_nn.evaluation.evaluator import evaluate
     from safeguard_nn.export.artifacts import export_guidance
-    from safeguard_nn.geometry.clearance import ENTRY_TOLERANCE_M
+    from safeguard_nn.geometry.obstacles import ENTRY_TOLERANCE_M
     from safeguard_nn.guidance.law import GuidanceParameters, safe_guidance
     from safeguard_nn.saturation.checkpoint import load_saturation
     from safeguard_nn.saturation.laws import NeuralSaturation, TanhSaturation

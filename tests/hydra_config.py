@@ -7,7 +7,7 @@ from typing import Any
 
 from omegaconf import DictConfig
 
-from safeguard_nn.config.compose import compose, to_typed
+from safeguard_nn.config.composition import compose, to_typed
 
 ROOT = Path(__file__).resolve().parents[1]
 CONF = ROOT / "conf"
@@ -25,8 +25,8 @@ SHRINK = [
 
 def compose_config(name: str = "train", overrides: list[str] | None = None) -> Any:
     """``conf/<name>.yaml`` with ``overrides``, typed, exactly as the entry point builds it
-    (:func:`safeguard_nn.config.compose.compose`, then
-    :func:`~safeguard_nn.config.compose.to_typed`)."""
+    (:func:`safeguard_nn.config.composition.compose`, then
+    :func:`~safeguard_nn.config.composition.to_typed`)."""
     return to_typed(compose(name, list(overrides or []), config_dir=CONF))
 
 

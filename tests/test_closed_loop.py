@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from safeguard_nn.config.build import build_guidance, build_scenarios, build_setup
-from safeguard_nn.geometry.clearance import min_clearance
+from safeguard_nn.geometry.obstacles import min_clearance
 from safeguard_nn.saturation.laws import NeuralSaturation, TanhSaturation
 from safeguard_nn.scenarios.sets import PAPER_OBSTACLE, PAPER_STARTS_EAST_M, PAPER_SURGE_FORCES_N
 from safeguard_nn.sim.solve import run_setup, simulate

@@ -54,3 +54,17 @@ def test_saturations_keep_their_paths() -> None:
     b = torch.tensor([-1.0, 0.0, 2.0], dtype=torch.float64)
     torch.testing.assert_close(TanhSaturation(2.0)(b, None), torch.tanh(b / 2.0))
     assert isinstance(NeuralSaturation(a_max=10.0), torch.nn.Module)
+
+
+def test_no_package_attribute_hides_a_submodule() -> None:
+    """``pkg.name`` is the submodule ``pkg.name`` wherever one exists (no function shadows it)."""
+    for info in pkgutil.walk_packages(safeguard_nn.__path__, "safeguard_nn."):
+        if not info.ispkg:
+            continue
+        package = importlib.import_module(info.name)
+        for sub in pkgutil.iter_modules(package.__path__):
+            if sub.name.startswith("__"):
+                continue
+            value = getattr(package, sub.name, None)
+            module = importlib.import_module(f"{info.name}.{sub.name}")
+            assert value is None or value is module, f"{info.name}.{sub.name} is {value!r}"

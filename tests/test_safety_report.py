@@ -16,7 +16,7 @@ import torch
 
 from safeguard_nn.config.build import build_scenarios, build_setup
 from safeguard_nn.errors import ConfigError
-from safeguard_nn.geometry.clearance import ENTRY_TOLERANCE_M, entered
+from safeguard_nn.geometry.obstacles import ENTRY_TOLERANCE_M, entered
 from safeguard_nn.saturation.laws import TanhSaturation
 from safeguard_nn.sim.solve import run_setup
 from safeguard_nn.studies.safety import (
@@ -112,7 +112,7 @@ def test_with_overrides_is_a_typed_replace(tmp_path: Path) -> None:
 def test_count_entries_and_tolerance() -> None:
     c = np.array([0.3, 0.0, -0.5 * ENTRY_TOLERANCE_M, -2 * ENTRY_TOLERANCE_M, math.nan])
     assert count_entries(c) == 2  # the deep one and NaN
-    # one definition (geometry.clearance.entered): the tolerance, not the sign, decides, so the
+    # one definition (geometry.obstacles.entered): the tolerance, not the sign, decides, so the
     # clearance just below zero is not an entry although three values are below zero or NaN
     assert entered(c).tolist() == [False, False, False, True, True]
     assert int(np.sum(~(c >= 0.0))) == 3 and not entered(c[2:3]).any()

@@ -19,7 +19,7 @@ from omegaconf import DictConfig
 from safeguard_nn.cli.run import run_cli
 from safeguard_nn.cli.summary import log_run_summary
 from safeguard_nn.cli.sweep import configure_threads, train_objective
-from safeguard_nn.config.compose import CONF_DIR, to_typed
+from safeguard_nn.config.composition import CONF_DIR, to_typed
 from safeguard_nn.config.schema import TrainConfig, register_configs
 from safeguard_nn.config.validate import validate_config
 from safeguard_nn.errors import TrainingError

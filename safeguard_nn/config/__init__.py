@@ -3,7 +3,7 @@ edge (:func:`to_typed`), the range checks (:func:`validate_config`) and the buil
 make the package's objects from it (:mod:`safeguard_nn.config.build`)."""
 
 from safeguard_nn.config.build import build_setup
-from safeguard_nn.config.compose import CONF_DIR, compose, load_config, to_typed, to_yaml
+from safeguard_nn.config.composition import CONF_DIR, compose, load_config, to_typed, to_yaml
 from safeguard_nn.config.schema import EvaluateConfig, RunConfig, TrainConfig, register_configs
 from safeguard_nn.config.validate import validate_config
 

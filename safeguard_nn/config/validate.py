@@ -238,7 +238,7 @@ def _file(value: Any, key: str) -> None:
 
 def validate_config(cfg: RunConfig) -> None:
     """Check every value of a composed ``conf/train.yaml`` or ``conf/evaluate.yaml``, typed
-    (:func:`safeguard_nn.config.compose.to_typed`).
+    (:func:`safeguard_nn.config.composition.to_typed`).
 
     Cheap (no scenario is built, nothing is simulated); call it before any work.
 

@@ -4,7 +4,7 @@ The lowest mathematical layer: it imports nothing else of the package but
 :mod:`safeguard_nn.errors`.
 """
 
-from safeguard_nn.geometry.clearance import ENTRY_TOLERANCE_M, clearance, entered, min_clearance
+from safeguard_nn.geometry.obstacles import ENTRY_TOLERANCE_M, clearance, entered, min_clearance
 from safeguard_nn.geometry.paths import Path, circle, concat, line, waypoints
 from safeguard_nn.geometry.plane import (
     R,

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from safeguard_nn.geometry.clearance import clearance
+from safeguard_nn.geometry.obstacles import clearance
 from safeguard_nn.sim.setup import SimulationSetup
 from safeguard_nn.sim.solve import run_setup
 from safeguard_nn.vehicles.trajectory import Trajectory

@@ -8,7 +8,7 @@ Definitions (t_k, k = 0 … N−1, evenly spaced by Δt = (t_{N−1} − t_0)/(N
 
 - ``min_clearance_m``: min over k and obstacles of |p_k − p_o| − r with the *true* radius r
   (no guidance margin); negative = inside an obstacle. ``entered``: below
-  −``ENTRY_TOLERANCE_M`` (1 µm, :func:`safeguard_nn.geometry.clearance.entered`).
+  −``ENTRY_TOLERANCE_M`` (1 µm, :func:`safeguard_nn.geometry.obstacles.entered`).
 - ``max_barrier_m``: max over k of B (the barrier of the most critical obstacle with the
   guidance radius r + margin); > 0 means the guidance's safe set was left.
 - ``max_abs_cross_track_m``: max over k of |ε₂|.
@@ -35,7 +35,7 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from safeguard_nn.geometry.clearance import clearance, entered
+from safeguard_nn.geometry.obstacles import clearance, entered
 from safeguard_nn.scoring.loss import LossWeights, closed_loop_loss
 from safeguard_nn.vehicles.trajectory import Trajectory
 

@@ -32,7 +32,7 @@ import torch
 from torch import Tensor
 
 from safeguard_nn.errors import SimulationError
-from safeguard_nn.geometry.clearance import ENTRY_TOLERANCE_M
+from safeguard_nn.geometry.obstacles import ENTRY_TOLERANCE_M
 from safeguard_nn.vehicles.trajectory import Trajectory
 
 log = logging.getLogger(__name__)

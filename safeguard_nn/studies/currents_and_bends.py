@@ -39,7 +39,7 @@ from safeguard_nn.common.files import atomic_write_text
 from safeguard_nn.common.rng import rng_state
 from safeguard_nn.common.tables import fmt, markdown_table
 from safeguard_nn.config.build import build_scenarios
-from safeguard_nn.config.compose import CONF_DIR, compose, to_typed
+from safeguard_nn.config.composition import CONF_DIR, compose, to_typed
 from safeguard_nn.config.schema import EvaluateConfig
 from safeguard_nn.saturation.checkpoint import (
     load_checkpoint,

@@ -42,7 +42,7 @@ from safeguard_nn.common.files import atomic_write_bytes, atomic_write_text
 from safeguard_nn.common.tables import fmt
 from safeguard_nn.common.tables import markdown_table as pipe_table
 from safeguard_nn.config.build import build_loss_weights, build_scenarios, build_setup
-from safeguard_nn.config.compose import CONF_DIR, compose, to_typed
+from safeguard_nn.config.composition import CONF_DIR, compose, to_typed
 from safeguard_nn.config.schema import EvaluateConfig, RunConfig
 from safeguard_nn.evaluation.evaluator import trajectory_arrays
 from safeguard_nn.saturation.checkpoint import load_saturation

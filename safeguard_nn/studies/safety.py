@@ -8,7 +8,7 @@ The building blocks of :mod:`safeguard_nn.studies.safety_report`
   :func:`~safeguard_nn.sim.solve.run_setup`) and keeps, per scenario, only the minimum clearance
   over the output samples, its time and whether the vehicle passed all its obstacles.
 - **Clearance** is min over samples and obstacles of |p − p_o| − r with the **true** radius r of
-  ``scenarios.obstacles`` (:func:`safeguard_nn.geometry.clearance.clearance`);
+  ``scenarios.obstacles`` (:func:`safeguard_nn.geometry.obstacles.clearance`);
   ``guidance.safety_margin_m`` only inflates the radius inside the guidance law
   (:mod:`safeguard_nn.guidance.law`).
 - An **entry** is a clearance below ``−ENTRY_TOLERANCE_M`` (1 µm): the fixed-step rk4 solution of
@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 from safeguard_nn.config.build import build_setup
 from safeguard_nn.config.replace import replace_paths
 from safeguard_nn.config.schema import RunConfig
-from safeguard_nn.geometry.clearance import clearance, entered
+from safeguard_nn.geometry.obstacles import clearance, entered
 from safeguard_nn.geometry.plane import ssa
 from safeguard_nn.saturation.laws import Saturation
 from safeguard_nn.scenarios.sets import ScenarioSet
@@ -88,7 +88,7 @@ class ClearanceResult:
 
 
 def count_entries(min_clearance_m: FloatArray) -> int:
-    """Number of entries (:func:`safeguard_nn.geometry.clearance.entered`; NaN counts)."""
+    """Number of entries (:func:`safeguard_nn.geometry.obstacles.entered`; NaN counts)."""
     return int(np.sum(entered(np.asarray(min_clearance_m, dtype=np.float64))))
 
 

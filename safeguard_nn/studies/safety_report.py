@@ -37,9 +37,9 @@ import numpy as np
 import torch
 
 from safeguard_nn.config.build import build_scenarios
-from safeguard_nn.config.compose import compose, to_typed
+from safeguard_nn.config.composition import compose, to_typed
 from safeguard_nn.config.schema import EvaluateConfig, RunConfig
-from safeguard_nn.geometry.clearance import ENTRY_TOLERANCE_M, entered
+from safeguard_nn.geometry.obstacles import ENTRY_TOLERANCE_M, entered
 from safeguard_nn.saturation.checkpoint import load_saturation
 from safeguard_nn.saturation.laws import NeuralSaturation, Saturation
 from safeguard_nn.scenarios.sets import ScenarioSet

@@ -20,9 +20,9 @@ from typing import Any
 import torch
 
 from safeguard_nn.config.build import build_loss_weights, build_setup
-from safeguard_nn.config.compose import CONF_DIR, compose, to_typed
+from safeguard_nn.config.composition import CONF_DIR, compose, to_typed
 from safeguard_nn.config.schema import RunConfig
-from safeguard_nn.geometry.clearance import entered, min_clearance
+from safeguard_nn.geometry.obstacles import entered, min_clearance
 from safeguard_nn.saturation.checkpoint import load_saturation
 from safeguard_nn.saturation.laws import Saturation, TanhSaturation
 from safeguard_nn.scoring.loss import evaluate_loss

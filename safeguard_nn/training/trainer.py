@@ -20,11 +20,11 @@ import torch
 
 from safeguard_nn.common.rng import rng_state, set_rng_state
 from safeguard_nn.config.build import build_loss_weights, build_setup, randomisation
-from safeguard_nn.config.compose import to_yaml
+from safeguard_nn.config.composition import to_yaml
 from safeguard_nn.config.schema import TrainConfig
 from safeguard_nn.config.validate import validate_config
 from safeguard_nn.errors import ConfigError, SimulationError, TrainingError
-from safeguard_nn.geometry.clearance import entered, min_clearance
+from safeguard_nn.geometry.obstacles import entered, min_clearance
 from safeguard_nn.saturation.checkpoint import (
     FORMAT,
     CheckpointError,
