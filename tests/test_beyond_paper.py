@@ -16,8 +16,9 @@ from safeguard_nn.config.validate import validate_config
 from safeguard_nn.errors import ConfigError
 from safeguard_nn.geometry.paths import Path as RefPath
 from safeguard_nn.saturation.checkpoint import load_checkpoint
-from safeguard_nn.scenarios.currents import apply_current, random_currents
+from safeguard_nn.scenarios.currents import random_currents
 from safeguard_nn.scenarios.curved import CIRCLE_RADIUS_M
+from safeguard_nn.sim.setup import apply_current
 from safeguard_nn.studies.currents_and_bends import bend_comparison, current_comparison, markdown
 from safeguard_nn.training.trainer import train
 from safeguard_nn.vehicles.otter.model import OtterState

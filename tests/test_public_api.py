@@ -68,3 +68,14 @@ def test_no_package_attribute_hides_a_submodule() -> None:
             value = getattr(package, sub.name, None)
             module = importlib.import_module(f"{info.name}.{sub.name}")
             assert value is None or value is module, f"{info.name}.{sub.name} is {value!r}"
+
+
+def test_both_closed_loops_follow_the_one_protocol() -> None:
+    from safeguard_nn.config.build import build_setup
+    from safeguard_nn.vehicles import ClosedLoop, OtterClosedLoop, UnicycleClosedLoop
+    from tests.hydra_config import SHRINK, compose_config
+
+    for vehicle, cls in (("otter", OtterClosedLoop), ("unicycle", UnicycleClosedLoop)):
+        setup = build_setup(compose_config("evaluate", [*SHRINK, f"vehicle={vehicle}"]))
+        assert isinstance(setup.system, cls)
+        assert isinstance(setup.system, ClosedLoop)

@@ -12,9 +12,8 @@ only in the config keys named ``_deg`` (converted in :func:`configured_currents`
   and in a resumed run and needs no generator state in the checkpoint.
 - :func:`relative_steady_velocity`: the BODY velocity change that makes a still-water steady
   state the steady state *relative to the water* (ν_r = ν − ν_c unchanged).
-- :func:`apply_current`: write new currents into a built :class:`SimulationSetup` in place (the
-  closed loop's ``current`` tensor and the initial state), so a ``torch.compile``'d right-hand
-  side sees fixed shapes and dtypes and does not recompile.
+- :func:`safeguard_nn.sim.setup.apply_current` (not here: it edits a built simulation) writes
+  new currents into a built setup in place.
 """
 
 from __future__ import annotations
@@ -32,11 +31,11 @@ from torch import Tensor
 from safeguard_nn.geometry.paths import concat
 from safeguard_nn.geometry.plane import rotate_T, unit
 from safeguard_nn.scenarios.sets import ScenarioSet
+from safeguard_nn.vehicles.otter.model import OtterState
 
 log = logging.getLogger(__name__)
 
 __all__ = [
-    "apply_current",
     "configured_currents",
     "current_vector",
     "random_currents",
@@ -132,47 +131,11 @@ def relative_steady_velocity(current: Tensor, heading: Tensor) -> Tensor:
     return rotate_T(unit(heading), current)
 
 
-def apply_current(setup: Any, current: Tensor) -> None:
-    """Set the Otter closed loop's currents (S, 2) [m/s] in place, and its initial state.
-
-    The initial state's BODY (u, v) are shifted by the change of :func:`relative_steady_velocity`,
-    so each scenario keeps starting in the steady state relative to the water. Shapes, dtypes and
-    tensor identities of ``setup.system.current`` and ``setup.x0`` stay the same (no
-    ``torch.compile`` recompilation); ``setup.scenarios`` is replaced with the new currents.
-
-    Args:
-        setup: a :class:`safeguard_nn.sim.setup.SimulationSetup` of the Otter built with non-zero
-            currents (so that its closed loop holds a current tensor).
-        current: (S, 2) NED currents [m/s].
-
-    Raises:
-        ValueError: the setup's closed loop has no current tensor or the shape differs.
-    """
-    from safeguard_nn.vehicles.otter.model import OtterState
-    from safeguard_nn.vehicles.otter_closed_loop import OtterLoopState
-
-    old = getattr(setup.system, "current", None)
-    if not isinstance(old, Tensor):
-        raise ValueError("apply_current needs an Otter setup built with non-zero currents")
-    new = current.to(old.dtype)
-    if new.shape != old.shape:
-        raise ValueError(f"current shape {tuple(new.shape)} != {tuple(old.shape)}")
-    heading = setup.scenarios.heading.to(old.dtype)
-    delta = relative_steady_velocity(new, heading) - relative_steady_velocity(old, heading)
-    uv = OtterLoopState.OTTER.start + OtterState.NU.start
-    with torch.no_grad():
-        setup.x0[..., uv : uv + 2] += delta.to(setup.x0.dtype)
-        old.copy_(new)
-    setup.scenarios = replace(setup.scenarios, current=old.clone())
-
-
 def start_in_current(x_otter: Tensor, current: Tensor, heading: Tensor) -> Tensor:
     """Still-water steady states (S, 13) → the steady states relative to the water in ``current``.
 
     Adds :func:`relative_steady_velocity` to the BODY (u, v) of the Otter states (a copy).
     """
-    from safeguard_nn.vehicles.otter.model import OtterState
-
     x = x_otter.clone()
     uv = OtterState.NU.start
     x[..., uv : uv + 2] += relative_steady_velocity(current.to(x.dtype), heading.to(x.dtype))

@@ -4,6 +4,7 @@ engine, private in ``safeguard_nn.sim._fused``.
 """
 
 from safeguard_nn.sim.setup import SimulationSetup
-from safeguard_nn.sim.solve import ClosedLoop, run_setup, simulate
+from safeguard_nn.sim.solve import run_setup, simulate
+from safeguard_nn.vehicles.closed_loop import ClosedLoop
 
 __all__ = ["ClosedLoop", "SimulationSetup", "run_setup", "simulate"]

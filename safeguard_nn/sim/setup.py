@@ -4,16 +4,20 @@ public door to the private fused engine: :func:`fused_engine` and :func:`on_step
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
+import torch
 from torch import Tensor, nn
 
 from safeguard_nn.saturation.laws import Saturation
+from safeguard_nn.scenarios.currents import relative_steady_velocity
 from safeguard_nn.scenarios.sets import ScenarioSet
 from safeguard_nn.sim._fused.rk4 import FusedRK4, step_indices
+from safeguard_nn.vehicles.otter.model import OtterState
+from safeguard_nn.vehicles.otter_closed_loop import OtterLoopState
 
-__all__ = ["SimulationSetup", "fused_engine", "on_step_grid"]
+__all__ = ["SimulationSetup", "apply_current", "fused_engine", "on_step_grid"]
 
 
 def fused_engine(system: nn.Module, step_s: float) -> FusedRK4:
@@ -50,3 +54,34 @@ class SimulationSetup:
     def __post_init__(self) -> None:
         if self.rhs is None:
             self.rhs = self.system
+
+
+def apply_current(setup: SimulationSetup, current: Tensor) -> None:
+    """Set the Otter closed loop's currents (S, 2) [m/s] in place, and its initial state.
+
+    The initial state's BODY (u, v) are shifted by the change of :func:`relative_steady_velocity`,
+    so each scenario keeps starting in the steady state relative to the water. Shapes, dtypes and
+    tensor identities of ``setup.system.current`` and ``setup.x0`` stay the same (no
+    ``torch.compile`` recompilation); ``setup.scenarios`` is replaced with the new currents.
+
+    Args:
+        setup: a :class:`SimulationSetup` of the Otter built with non-zero
+            currents (so that its closed loop holds a current tensor).
+        current: (S, 2) NED currents [m/s].
+
+    Raises:
+        ValueError: the setup's closed loop has no current tensor or the shape differs.
+    """
+    old = getattr(setup.system, "current", None)
+    if not isinstance(old, Tensor):
+        raise ValueError("apply_current needs an Otter setup built with non-zero currents")
+    new = current.to(old.dtype)
+    if new.shape != old.shape:
+        raise ValueError(f"current shape {tuple(new.shape)} != {tuple(old.shape)}")
+    heading = setup.scenarios.heading.to(old.dtype)
+    delta = relative_steady_velocity(new, heading) - relative_steady_velocity(old, heading)
+    uv = OtterLoopState.OTTER.start + OtterState.NU.start
+    with torch.no_grad():
+        setup.x0[..., uv : uv + 2] += delta.to(setup.x0.dtype)
+        old.copy_(new)
+    setup.scenarios = replace(setup.scenarios, current=old.clone())

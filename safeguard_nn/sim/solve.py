@@ -2,23 +2,16 @@
 
 from __future__ import annotations
 
-from typing import Any, Protocol
+from typing import Any
 
 from torch import Tensor
 from torchdiffeq import odeint, odeint_adjoint
 
 from safeguard_nn.sim.setup import SimulationSetup
+from safeguard_nn.vehicles.closed_loop import ClosedLoop
 from safeguard_nn.vehicles.trajectory import Trajectory
 
-__all__ = ["ClosedLoop", "run_setup", "simulate"]
-
-
-class ClosedLoop(Protocol):
-    """What :func:`simulate` needs: an ODE function and a way to build the result object."""
-
-    def __call__(self, t: Tensor, x: Tensor) -> Tensor: ...
-
-    def trajectory(self, t: Tensor, xs: Tensor) -> Trajectory: ...
+__all__ = ["run_setup", "simulate"]
 
 
 def simulate(

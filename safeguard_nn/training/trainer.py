@@ -33,9 +33,10 @@ from safeguard_nn.saturation.checkpoint import (
     save_checkpoint,
 )
 from safeguard_nn.saturation.laws import NeuralSaturation
-from safeguard_nn.scenarios.currents import apply_current, random_currents
+from safeguard_nn.scenarios.currents import random_currents
 from safeguard_nn.scoring.loss import evaluate_loss
 from safeguard_nn.sim.guards import check_metrics, check_trajectory
+from safeguard_nn.sim.setup import apply_current
 from safeguard_nn.training.tensorboard import TrainLogger
 from safeguard_nn.vehicles.trajectory import Trajectory
 

@@ -6,8 +6,16 @@ Each closed loop is a torchdiffeq ODE function ``forward(t, x)`` with named stat
 controller state beyond the loop's own states.
 """
 
+from safeguard_nn.vehicles.closed_loop import ClosedLoop
 from safeguard_nn.vehicles.otter_closed_loop import OtterClosedLoop, OtterLoopState
 from safeguard_nn.vehicles.trajectory import Trajectory
 from safeguard_nn.vehicles.unicycle import UnicycleClosedLoop, UnicycleState
 
-__all__ = ["OtterClosedLoop", "OtterLoopState", "Trajectory", "UnicycleClosedLoop", "UnicycleState"]
+__all__ = [
+    "ClosedLoop",
+    "OtterClosedLoop",
+    "OtterLoopState",
+    "Trajectory",
+    "UnicycleClosedLoop",
+    "UnicycleState",
+]
