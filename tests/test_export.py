@@ -293,7 +293,7 @@ def test_documented_piece_rows() -> None:
 
 
 @pytest.mark.parametrize(
-    "args", [["format=tflite"], ["format=onnx", "colour=red"], ["format=onnx"]]
+    "args", [["format=tflite"], ["format=onnx", "colour=red"], ["format=onnx", "saturation=tanh"]]
 )
 def test_cli_rejects_bad_arguments(args: list[str], capsys: pytest.CaptureFixture[str]) -> None:
     assert main(args) == 2  # bad format, unknown key, tanh without a
@@ -315,3 +315,16 @@ def test_cli_exit_status(tmp_path: FsPath) -> None:
     )
     assert proc.returncode == 2 and "ERROR: format must be one of" in proc.stderr
     assert not list(tmp_path.iterdir())
+
+
+def test_cli_defaults_export_the_shipped_model_as_torchscript(
+    tmp_path: FsPath, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "g.pt"
+    assert main([f"out={out}"]) == 0
+    spec_json = json.loads(out.with_name("g.pt.json").read_text())
+    assert spec_json["model_format"] == "torchscript"
+    assert FsPath(spec_json["checkpoint"]).resolve() == CKPT.resolve()
+    assert spec_json["checkpoint_sha256"] == hashlib.sha256(CKPT.read_bytes()).hexdigest()
+    printed = capsys.readouterr().out
+    assert f"Output folder: {tmp_path}" in printed and "look at it:" in printed

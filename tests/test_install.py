@@ -12,7 +12,10 @@ setuptools). The package is built from a copy of ``pyproject.toml``, ``README.md
 iterations, short horizons, ``sim.compile=false``) but use every default that matters here: the
 packaged configs, the default output folders under the working directory and, for the evaluation,
 the default checkpoint ``pretrained/paper_otter.ckpt`` (the copy shipped inside the installed
-package: the working directory has no ``pretrained/``).
+package: the working directory has no ``pretrained/``), and a packaged encounter file
+(``scenario=bend``). Not covered: dependency resolution and the torch range (the dependencies are
+this environment's), and a ``safeguard-paper-comparison`` run (minutes; only its script is
+checked; ``tests/test_paper_comparison.py`` runs the comparison itself).
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ from pathlib import Path
 
 import pytest
 
-from safeguard_nn.cli.summary import run_summary
+from safeguard_nn.common.summary import run_summary
 from safeguard_nn.errors import CheckpointError
 from safeguard_nn.saturation.checkpoint import PRETRAINED_DIR, load_checkpoint, resolve_checkpoint
 
@@ -171,22 +174,19 @@ def test_wheel_install_and_console_scripts(tmp_path: Path) -> None:
     assert "paper_otter.ckpt" in (eval_dir / "metrics.json").read_text()
     assert f"metrics: {eval_dir / 'metrics.json'}" in out
 
-    _run([str(bin_ / "safeguard-safety-report"), "--quick", "--out=safety"], work, env)
+    # a scenario whose encounter file the packaged configs name (conf/encounters/bend.yaml)
+    bend = _run([str(bin_ / "safeguard-evaluate"), "scenario=bend", *SMALL], work, env)
+    assert "file_bend" in (_run_dir(bend.stdout + bend.stderr) / "metrics.json").read_text()
+
+    report = _run([str(bin_ / "safeguard-safety-report"), "--quick", "--out=safety"], work, env)
     for name in ("report.json", "report.md"):
         assert (work / "safety" / name).is_file(), name
+    assert f"Output folder: {work / 'safety'}" in report.stdout
 
-    exported = _run(
-        [
-            str(bin_ / "safeguard-export"),
-            "checkpoint=pretrained/paper_otter.ckpt",
-            "format=torchscript",
-            "out=guidance.pt",
-        ],
-        work,
-        env,
-    )
+    exported = _run([str(bin_ / "safeguard-export")], work, env)  # defaults: the shipped model
     assert (work / "guidance.pt").is_file() and (work / "guidance.pt.json").is_file()
-    assert "wrote" in exported.stdout
+    assert "paper_otter.ckpt" in (work / "guidance.pt.json").read_text()
+    assert f"Output folder: {work}" in exported.stdout
 
     for script in ("train", "evaluate", "export", "safety-report", "paper-comparison"):
         assert (bin_ / f"safeguard-{script}").is_file(), script

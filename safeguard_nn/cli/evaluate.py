@@ -22,8 +22,8 @@ from hydra.types import RunMode
 from omegaconf import DictConfig
 
 from safeguard_nn.cli.run import run_cli
-from safeguard_nn.cli.summary import log_run_summary
 from safeguard_nn.cli.sweep import configure_threads, evaluate_objective
+from safeguard_nn.common.summary import log_run_summary
 from safeguard_nn.config.composition import CONF_DIR, to_typed
 from safeguard_nn.config.schema import EvaluateConfig, register_configs
 from safeguard_nn.config.validate import validate_config

@@ -4,7 +4,7 @@ A thin entry point over :func:`safeguard_nn.training.trainer.train`; see docs/co
 for sweeps (``-m``, joblib, SLURM, Optuna), docs/sweeps.md. The configs are the package's
 ``safeguard_nn/conf`` (:data:`CONF_DIR`), so the command works
 from any directory. A single run ends with its run directory, the files written there and how to
-look at them (:mod:`safeguard_nn.cli.summary`).
+look at them (:mod:`safeguard_nn.common.summary`).
 """
 
 from __future__ import annotations
@@ -17,8 +17,8 @@ from hydra.types import RunMode
 from omegaconf import DictConfig
 
 from safeguard_nn.cli.run import run_cli
-from safeguard_nn.cli.summary import log_run_summary
 from safeguard_nn.cli.sweep import configure_threads, train_objective
+from safeguard_nn.common.summary import log_run_summary
 from safeguard_nn.config.composition import CONF_DIR, to_typed
 from safeguard_nn.config.schema import TrainConfig, register_configs
 from safeguard_nn.config.validate import validate_config

@@ -14,6 +14,7 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
+from safeguard_nn.config.composition import resolve_conf_path
 from safeguard_nn.config.schema import SATURATIONS, VEHICLES, RunConfig
 from safeguard_nn.config.validate import validate_scenarios
 from safeguard_nn.errors import ConfigError
@@ -163,7 +164,7 @@ def _encounter_scenarios(
         )
     if not sc.path:  # validate_config says the same before any work
         raise ConfigError("scenario=file needs scenario.path=FILE (a YAML or JSON encounter file)")
-    encounters = load_encounters(str(sc.path))
+    encounters = load_encounters(str(resolve_conf_path(str(sc.path))))
     name = f"file_{PurePath(str(sc.path)).stem}"
     return encounter_scenario_set(
         encounters, name, steady_speed, force_for_speed, vehicle, source=str(sc.path)

@@ -22,11 +22,11 @@ import logging
 import math
 from collections.abc import Iterator
 from dataclasses import asdict
-from pathlib import Path
 from typing import Any
 
 import torch
 
+from safeguard_nn.config.composition import resolve_conf_path
 from safeguard_nn.config.schema import (
     SATURATIONS,
     VEHICLES,
@@ -175,7 +175,7 @@ def _scenario(sc: ScenarioConfig, vehicle: str) -> None:
             raise ConfigError(
                 "scenario=file needs scenario.path=FILE (a YAML or JSON encounter file)"
             )
-        if not Path(str(sc.path)).is_file():
+        if not resolve_conf_path(str(sc.path)).is_file():
             raise ConfigError(f"scenario.path: encounter file not found: {sc.path}")
     if sc.currents or sc.randomise_current is not None:
         keys = "scenario.currents" if sc.currents else "scenario.randomise_current"

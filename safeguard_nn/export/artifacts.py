@@ -31,6 +31,7 @@ import torch
 import yaml
 
 from safeguard_nn.common.files import atomic_write_bytes, atomic_write_text
+from safeguard_nn.common.summary import files_summary
 from safeguard_nn.errors import CheckpointError, ExportError, OnnxUnavailableError
 from safeguard_nn.export.function import (
     PATH_COLUMNS,
@@ -49,6 +50,10 @@ from safeguard_nn.saturation.laws import Saturation, TanhSaturation
 __all__ = ["FORMATS", "ONNX_OPSET", "ExportError", "export_guidance", "main", "spec"]
 
 FORMATS = ("onnx", "torchscript")
+#: ``format`` when none is given: TorchScript needs no extra package (ONNX needs ``[export]``).
+DEFAULT_FORMAT = "torchscript"
+#: ``checkpoint`` when none is given (and not ``saturation=tanh``): the shipped model.
+DEFAULT_CHECKPOINT = "pretrained/paper_otter.ckpt"
 SPEC_FORMAT = "safeguard_nn.export/1"
 _KEYS = (
     "checkpoint",
@@ -203,9 +208,11 @@ def _checkpoint_guidance(path: str) -> dict[str, Any]:
 def run(argv: Sequence[str]) -> Path:
     """Parse ``key=value`` arguments, build σ and the parameters, and export; see module doc."""
     opts = _parse(argv)
-    fmt = opts.get("format")
+    fmt = opts.get("format", DEFAULT_FORMAT)
     if fmt not in FORMATS:
         raise ExportError(f"format must be one of {', '.join(FORMATS)}, got {fmt!r}")
+    if "checkpoint" not in opts and opts.get("saturation") != "tanh":
+        opts["checkpoint"] = DEFAULT_CHECKPOINT  # the shipped model
     ckpt = opts.get("checkpoint") or None
     if ckpt:  # pretrained/<name>: the shipped file from any working directory
         ckpt = str(resolve_checkpoint(ckpt))
@@ -261,7 +268,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         sys.stderr.write(f"ERROR: {err}\n")
         return 2
-    sys.stdout.write(f"wrote {path} and {path.name}.json\n")
+    spec_path = path.with_name(path.name + ".json")
+    sys.stdout.write(
+        files_summary([path, spec_path], f"{spec_path.absolute()} (inputs, outputs, units)")
+    )
     return 0
 
 

@@ -32,7 +32,7 @@ import torch
 from torch import Tensor
 
 from safeguard_nn.errors import SimulationError
-from safeguard_nn.geometry.obstacles import ENTRY_TOLERANCE_M
+from safeguard_nn.geometry.obstacles import clearance, entered
 from safeguard_nn.vehicles.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
@@ -198,10 +198,10 @@ def check_trajectory(
             labels,
             "); the safeguard direction is undefined there",
         )
-        depth = (radius - dist).max(dim=-1).values
+        depth = -clearance(traj.p, obs)  # (N, S): how far inside the nearest obstacle [m]
         findings += [
             GuardFinding("entered", s, _label(labels, s), when, v)
-            for s, when, v in _samples(t, depth > ENTRY_TOLERANCE_M, depth)
+            for s, when, v in _samples(t, entered(-depth), depth)
         ]
     moving = t > t[0]
     slow = (traj.speed < LOW_SPEED_MPS) & moving.unsqueeze(-1)

@@ -39,6 +39,7 @@ import matplotlib.pyplot as plt
 import torch
 
 from safeguard_nn.common.files import atomic_write_bytes, atomic_write_text
+from safeguard_nn.common.summary import files_summary
 from safeguard_nn.common.tables import fmt
 from safeguard_nn.common.tables import markdown_table as pipe_table
 from safeguard_nn.config.build import build_loss_weights, build_scenarios, build_setup
@@ -293,7 +294,8 @@ def main(argv: list[str] | None = None) -> int:
     files = save_comparison(result, args.out)
     sys.stdout.write(f"speed {args.speed:g} m/s: a_min = {result.a_min:.4f} m\n")
     sys.stdout.write(markdown_table(result))
-    sys.stdout.write("".join(f"wrote {p}\n" for p in files.values()))
+    look = f"{files['md'].absolute()} (the table) and {files['png'].absolute()}"
+    sys.stdout.write(files_summary(list(files.values()), look))
     return 0
 
 

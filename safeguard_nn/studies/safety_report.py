@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from safeguard_nn.common.summary import files_summary
 from safeguard_nn.config.build import build_scenarios
 from safeguard_nn.config.composition import compose, to_typed
 from safeguard_nn.config.schema import EvaluateConfig, RunConfig
@@ -387,7 +388,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     payload, _ = safety_report(s, lambda p, r: save_report(p, args.out))
     files = save_report(payload, args.out)
     sys.stdout.write(markdown_report(payload))
-    sys.stdout.write("".join(f"wrote {f}\n" for f in files.values()))
+    md = files["report.md"].absolute()
+    sys.stdout.write(files_summary(list(files.values()), f"{md} (the tables) and the histogram"))
     return 0
 
 
