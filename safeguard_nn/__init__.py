@@ -5,9 +5,9 @@ Underactuated Marine Vehicles" (equation numbers in docstrings refer to that pap
 
 The names below are the public API; they are imported on first use, so ``import safeguard_nn``
 stays cheap and a submodule import does not load the whole package. The layers behind them
-(docs/architecture.md): ``geometry`` → ``guidance``, ``saturation`` → ``vehicles`` →
-``scenarios`` → ``sim`` → ``scoring`` → ``config`` → ``training``, ``evaluation``, ``export``
-→ ``studies`` → ``cli``.
+(docs/architecture.md, lowest first): ``errors``, ``common`` → ``geometry`` → ``saturation``,
+``guidance`` → ``vehicles``, ``export`` → ``scenarios`` → ``sim`` → ``scoring`` → ``plotting``
+→ ``config`` → ``training``, ``evaluation`` → ``studies`` → ``cli``.
 """
 
 from __future__ import annotations

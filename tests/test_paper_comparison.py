@@ -18,8 +18,8 @@ from safeguard_nn.studies.paper_comparison import (
     ComparisonResult,
     a_values,
     comparison_config,
+    comparison_table,
     find_a_min,
-    markdown_table,
     paper_comparison,
     save_comparison,
 )
@@ -78,7 +78,7 @@ def test_clearance_monotonic_in_a(tiny: ComparisonResult) -> None:
 
 
 def test_table_and_files(tiny: ComparisonResult, tmp_path: Path) -> None:
-    text = markdown_table(tiny)
+    text = comparison_table(tiny)
     assert text.count("\n") == 2 + 3 + 1
     assert "learned" in text
     files = save_comparison(tiny, tmp_path)

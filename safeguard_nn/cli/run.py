@@ -15,7 +15,7 @@ import sys
 from collections.abc import Callable
 from typing import TypeVar
 
-from safeguard_nn.errors import CheckpointError, ConfigError, SimulationError
+from safeguard_nn.errors import CheckpointError, ConfigError, SimulationError, TrainingError
 
 log = logging.getLogger("safeguard_nn")
 
@@ -26,8 +26,6 @@ __all__ = ["run_cli"]
 
 def run_cli(job: Callable[[], T]) -> T:
     """Run ``job`` and turn the package's expected errors into a message and an exit status."""
-    from safeguard_nn.errors import TrainingError
-
     try:
         result = job()
     except (ConfigError, CheckpointError, TrainingError, SimulationError) as err:

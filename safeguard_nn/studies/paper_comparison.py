@@ -40,8 +40,7 @@ import torch
 
 from safeguard_nn.common.files import atomic_write_bytes, atomic_write_text
 from safeguard_nn.common.summary import files_summary
-from safeguard_nn.common.tables import fmt
-from safeguard_nn.common.tables import markdown_table as pipe_table
+from safeguard_nn.common.tables import fmt, markdown_table
 from safeguard_nn.config.build import build_loss_weights, build_scenarios, build_setup
 from safeguard_nn.config.composition import CONF_DIR, compose, to_typed
 from safeguard_nn.config.schema import EvaluateConfig, RunConfig
@@ -60,8 +59,8 @@ __all__ = [
     "VariantResult",
     "a_values",
     "comparison_config",
+    "comparison_table",
     "find_a_min",
-    "markdown_table",
     "paper_comparison",
     "save_comparison",
     "simulate_variant",
@@ -218,7 +217,7 @@ def paper_comparison(
     return ComparisonResult(speed_mps, a_min, values, history, tanh, learned, meta)
 
 
-#: The columns of :func:`markdown_table` (units in the header) and their alignment.
+#: The columns of :func:`comparison_table` (units in the header) and their alignment.
 HEADER = (
     "variant",
     "a [m]",
@@ -231,7 +230,7 @@ HEADER = (
 )
 
 
-def markdown_table(result: ComparisonResult) -> str:
+def comparison_table(result: ComparisonResult) -> str:
     """The comparison as a Markdown table (one row per variant, units in the header)."""
     rows = [
         [
@@ -246,7 +245,7 @@ def markdown_table(result: ComparisonResult) -> str:
         ]
         for r in result.rows()
     ]
-    return pipe_table(HEADER, "lrrrrrrr", rows)
+    return markdown_table(HEADER, "lrrrrrrr", rows)
 
 
 def _json(result: ComparisonResult) -> str:
@@ -267,7 +266,7 @@ def save_comparison(result: ComparisonResult, out_dir: str | Path) -> dict[str, 
     stem = f"comparison_{str(result.speed_mps).replace('.', '_')}"
     files = {k: out / f"{stem}.{k}" for k in ("json", "md", "png", "pdf")}
     atomic_write_text(files["json"], _json(result))
-    atomic_write_text(files["md"], markdown_table(result))
+    atomic_write_text(files["md"], comparison_table(result))
     fig = figure_comparison(result)
     for kind in ("png", "pdf"):
         buf = io.BytesIO()
@@ -293,7 +292,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     files = save_comparison(result, args.out)
     sys.stdout.write(f"speed {args.speed:g} m/s: a_min = {result.a_min:.4f} m\n")
-    sys.stdout.write(markdown_table(result))
+    sys.stdout.write(comparison_table(result))
     look = f"{files['md'].absolute()} (the table) and {files['png'].absolute()}"
     sys.stdout.write(files_summary(list(files.values()), look))
     return 0

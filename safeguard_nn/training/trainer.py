@@ -23,11 +23,10 @@ from safeguard_nn.config.build import build_loss_weights, build_setup, randomisa
 from safeguard_nn.config.composition import to_yaml
 from safeguard_nn.config.schema import TrainConfig
 from safeguard_nn.config.validate import validate_config
-from safeguard_nn.errors import ConfigError, SimulationError, TrainingError
+from safeguard_nn.errors import CheckpointError, ConfigError, SimulationError, TrainingError
 from safeguard_nn.geometry.obstacles import entered, min_clearance
 from safeguard_nn.saturation.checkpoint import (
     FORMAT,
-    CheckpointError,
     load_checkpoint,
     saturation_spec,
     save_checkpoint,
