@@ -21,19 +21,16 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from safeguard_nn.cli.run import run_cli
-from safeguard_nn.cli.sweep import configure_threads, evaluate_objective
+from safeguard_nn.cli.run import run_cli, typed_config
+from safeguard_nn.cli.sweep import evaluate_objective
 from safeguard_nn.common.summary import log_run_summary
-from safeguard_nn.config.composition import CONF_DIR, to_typed
+from safeguard_nn.config.composition import CONF_DIR
 from safeguard_nn.config.schema import EvaluateConfig, register_configs
-from safeguard_nn.config.validate import validate_config
 from safeguard_nn.evaluation.evaluator import EvaluationResult, evaluate
 
 register_configs()
 
-#: The package's Hydra configs (package data). An absolute path keeps Hydra's file-based config
-#: source of the former root scripts; ``config_path="../conf"`` would make it a ``pkg://``
-#: source, which Hydra refuses for a folder without ``__init__.py``.
+# CONF_DIR is absolute for the reason given in cli/train.py.
 
 __all__ = ["CONF_DIR", "console", "main"]
 
@@ -44,10 +41,7 @@ def main(cfg: DictConfig) -> float:
     hydra_cfg = HydraConfig.get()
 
     def job() -> EvaluationResult:
-        typed = to_typed(cfg, EvaluateConfig)
-        validate_config(typed)  # before torch_threads is applied
-        configure_threads(typed)
-        return evaluate(typed, hydra_cfg.runtime.output_dir)
+        return evaluate(typed_config(cfg, EvaluateConfig), hydra_cfg.runtime.output_dir)
 
     result = run_cli(job)
     if hydra_cfg.mode != RunMode.MULTIRUN:

@@ -15,13 +15,29 @@ import sys
 from collections.abc import Callable
 from typing import TypeVar
 
+from omegaconf import DictConfig
+
+from safeguard_nn.cli.sweep import configure_threads
+from safeguard_nn.config.composition import to_typed
+from safeguard_nn.config.schema import RunConfig
+from safeguard_nn.config.validate import validate_config
 from safeguard_nn.errors import CheckpointError, ConfigError, SimulationError, TrainingError
 
 log = logging.getLogger("safeguard_nn")
 
 T = TypeVar("T")
+C = TypeVar("C", bound=RunConfig)
 
-__all__ = ["run_cli"]
+__all__ = ["run_cli", "typed_config"]
+
+
+def typed_config(cfg: DictConfig, kind: type[C]) -> C:
+    """The entry point's config as ``kind`` (the one conversion), validated, with
+    ``torch_threads`` applied: validation first, so a bad value is a config error, not torch's."""
+    typed = to_typed(cfg, kind)
+    validate_config(typed)
+    configure_threads(typed)
+    return typed
 
 
 def run_cli(job: Callable[[], T]) -> T:

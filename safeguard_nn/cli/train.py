@@ -16,12 +16,11 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from safeguard_nn.cli.run import run_cli
-from safeguard_nn.cli.sweep import configure_threads, train_objective
+from safeguard_nn.cli.run import run_cli, typed_config
+from safeguard_nn.cli.sweep import train_objective
 from safeguard_nn.common.summary import log_run_summary
-from safeguard_nn.config.composition import CONF_DIR, to_typed
+from safeguard_nn.config.composition import CONF_DIR
 from safeguard_nn.config.schema import TrainConfig, register_configs
-from safeguard_nn.config.validate import validate_config
 from safeguard_nn.errors import TrainingError
 from safeguard_nn.training.trainer import TrainResult, train
 
@@ -44,9 +43,7 @@ def main(cfg: DictConfig) -> float:
     hydra_cfg = HydraConfig.get()
 
     def job() -> TrainResult | None:
-        typed = to_typed(cfg, TrainConfig)
-        validate_config(typed)  # before torch_threads is applied
-        configure_threads(typed)
+        typed = typed_config(cfg, TrainConfig)
         try:
             return train(typed, hydra_cfg.runtime.output_dir)
         except TrainingError as err:

@@ -9,14 +9,13 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import asdict, replace
 from pathlib import PurePath
-from typing import Any
 
 import torch
 from torch import Tensor, nn
 
 from safeguard_nn.config.composition import resolve_conf_path
 from safeguard_nn.config.schema import SATURATIONS, VEHICLES, RunConfig
-from safeguard_nn.config.validate import validate_scenarios
+from safeguard_nn.config.validate import otter_parameters, validate_scenarios
 from safeguard_nn.errors import ConfigError
 from safeguard_nn.guidance.law import GuidanceParameters
 from safeguard_nn.saturation.laws import NeuralSaturation, Saturation, TanhSaturation
@@ -40,7 +39,6 @@ from safeguard_nn.vehicles.otter.equilibrium import (
     surge_force_for_speed,
 )
 from safeguard_nn.vehicles.otter.model import Otter
-from safeguard_nn.vehicles.otter.parameters import OtterParameters
 from safeguard_nn.vehicles.otter_closed_loop import OtterClosedLoop
 from safeguard_nn.vehicles.unicycle import UnicycleClosedLoop
 
@@ -101,14 +99,8 @@ def build_guidance(cfg: RunConfig) -> GuidanceParameters:
         raise ConfigError(str(err)) from err
 
 
-def _otter(cfg: RunConfig, dtype: torch.dtype | None = None) -> Any:
-
-    overrides = dict(cfg.vehicle.parameters)
-    try:
-        params = OtterParameters.from_dict({str(k): v for k, v in overrides.items()})
-    except ValueError as err:
-        raise ConfigError(f"vehicle.parameters: {err}") from err
-    return Otter(params, dtype=dtype or dtype_of(cfg))
+def _otter(cfg: RunConfig, dtype: torch.dtype | None = None) -> Otter:
+    return Otter(otter_parameters(cfg.vehicle), dtype=dtype or dtype_of(cfg))
 
 
 def build_scenarios(cfg: RunConfig) -> ScenarioSet:
@@ -120,15 +112,13 @@ def build_scenarios(cfg: RunConfig) -> ScenarioSet:
     the configured Otter's steady state (also for the unicycle, so that both vehicles see the
     same speeds on the same set). ``curved_train``: obstacles on path bends
     (:mod:`safeguard_nn.scenarios.curved`). Then ``scenario.currents`` /
-    ``scenario.randomise_current``
-    (:func:`configure_currents`).
+    ``scenario.randomise_current`` (:func:`configure_currents`).
     """
     return configure_currents(cfg, _base_scenarios(cfg))
 
 
 def _base_scenarios(cfg: RunConfig) -> ScenarioSet:
     """:func:`build_scenarios` before ``scenario.currents`` / ``scenario.randomise_current``."""
-
     sc = cfg.scenario
     otter = _otter(cfg, torch.float64)
     if sc.name == "paper_train":
@@ -151,7 +141,6 @@ def _encounter_scenarios(
     force_for_speed: Callable[[Tensor], Tensor],
 ) -> ScenarioSet:
     """``scenario=file`` (an encounter file) or ``scenario=random_encounters``."""
-
     sc, vehicle = cfg.scenario, str(cfg.vehicle.name)
     if sc.name == "random_encounters":
         return random_encounter_set(
@@ -179,7 +168,6 @@ def build_setup(
     The scenario set is checked by :func:`safeguard_nn.config.validate.validate_scenarios` (empty
     set, non-finite numbers, radii and speeds ≤ 0, starts inside obstacles: ConfigError).
     """
-
     dtype = dtype_of(cfg)
     sc = (scenarios if scenarios is not None else build_scenarios(cfg)).to(dtype)
     sat = saturation if saturation is not None else build_saturation(cfg)
@@ -247,7 +235,6 @@ def _compiled(system: nn.Module) -> Callable[[Tensor, Tensor], Tensor]:
 def _otter_setup(
     cfg: RunConfig, sc: ScenarioSet, sat: Saturation, guidance: GuidanceParameters
 ) -> tuple[nn.Module, Tensor]:
-
     otter = _otter(cfg)
     ap_cfg = {k: v for k, v in asdict(cfg.vehicle.autopilot).items() if v is not None}
     autopilot = CourseAutopilot(otter, **{k: float(v) for k, v in ap_cfg.items()})
@@ -279,9 +266,8 @@ def configure_currents(cfg: RunConfig, sc: ScenarioSet) -> ScenarioSet:
     iteration.
 
     Raises:
-        ConfigError: a set that already has its own currents (an encounter file with currents,
-        random encounters
-            with ``current_speed_max`` > 0).
+        ConfigError: a set that already has its own currents (an encounter file with
+            currents, random encounters with ``current_speed_max`` > 0).
     """
     entries = list(cfg.scenario.currents or [])
     rnd = randomisation(cfg)

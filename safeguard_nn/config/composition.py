@@ -8,8 +8,8 @@
   wrongly typed value fails here with Hydra's message).
 - :func:`to_typed`: the composed ``DictConfig`` as the schema's dataclasses
   (:class:`~safeguard_nn.config.schema.TrainConfig` /
-  :class:`~safeguard_nn.config.schema.EvaluateConfig`),
-  via ``OmegaConf.to_object``. The entry points call it once; nothing below them reads a
+  :class:`~safeguard_nn.config.schema.EvaluateConfig`) via ``OmegaConf.to_object``. The entry
+  points call it once (:func:`safeguard_nn.cli.run.typed_config`); nothing below them reads a
   ``DictConfig``. Value ranges are checked by :func:`safeguard_nn.config.validate.validate_config`,
   the one place for them, which the library's :func:`train` / :func:`evaluate` call first.
 - :func:`to_yaml`: a typed config as the YAML that checkpoints store.
@@ -21,6 +21,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TypeVar, overload
 
+from hydra import compose as hydra_compose
+from hydra import initialize_config_dir
 from omegaconf import DictConfig, OmegaConf
 
 from safeguard_nn.config.schema import RunConfig, register_configs
@@ -56,9 +58,6 @@ def compose(
     return_hydra_config: bool = False,
 ) -> DictConfig:
     """Compose ``<config_dir>/<name>.yaml`` with Hydra ``overrides`` (as the entry points do)."""
-    from hydra import compose as hydra_compose
-    from hydra import initialize_config_dir
-
     register_configs()
     with initialize_config_dir(config_dir=str(Path(config_dir).resolve()), version_base="1.3"):
         return hydra_compose(

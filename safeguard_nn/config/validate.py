@@ -10,7 +10,7 @@ named files exist.
 called by :func:`safeguard_nn.config.build.build_setup`): at least one scenario, finite numbers,
 positive radii and speeds, and no start inside an obstacle (true radius).
 
-Every problem raises :class:`~safeguard_nn.config.build.ConfigError` with a message that names the
+Every problem raises :class:`~safeguard_nn.errors.ConfigError` with a message that names the
 field and the value, e.g. ``guidance.lookahead_m must be > 0, got -1.0``; the command-line entry
 points print it as one ``ERROR:`` line and exit with status 2 (docs/reliability.md lists every
 rule).
@@ -43,11 +43,13 @@ from safeguard_nn.config.schema import (
 )
 from safeguard_nn.errors import CheckpointError, ConfigError
 from safeguard_nn.saturation.checkpoint import resolve_checkpoint
+from safeguard_nn.saturation.laws import NeuralSaturation
 from safeguard_nn.scenarios.sets import ScenarioSet
+from safeguard_nn.vehicles.otter.parameters import OtterParameters
 
 log = logging.getLogger(__name__)
 
-__all__ = ["solver_methods", "validate_config", "validate_scenarios"]
+__all__ = ["otter_parameters", "solver_methods", "validate_config", "validate_scenarios"]
 
 DTYPES = ("float64", "float32")
 SCENARIOS = ("paper_train", "paper_eval", "file", "random_encounters", "curved_train")
@@ -128,8 +130,6 @@ def _guidance(g: GuidanceConfig) -> None:
 
 
 def _saturation(s: SaturationConfig) -> None:
-    from safeguard_nn.saturation.laws import NeuralSaturation
-
     _choice(s.kind, "saturation.kind", SATURATIONS)
     _positive(s.a, "saturation.a")
     _positive(s.a_max, "saturation.a_max")
@@ -192,15 +192,21 @@ def _scenario(sc: ScenarioConfig, vehicle: str) -> None:
         _positive(sc.randomise_current.max_speed_mps, "scenario.randomise_current.max_speed_mps")
 
 
-def _vehicle(v: VehicleConfig) -> None:
-    from safeguard_nn.vehicles.otter.parameters import OtterParameters
+def otter_parameters(v: VehicleConfig) -> OtterParameters:
+    """The :class:`OtterParameters` of ``vehicle.parameters`` (overrides of the defaults).
 
-    _choice(v.name, "vehicle.name", VEHICLES)
-    overrides = dict(v.parameters)
+    Raises:
+        ConfigError: an unknown field or an invalid value, as ``vehicle.parameters: ...``.
+    """
     try:
-        OtterParameters.from_dict({str(k): x for k, x in overrides.items()})
+        return OtterParameters.from_dict({str(k): x for k, x in v.parameters.items()})
     except ValueError as err:
         raise ConfigError(f"vehicle.parameters: {err}") from err
+
+
+def _vehicle(v: VehicleConfig) -> None:
+    _choice(v.name, "vehicle.name", VEHICLES)
+    otter_parameters(v)
     ap = v.autopilot
     _positive(ap.omega_n, "vehicle.autopilot.omega_n")
     _positive(ap.zeta, "vehicle.autopilot.zeta")

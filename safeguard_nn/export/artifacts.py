@@ -5,13 +5,14 @@ Command line (``key=value`` arguments)::
     python -m safeguard_nn.export checkpoint=pretrained/paper_otter.ckpt format=onnx out=g.onnx
     python -m safeguard_nn.export saturation=tanh a=6 format=torchscript out=guidance.pt
 
-Keys: ``format`` (``onnx`` | ``torchscript``, required), ``out`` (default ``guidance.onnx`` /
-``guidance.pt``), ``checkpoint`` (a trained σ_φ), ``saturation`` (``neural`` with a checkpoint,
-or ``tanh`` with ``a`` [m]), ``lookahead_m``, ``mu``, ``safety_margin_m``, ``side_tolerance``
-(default: the checkpoint's ``guidance`` config, else the library defaults). Next to the model a
-JSON sidecar ``<out>.json`` records the input/output specification, the baked parameters and
-the checkpoint's SHA-256. Bad arguments or checkpoints print one ``ERROR`` line and exit with
-status 2.
+Keys: ``format`` (``onnx`` | ``torchscript``, default ``torchscript``), ``out`` (default
+``guidance.onnx`` / ``guidance.pt``), ``checkpoint`` (a trained σ_φ; default the shipped
+``pretrained/paper_otter.ckpt`` unless ``saturation=tanh``), ``saturation`` (``neural`` with a
+checkpoint, or ``tanh`` with ``a`` [m]), ``lookahead_m``, ``mu``, ``safety_margin_m``,
+``side_tolerance`` (default: the checkpoint's ``guidance`` config, else the library defaults).
+Next to the model a JSON sidecar ``<out>.json`` records the input/output specification, the
+baked parameters and the checkpoint's SHA-256. Bad arguments or checkpoints print one ``ERROR``
+line and exit with status 2.
 """
 
 from __future__ import annotations
