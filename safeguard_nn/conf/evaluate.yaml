@@ -8,12 +8,13 @@ defaults:
   - solver: rk4
   - loss: default
   - logger: tensorboard
+  - safeguard: ${vehicle}  # otter: docs/otter_safety.md; unicycle (or safeguard=paper): eq. (14)
   - _self_
   - optional experiment: null
 
 seed: 0
 torch_threads: null  # intra-op threads per job (null: torch's default; docs/sweeps.md)
-checkpoint: pretrained/paper_otter.ckpt
+checkpoint: pretrained/otter.ckpt  # the default Otter model; the paper's: pretrained/paper_otter.ckpt safeguard=paper
 animate: false
 
 hydra:

@@ -9,6 +9,7 @@ defaults:
   - loss: default
   - optim: paper
   - logger: tensorboard
+  - safeguard: ${vehicle}  # otter: docs/otter_safety.md; unicycle (or safeguard=paper): eq. (14)
   - _self_
   - optional experiment: null
 

@@ -6,8 +6,9 @@ directly with configs composed from ``conf/``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
-from dataclasses import asdict, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import PurePath
 
 import torch
@@ -28,10 +29,11 @@ from safeguard_nn.scenarios.currents import (
 from safeguard_nn.scenarios.curved import curved_training_set
 from safeguard_nn.scenarios.encounter_set import encounter_scenario_set
 from safeguard_nn.scenarios.files import load_encounters
+from safeguard_nn.scenarios.mixed import MIX_PIECES, concat_sets, iteration_seed
 from safeguard_nn.scenarios.random import random_encounter_set
 from safeguard_nn.scenarios.sets import ScenarioSet, paper_evaluation_set, paper_training_set
 from safeguard_nn.scoring.loss import LossWeights
-from safeguard_nn.sim.setup import SimulationSetup, fused_engine, on_step_grid
+from safeguard_nn.sim.setup import SimulationSetup, apply_scenarios, fused_engine, on_step_grid
 from safeguard_nn.vehicles.otter.autopilot import CourseAutopilot
 from safeguard_nn.vehicles.otter.equilibrium import (
     steady_speed,
@@ -42,9 +44,16 @@ from safeguard_nn.vehicles.otter.model import Otter
 from safeguard_nn.vehicles.otter_closed_loop import OtterClosedLoop
 from safeguard_nn.vehicles.unicycle import UnicycleClosedLoop
 
+#: Scenarios of the paper's training set (Fig. 3), the fixed part of ``scenario=mixed_train``.
+PAPER_SET_SIZE = 81
+
 __all__ = [
+    "PAPER_SET_SIZE",
     "ConfigError",
+    "ScenarioSchedule",
     "SimulationSetup",
+    "a_min_time",
+    "build_autopilot",
     "build_guidance",
     "build_loss_weights",
     "build_saturation",
@@ -52,7 +61,11 @@ __all__ = [
     "build_setup",
     "configure_currents",
     "dtype_of",
+    "mixed_training_set",
     "randomisation",
+    "redraw",
+    "scenario_schedule",
+    "tanh_saturation",
     "time_grid",
 ]
 
@@ -72,17 +85,52 @@ def build_saturation(cfg: RunConfig) -> Saturation:
     sat = cfg.saturation
     try:
         if sat.kind == "tanh":
-            return TanhSaturation(float(sat.a))
+            return tanh_saturation(cfg, float(sat.a))
         if sat.kind == "neural":
             return NeuralSaturation(
                 a_max=float(sat.a_max),
                 hidden=tuple(int(h) for h in sat.hidden),
                 activations=tuple(str(a) for a in sat.activations),
                 seed=int(sat.seed),
+                a_min_time_s=a_min_time(cfg),
             ).to(dtype_of(cfg))
     except ValueError as err:
         raise ConfigError(str(err)) from err
     raise ConfigError(f"saturation.kind must be one of {SATURATIONS}, got {sat.kind!r}")
+
+
+def a_min_time(cfg: RunConfig) -> float:
+    """T_a [s] of σ_φ's floor a_φ ≥ T_a·U (``saturation.a_min_time_s``).
+
+    null derives it from the closed loop: the Otter's course autopilot lags a course command
+    turning at ω by ≈ τ·ω (τ = :attr:`CourseAutopilot.ramp_lag_s`), and σ_φ turns the
+    command at most at ≈ U/a_φ, so T_a = τ/ē keeps that lag below
+    ē = ``guidance.tracking_error_deg`` (docs/otter_safety.md). The unicycle follows its
+    command without lag: 0.
+    """
+    given = cfg.saturation.a_min_time_s
+    if given is not None:
+        return float(given)
+    if cfg.vehicle.name != "otter":
+        return 0.0
+    e = math.radians(float(cfg.guidance.tracking_error_deg))
+    if e <= 0:
+        raise ConfigError(
+            "saturation.a_min_time_s=null derives the floor from guidance.tracking_error_deg, "
+            "which must then be > 0"
+        )
+    return build_autopilot(cfg, _otter(cfg, torch.float64)).ramp_lag_s / e
+
+
+def build_autopilot(cfg: RunConfig, otter: Otter) -> CourseAutopilot:
+    """The Otter's course autopilot of ``vehicle.autopilot`` (null gains: pole placement)."""
+    ap_cfg = {k: v for k, v in asdict(cfg.vehicle.autopilot).items() if v is not None}
+    return CourseAutopilot(otter, **{k: float(v) for k, v in ap_cfg.items()})
+
+
+def tanh_saturation(cfg: RunConfig, a: float) -> TanhSaturation:
+    """tanh(B/a) under the configured safeguard (its speed floor :func:`a_min_time`)."""
+    return TanhSaturation(a, a_min_time(cfg))
 
 
 def build_guidance(cfg: RunConfig) -> GuidanceParameters:
@@ -94,6 +142,8 @@ def build_guidance(cfg: RunConfig) -> GuidanceParameters:
             float(g.mu),
             float(g.safety_margin_m),
             float(g.side_tolerance),
+            str(g.side),
+            math.radians(float(g.tracking_error_deg)),
         )
     except ValueError as err:
         raise ConfigError(str(err)) from err
@@ -128,6 +178,8 @@ def _base_scenarios(cfg: RunConfig) -> ScenarioSet:
     if sc.name == "paper_eval":
         assert sc.speed_mps is not None  # validate_config
         return paper_evaluation_set(float(sc.speed_mps), lambda v: surge_force_for_speed(otter, v))
+    if sc.name == "mixed_train":
+        return mixed_training_set(cfg, 0)
     if sc.name in ("file", "random_encounters"):
         return _encounter_scenarios(
             cfg, lambda f: steady_speed(otter, f), lambda v: surge_force_for_speed(otter, v)
@@ -150,6 +202,8 @@ def _encounter_scenarios(
             steady_speed,
             force_for_speed,
             vehicle,
+            int(sc.max_obstacles),
+            float(sc.min_gap_m),
         )
     if not sc.path:  # validate_config says the same before any work
         raise ConfigError("scenario=file needs scenario.path=FILE (a YAML or JSON encounter file)")
@@ -158,6 +212,75 @@ def _encounter_scenarios(
     return encounter_scenario_set(
         encounters, name, steady_speed, force_for_speed, vehicle, source=str(sc.path)
     )
+
+
+def mixed_training_set(cfg: RunConfig, iteration: int) -> ScenarioSet:
+    """``scenario=mixed_train`` at training iteration ``iteration``.
+
+    The paper's 81 and ``scenario.count`` random encounters drawn with
+    :func:`~safeguard_nn.scenarios.mixed.iteration_seed`, padded to fixed shapes
+    (:mod:`safeguard_nn.scenarios.mixed`).
+    """
+    sc, vehicle = cfg.scenario, str(cfg.vehicle.name)
+    otter = _otter(cfg, torch.float64)
+    paper = paper_training_set(lambda f: steady_speed(otter, f))
+    drawn = random_encounter_set(
+        int(sc.count),
+        iteration_seed(int(sc.seed), iteration),
+        float(sc.current_speed_max),
+        lambda f: steady_speed(otter, f),
+        lambda v: surge_force_for_speed(otter, v),
+        vehicle,
+        int(sc.max_obstacles),
+        float(sc.min_gap_m),
+    )
+    name = f"mixed_train_{int(sc.count)}_seed{int(sc.seed)}_it{iteration}"
+    return concat_sets([paper, drawn], name, MIX_PIECES, int(sc.max_obstacles))
+
+
+@dataclass(frozen=True)
+class ScenarioSchedule:
+    """A training set redrawn every iteration (``scenario=mixed_train``).
+
+    Attributes:
+        draw: iteration → the scenario set of that iteration (same shapes every time).
+        fixed: the first ``fixed`` scenarios are the same in every draw (the paper's 81); the
+            trainer selects ``best.ckpt`` on their loss, which is comparable across iterations.
+    """
+
+    draw: Callable[[int], ScenarioSet]
+    fixed: int
+
+
+def scenario_schedule(cfg: RunConfig) -> ScenarioSchedule | None:
+    """The schedule of a redrawn training set (``scenario=mixed_train``), else None (the set of
+    :func:`build_scenarios` every iteration)."""
+    if cfg.scenario.name != "mixed_train":
+        return None
+    return ScenarioSchedule(lambda iteration: mixed_training_set(cfg, iteration), PAPER_SET_SIZE)
+
+
+def redraw(setup: SimulationSetup, sc: ScenarioSet) -> None:
+    """Put the scenario set ``sc`` (same shapes) into ``setup`` in place, with its initial state
+    (:func:`~safeguard_nn.sim.setup.apply_scenarios`; the compiled closed loop is reused)."""
+    system = setup.system
+    sc = sc.to(setup.x0.dtype)
+    if isinstance(system, OtterClosedLoop):
+        x0 = _otter_initial_state(system, sc)
+    elif isinstance(system, UnicycleClosedLoop):
+        x0 = system.initial_state(sc.start, sc.theta0)
+    else:
+        raise TypeError(f"cannot redraw scenarios of {type(system).__name__}")
+    apply_scenarios(setup, sc, x0)
+
+
+def _otter_initial_state(loop: OtterClosedLoop, sc: ScenarioSet) -> Tensor:
+    """x₀ of the Otter closed loop: the steady state of each surge force (relative to the
+    water when there is a current), at the start, heading as given."""
+    x_otter = steady_state(loop.otter, sc.surge_force, heading=sc.heading, position_ne=sc.start)
+    if bool((sc.current != 0).any()):
+        x_otter = start_in_current(x_otter, sc.current, sc.heading)
+    return loop.initial_state(x_otter, sc.theta0)
 
 
 def build_setup(
@@ -236,16 +359,12 @@ def _otter_setup(
     cfg: RunConfig, sc: ScenarioSet, sat: Saturation, guidance: GuidanceParameters
 ) -> tuple[nn.Module, Tensor]:
     otter = _otter(cfg)
-    ap_cfg = {k: v for k, v in asdict(cfg.vehicle.autopilot).items() if v is not None}
-    autopilot = CourseAutopilot(otter, **{k: float(v) for k, v in ap_cfg.items()})
+    autopilot = build_autopilot(cfg, otter)
     current = sc.current if bool((sc.current != 0).any()) else None
     loop = OtterClosedLoop(
         otter, autopilot, sc.path, sc.surge_force, sat, sc.obstacles, guidance, current
     )
-    x_otter = steady_state(otter, sc.surge_force, heading=sc.heading, position_ne=sc.start)
-    if current is not None:  # start in the steady state relative to the water
-        x_otter = start_in_current(x_otter, current, sc.heading)
-    return loop, loop.initial_state(x_otter, sc.theta0)
+    return loop, _otter_initial_state(loop, sc)
 
 
 def randomisation(cfg: RunConfig) -> tuple[float, int] | None:

@@ -63,6 +63,9 @@ class VehicleConfig:
     # Overrides of OtterParameters fields, e.g. {m_payload: 40.0} (Otter only).
     parameters: dict[str, Any] = field(default_factory=dict)
     autopilot: AutopilotConfig = field(default_factory=AutopilotConfig)
+    # The vehicle's default fixed step [s] (``solver=rk4`` reads it as sim.step_s): small
+    # enough that the rk4 error stays below ENTRY_TOLERANCE_M (docs/safety.md).
+    rk4_step_s: float = 0.1
 
 
 @dataclass
@@ -85,13 +88,15 @@ class RandomCurrentConfig:
 class ScenarioConfig:
     """Which scenario set to simulate (``scenario=...``)."""
 
-    # paper_train | paper_eval | file | random_encounters | curved_train
+    # paper_train | paper_eval | file | random_encounters | curved_train | mixed_train
     name: str = "paper_train"
     speed_mps: float | None = None  # paper_eval: steady surge speed [m/s]
     path: str | None = None  # file: YAML/JSON encounter file
-    count: int = 100  # random_encounters: number of encounters
-    seed: int = 0  # random_encounters: RNG seed
-    current_speed_max: float = 0.0  # random_encounters: max current speed [m/s] (Otter)
+    count: int = 100  # random_encounters, mixed_train: number of random encounters
+    seed: int = 0  # random_encounters: RNG seed; mixed_train: seed of the draw schedule
+    current_speed_max: float = 0.0  # random_encounters, mixed_train: max current [m/s] (Otter)
+    max_obstacles: int = 2  # random_encounters, mixed_train: 1 .. max obstacles per encounter
+    min_gap_m: float = 2.0  # random_encounters, mixed_train: least start-to-boundary distance
     # Constant currents (Otter): the set is repeated once per entry (one entry: every scenario).
     currents: list[CurrentConfig] = field(default_factory=list)
     # Training: a new random current per scenario and iteration (null: off).
@@ -105,6 +110,9 @@ class SaturationConfig:
     kind: str = "neural"  # tanh | neural
     a: float = 3.0  # tanh slope parameter a [m]
     a_max: float = 10.0  # neural: upper bound of a_φ [m]
+    # neural: a_φ ≥ a_min_time_s · U [s]; 0: the paper's network; null: derived from the
+    # autopilot and guidance.tracking_error_deg (CourseAutopilot.ramp_lag_s / ē)
+    a_min_time_s: float | None = 0.0
     seed: int = 0  # neural: weight initialisation seed
     hidden: list[int] = field(default_factory=lambda: [30, 30, 10])
     activations: list[str] = field(default_factory=lambda: ["swish", "swish", "logcosh"])
@@ -118,6 +126,8 @@ class GuidanceConfig:
     mu: float = 0.5  # μ [1/s]
     safety_margin_m: float = 0.0  # added to obstacle radii for guidance only [m]
     side_tolerance: float = 1e-4  # tie band of the evasion side in kappa, eq. (14) [-]
+    side: str = "nominal"  # evasion side from: nominal (paper, sgn of kappa_bar) | course
+    tracking_error_deg: float = 0.0  # course-error bound the margin is sized for [deg]
 
 
 @dataclass

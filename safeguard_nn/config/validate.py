@@ -42,6 +42,7 @@ from safeguard_nn.config.schema import (
     VehicleConfig,
 )
 from safeguard_nn.errors import CheckpointError, ConfigError
+from safeguard_nn.guidance.law import SIDES
 from safeguard_nn.saturation.checkpoint import resolve_checkpoint
 from safeguard_nn.saturation.laws import NeuralSaturation
 from safeguard_nn.scenarios.sets import ScenarioSet
@@ -49,10 +50,21 @@ from safeguard_nn.vehicles.otter.parameters import OtterParameters
 
 log = logging.getLogger(__name__)
 
+#: Most obstacles per random encounter of ``scenario=mixed_train`` (the compiled loop unrolls
+#: the selection up to :data:`~safeguard_nn.guidance.kappa.UNROLL_OBSTACLES`).
+MIX_OBSTACLES_MAX = 8
+
 __all__ = ["otter_parameters", "solver_methods", "validate_config", "validate_scenarios"]
 
 DTYPES = ("float64", "float32")
-SCENARIOS = ("paper_train", "paper_eval", "file", "random_encounters", "curved_train")
+SCENARIOS = (
+    "paper_train",
+    "paper_eval",
+    "file",
+    "random_encounters",
+    "curved_train",
+    "mixed_train",
+)
 TURN_RATE_UNITS = ("rad_s", "deg_s")
 OPTIMIZERS = ("adam",)
 
@@ -127,12 +139,19 @@ def _guidance(g: GuidanceConfig) -> None:
     tol = _non_negative(g.side_tolerance, "guidance.side_tolerance")
     if tol >= 1:
         raise ConfigError(f"guidance.side_tolerance must be < 1, got {g.side_tolerance}")
+    _choice(g.side, "guidance.side", SIDES)
+    if not 0 <= _number(g.tracking_error_deg, "guidance.tracking_error_deg") < 90:
+        raise ConfigError(
+            f"guidance.tracking_error_deg must be in [0, 90), got {g.tracking_error_deg}"
+        )
 
 
 def _saturation(s: SaturationConfig) -> None:
     _choice(s.kind, "saturation.kind", SATURATIONS)
     _positive(s.a, "saturation.a")
     _positive(s.a_max, "saturation.a_max")
+    if s.a_min_time_s is not None:
+        _non_negative(s.a_min_time_s, "saturation.a_min_time_s")
     if len(s.hidden) == 0:
         raise ConfigError("saturation.hidden must list at least one layer width, got []")
     for i, width in enumerate(s.hidden):
@@ -167,9 +186,16 @@ def _scenario(sc: ScenarioConfig, vehicle: str) -> None:
         if sc.speed_mps is None:
             raise ConfigError("scenario=paper_eval needs scenario.speed_mps > 0, got null")
         _positive(sc.speed_mps, "scenario.speed_mps")
-    if name == "random_encounters":
+    if name in ("random_encounters", "mixed_train"):
         _integer(sc.count, "scenario.count", 1)
         _non_negative(sc.current_speed_max, "scenario.current_speed_max")
+        _integer(sc.max_obstacles, "scenario.max_obstacles", 1)
+        _non_negative(sc.min_gap_m, "scenario.min_gap_m")
+        if name == "mixed_train" and int(sc.max_obstacles) > MIX_OBSTACLES_MAX:
+            raise ConfigError(
+                f"scenario.max_obstacles must be <= {MIX_OBSTACLES_MAX} for mixed_train, "
+                f"got {sc.max_obstacles}"
+            )
     if name == "file":
         if not sc.path:
             raise ConfigError(
@@ -284,8 +310,8 @@ def validate_scenarios(sc: ScenarioSet, vehicle: str, margin: float = 0.0) -> No
     Args:
         sc: the scenario set.
         vehicle: ``"otter"`` (needs finite positive surge forces) or ``"unicycle"`` (speeds).
-        margin: the guidance margin ``guidance.safety_margin_m``; a start inside an obstacle's
-            guidance radius (but outside its true radius) is logged as a warning.
+        margin: the guidance margin ``guidance.safety_margin_m``; a start inside an
+            obstacle's guidance radius (but outside its true radius) is logged as a warning.
 
     Raises:
         ConfigError: an empty set, a non-finite number, a radius or speed ≤ 0, or a start inside

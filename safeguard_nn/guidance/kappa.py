@@ -9,6 +9,8 @@ selected and the proof's identity Ḃᵢ = −v σ(Bᵢ) applies.
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import Tensor
 
@@ -17,6 +19,7 @@ from safeguard_nn.geometry.plane import S, dot, safe_norm, safe_sqrt, sgn, where
 __all__ = [
     "UNROLL_OBSTACLES",
     "barrier",
+    "boundary_offset",
     "critical_obstacle",
     "in_nominal_set",
     "obstacle_direction",
@@ -94,11 +97,19 @@ def critical_obstacle(p: Tensor, obstacles: Tensor) -> tuple[Tensor, Tensor, Ten
     return b, z_o, idx.squeeze(-1)
 
 
-def safeguard(z: Tensor, zeta: Tensor, s: Tensor, side_tolerance: float = 0.0) -> Tensor:
+def safeguard(
+    z: Tensor,
+    zeta: Tensor,
+    s: Tensor,
+    side_tolerance: float = 0.0,
+    side_reference: Tensor | None = None,
+) -> Tensor:
     """The safeguarding law κ(z, ζ, s), eq. (14).
 
-    κ = z where zᵀζ ≥ s; otherwise κ = sζ + sgn(zᵀSζ)·√(1 − s²)·Sζ, the unit vector whose
-    component along ζ is exactly s, on the same side of ζ as z.
+    κ = z where zᵀζ ≥ s; otherwise κ = sζ + sgn(wᵀSζ)·√(1 − s²)·Sζ, the unit vector whose
+    component along ζ is exactly s, on the same side of ζ as w: the paper takes w = z (the
+    nominal course); ``side_reference`` takes the side from another direction, e.g. the
+    vessel's own course over ground (docs/otter_safety.md).
 
     Args:
         z: nominal course, unit vectors (..., 2).
@@ -109,6 +120,8 @@ def safeguard(z: Tensor, zeta: Tensor, s: Tensor, side_tolerance: float = 0.0) -
             between z and −ζ, so δ = 1e-4 treats courses within 0.006° of head-on as head-on.
             Either side satisfies ζᵀκ = s, so Theorem 2 holds for any δ; see
             docs/decisions.md for why the default closed loops use δ = 1e-4.
+        side_reference: w (..., 2) of the side decision (only its direction matters); None is
+            the paper's w = z. Either side satisfies ζᵀκ = s, so Theorem 2 holds for any w.
 
     Returns:
         The safeguarded course (..., 2), a unit vector.
@@ -122,7 +135,8 @@ def safeguard(z: Tensor, zeta: Tensor, s: Tensor, side_tolerance: float = 0.0) -
     port, deterministically.
     """
     s_zeta = S(zeta)
-    side = sgn(dot(z, s_zeta) + side_tolerance)
+    w = z if side_reference is None else side_reference
+    side = sgn(dot(w, s_zeta) + side_tolerance)
     root = safe_sqrt(1.0 - s * s)
     evasive = s.unsqueeze(-1) * zeta + (side * root).unsqueeze(-1) * s_zeta
     keep = dot(z, zeta) >= s
@@ -132,3 +146,20 @@ def safeguard(z: Tensor, zeta: Tensor, s: Tensor, side_tolerance: float = 0.0) -
 def in_nominal_set(course: Tensor, z_o: Tensor, s: Tensor) -> Tensor:
     """Membership of the nominal set 𝒩, eq. (19): z_o(p)ᵀ κ̄(p, θ) ≥ σ(B(p)); bool (...)."""
     return dot(z_o, course) >= s
+
+
+def boundary_offset(tracking_error_rad: float) -> float:
+    """Offset c = atanh(sin ē) of σ's argument that makes σ = sin ē on the true boundary.
+
+    The Otter's safeguard evaluates σ = tanh(B / a + c) (a = a or a_φ(B, y),
+    :meth:`~safeguard_nn.saturation.laws.Saturation.forward`), so at B = 0 σ = tanh(c) = sin ē
+    for *any* a > 0, i.e. for any network weights. Then z_oᵀκ ≥ sin ē there, and a course over
+    ground within ē of κ has z_oᵀχ̂ ≥ cos(arccos(sin ē) + ē) = 0, so Ḃ = −U z_oᵀχ̂ ≤ 0 on the
+    boundary (docs/otter_safety.md, Proposition 1). ē = 0 gives c = 0, the paper's σ.
+
+    Args:
+        tracking_error_rad: the course-tracking error ē ∈ [0, π/2) [rad] to absorb.
+    """
+    if not 0.0 <= tracking_error_rad < math.pi / 2:
+        raise ValueError(f"tracking error must be in [0, pi/2) rad, got {tracking_error_rad}")
+    return math.atanh(math.sin(tracking_error_rad))

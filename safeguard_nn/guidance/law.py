@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, fields
 from typing import TypeVar
@@ -10,12 +11,49 @@ import torch
 from torch import Tensor
 
 from safeguard_nn.geometry.paths import Path
-from safeguard_nn.geometry.plane import rotate_T
-from safeguard_nn.guidance.kappa import critical_obstacle, in_nominal_set, safeguard
+from safeguard_nn.geometry.plane import rotate, rotate_T, safe_norm
+from safeguard_nn.guidance.kappa import (
+    boundary_offset,
+    critical_obstacle,
+    in_nominal_set,
+    safeguard,
+)
 from safeguard_nn.guidance.los import NominalGuidance, nominal_guidance
 from safeguard_nn.saturation.laws import Saturation
 
-__all__ = ["BLOCK_ROWS", "GuidanceParameters", "SafeGuidance", "guide_in_blocks", "safe_guidance"]
+__all__ = [
+    "BLOCK_ROWS",
+    "COURSE_BLEND_SPEED",
+    "SIDES",
+    "GuidanceParameters",
+    "SafeGuidance",
+    "course_direction",
+    "guide_in_blocks",
+    "safe_guidance",
+]
+
+#: Choices of :attr:`GuidanceParameters.side`.
+SIDES = ("nominal", "course")
+
+#: Speed over ground [m/s] below which :func:`course_direction` blends to the heading.
+COURSE_BLEND_SPEED = 0.1
+
+
+def course_direction(velocity: Tensor, heading: Tensor) -> Tensor:
+    """Unit direction of the course over ground (..., 2), blended to the heading h at rest.
+
+    d = v + (1 − w) U_b h with w = clamp(|v| / U_b, 0, 1) and U_b = :data:`COURSE_BLEND_SPEED`,
+    normalised: exactly v/|v| for |v| ≥ U_b, h at rest.
+
+    Args:
+        velocity: horizontal velocity over ground v in NED (..., 2) [m/s].
+        heading: unit heading vector h (..., 2).
+    """
+    speed = safe_norm(velocity)
+    w = torch.clamp(speed / COURSE_BLEND_SPEED, 0.0, 1.0)
+    d = velocity + ((1.0 - w) * COURSE_BLEND_SPEED).unsqueeze(-1) * heading
+    return d / safe_norm(d).clamp(min=1e-12).unsqueeze(-1)
+
 
 #: Rows (output times × scenarios) per block of :func:`guide_in_blocks`: big enough that the
 #: per-operation overhead is amortised, small enough that the intermediates stay in cache
@@ -38,12 +76,23 @@ class GuidanceParameters:
             while κ̄ᵀSz_o ≥ −δ (see :func:`~safeguard_nn.guidance.kappa.safeguard`).
             0 is the paper's sgn; the default 1e-4 makes exactly head-on encounters immune to
             rounding and integrator-stage noise (docs/decisions.md).
+        side: what decides the evasion side of κ: ``"nominal"`` is the paper's sgn(κ̄ᵀSz_o);
+            ``"course"`` takes sgn(χ̂ᵀSz_o) from the vehicle's own course over ground χ̂, so
+            the side cannot flip while the vehicle is evasive (the commanded course stays on
+            the side the vehicle is already turning to; docs/otter_safety.md). For the unicycle,
+            whose course *is* the command, both are the same law.
+        tracking_error_rad: bound ē [rad] on the course-over-ground tracking error that the
+            safeguard absorbs, 0 ≤ ē < π/2: σ = tanh(B / a + atanh(sin ē)), which is sin ē on
+            the true boundary (:func:`~safeguard_nn.guidance.kappa.boundary_offset`; 0: the
+            paper's σ).
     """
 
     lookahead_m: float = 20.0
     mu: float = 0.5
     safety_margin_m: float = 0.0
     side_tolerance: float = 1e-4
+    side: str = "nominal"
+    tracking_error_rad: float = 0.0
 
     def __post_init__(self) -> None:
         if not self.lookahead_m > 0 or self.lookahead_m != self.lookahead_m:
@@ -56,6 +105,19 @@ class GuidanceParameters:
             raise ValueError(
                 f"guidance.side_tolerance must be in [0, 1), got {self.side_tolerance}"
             )
+        if self.side not in SIDES:
+            raise ValueError(f"guidance.side must be one of {SIDES}, got {self.side!r}")
+        if not 0 <= self.tracking_error_rad < math.pi / 2:
+            raise ValueError(
+                f"guidance.tracking_error_deg must be in [0, 90), "
+                f"got {math.degrees(self.tracking_error_rad):g}"
+            )
+
+    @property
+    def sigma_offset(self) -> float:
+        """c = atanh(sin ē) of :attr:`tracking_error_rad`: σ = tanh(B / a + c), so σ = sin ē
+        on every true boundary (:func:`~safeguard_nn.guidance.kappa.boundary_offset`)."""
+        return boundary_offset(self.tracking_error_rad)
 
 
 @dataclass(frozen=True)
@@ -103,6 +165,12 @@ def safe_guidance(
         body_axis: unit vector of the vehicle's body x-axis in NED (..., S, 2) used to express z_o
             in the body frame for y; None uses the nominal course κ̄ (the unicycle's "body").
         body_velocity: (ν₁, ν₂) [m/s], (..., S, 2).
+
+    With ``params.side == "course"`` and a body axis, the evasion side comes from the course
+    over ground R(ψ)(ν₁, ν₂) (:func:`course_direction`); without a body axis (the unicycle,
+    whose course is the command) from κ̄, as in the paper. With ``params.tracking_error_rad``
+    = ē > 0, σ is evaluated as tanh(B / a + atanh(sin ē)) (σ = sin ē at B = 0, for any a;
+    :attr:`GuidanceParameters.sigma_offset`).
     """
     nom = nominal_guidance(path, p, theta, v, params.lookahead_m, params.mu)
     if obstacles is None:
@@ -115,8 +183,12 @@ def safe_guidance(
     B, z_o, _ = critical_obstacle(p, obstacles)
     axis = nom.course if body_axis is None else body_axis
     y = torch.cat((rotate_T(axis, z_o), body_velocity), dim=-1)
-    sigma = saturation(B, y)
-    course = safeguard(nom.course, z_o, sigma, params.side_tolerance)
+    offset = params.sigma_offset
+    sigma = saturation(B, y, offset) if offset else saturation(B, y)
+    side_ref = None
+    if params.side == "course" and body_axis is not None:
+        side_ref = course_direction(rotate(body_axis, body_velocity), body_axis)
+    course = safeguard(nom.course, z_o, sigma, params.side_tolerance, side_ref)
     return SafeGuidance(nom, B, z_o, sigma, course, in_nominal_set(nom.course, z_o, sigma))
 
 

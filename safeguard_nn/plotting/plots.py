@@ -76,8 +76,12 @@ def plot_sigma_surface(
     nu2: float = 0.0,
     b_range: tuple[float, float] = (-20.0, 2.0),
     n: int = 121,
+    offset: float = 0.0,
 ) -> Figure:
-    """σ over B and the angle of z_obs in the body frame (Fig. 4 layout), at fixed (ν₁, ν₂)."""
+    """σ over B and the angle of z_obs in the body frame (Fig. 4 layout), at fixed (ν₁, ν₂).
+
+    ``offset``: the safeguard's c = atanh(sin ē) (``safeguard=otter``: σ = tanh(B/a + c)).
+    """
     dtype = torch.float64
     b = torch.linspace(*b_range, n, dtype=dtype)
     ang = torch.linspace(-math.pi, math.pi, n, dtype=dtype)
@@ -86,12 +90,13 @@ def plot_sigma_surface(
         (torch.cos(aa), torch.sin(aa), torch.full_like(aa, nu1), torch.full_like(aa, nu2)), -1
     )
     with torch.no_grad():
-        sig = saturation.to(dtype)(bb, y).cpu().numpy()
+        sig = saturation.to(dtype)(bb, y, offset).cpu().numpy()
     fig = plt.figure(figsize=(7, 5))
     ax = fig.add_subplot(projection="3d")
     ax.plot_surface(np.degrees(aa.numpy()), bb.numpy(), sig, cmap="viridis")
     ax.set_xlabel("angle of z_obs [deg]")
     ax.set_ylabel("B [m]")
     ax.set_zlabel("σ")
-    ax.set_title(f"σ(B, y) at ν1 = {nu1:g} m/s, ν2 = {nu2:g} m/s")
+    extra = f", σ(0) = {math.tanh(offset):.2f}" if offset else ""
+    ax.set_title(f"σ(B, y) at ν1 = {nu1:g} m/s, ν2 = {nu2:g} m/s{extra}")
     return fig

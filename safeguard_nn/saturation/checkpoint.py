@@ -125,6 +125,7 @@ def saturation_spec(sat: NeuralSaturation) -> dict[str, Any]:
     return {
         "kind": "neural",
         "a_max": sat.a_max,
+        "a_min_time_s": sat.a_min_time_s,
         "hidden": list(sat.hidden),
         "activations": list(sat.activations),
     }
@@ -153,6 +154,7 @@ def load_saturation(
         a_max=float(spec["a_max"]),
         hidden=tuple(spec["hidden"]),
         activations=tuple(spec["activations"]),
+        a_min_time_s=float(spec.get("a_min_time_s", 0.0)),  # older checkpoints: the paper's 0
     ).to(torch.float64)
     try:
         sat.load_state_dict(state["model"])

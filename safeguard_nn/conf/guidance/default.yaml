@@ -5,3 +5,6 @@ safety_margin_m: 0.0
 # Tie band of the evasion side in kappa (eq. 14): side +S(z_o) while kappa_bar^T S z_o >= -tol.
 # 0 = the paper's sgn; 1e-4 makes exactly head-on starts immune to rounding (docs/decisions.md).
 side_tolerance: 1.0e-4
+# Evasion side of kappa from: nominal (the paper: sgn(kappa_bar^T S z_o)) or course (the
+# vessel's own course over ground; cannot flip while evasive; docs/otter_safety.md).
+side: nominal

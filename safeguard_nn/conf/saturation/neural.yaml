@@ -1,6 +1,7 @@
 # sigma_phi(B, y) = tanh(B / a_phi(B, y)), eq. (21); network as in section 4.3.
 kind: neural
 a_max: 10.0
-seed: 0
+a_min_time_s: 0.0  # a_phi >= a_min_time_s * speed; 0 = the paper; safeguard= sets it
+seed: ${seed}  # weight initialisation seed (default: the run's top-level seed)
 hidden: [30, 30, 10]
 activations: [swish, swish, logcosh]

@@ -9,3 +9,5 @@ autopilot:
   ki: null
   kd: null
   u6_max: null
+# Default rk4 step [s] (solver=rk4 reads it as sim.step_s).
+rk4_step_s: 0.1

@@ -137,6 +137,7 @@ class CourseAutopilot(nn.Module):
         plant = otter if otter is not None else Otter()
         mats = plant.matrices
         m66, d66 = float(mats.M[5, 5]), float(mats.D[5, 5])
+        self.d66 = d66
         kp0, ki0, kd0 = pole_placement_gains(m66, d66, omega_n, zeta)
         self.kp = float(kp0 if kp is None else kp)
         self.ki = float(ki0 if ki is None else ki)
@@ -153,6 +154,13 @@ class CourseAutopilot(nn.Module):
             raise ValueError("u6_max, blend_speed and integral_error_limit must be positive")
         if not 0.0 <= self.knee < 1.0:
             raise ValueError(f"knee must be in [0, 1), got {self.knee}")
+
+    @property
+    def ramp_lag_s(self) -> float:
+        """τ = (d66 + K_d) / K_p [s]: the PD loop lags a course command turning at a constant
+        rate ω by τ·ω in steady state (m66 χ̈ + (d66 + K_d) χ̇ = −K_p (χ − χ_d) with χ̇ = ω; the
+        integral removes it only slowly, K_i/K_p = ω_n/10). 0.667 s for the default gains."""
+        return (self.d66 + self.kd) / self.kp
 
     def course_error(self, z_d: Tensor, x: Tensor) -> Tensor:
         """Course error e = ssa(χ − χ_d) (...) [rad], blended to ssa(ψ − χ_d) at rest.
