@@ -8,9 +8,9 @@ encounter, with U(a, b) uniform:
   in direction ψ ~ U(−180°, 180°). Circle: radius U(30, 80) m, clockwise with probability 1/2.
   Waypoints: 3–5 points (equally likely), legs U(30, 60) m long, each turning U(−60°, 60°) from
   the previous one.
-- **obstacles**: 1 or 2 (equally likely), radius U(3, 10) m, centred at p_r(θ_o) plus a normal
-  offset U(−0.5, 0.5)·r, with θ_o ~ U(25, 50) m for the first and θ_o + U(35, 60) m for the
-  second, i.e. on or next to the path ahead of the start.
+- **obstacles**: 1 … ``max_obstacles`` (default 2; equally likely), radius U(3, 10) m, centred
+  at p_r(θ_o) plus a normal offset U(−0.5, 0.5)·r, with θ_o ~ U(25, 50) m for the first and
+  θ_o + U(35, 60) m for each next one, i.e. on or next to the path ahead of the start.
 - **start**: p_r(0) plus a normal offset U(−5, 5) m; heading = path direction at θ = 0 plus
   U(−45°, 45°).
 - **speed**: U(1.4, 4.0) m/s (the Otter's steady speeds of the paper's 100–300 N); the Otter's
@@ -18,8 +18,12 @@ encounter, with U(a, b) uniform:
 - **current** (Otter only, if ``current_speed_max > 0``): speed U(0, current_speed_max) m/s
   flowing towards U(−180°, 180°).
 
-Draws whose start is closer than 2 m to an obstacle, or whose two obstacles are closer than 2 m
-to each other, are rejected and redrawn (the redraws come from the same generator).
+Draws whose start is closer than ``min_gap_m`` (default 2 m) to an obstacle, or whose obstacles
+are closer than 2 m to each other, are rejected and redrawn (the redraws come from the same
+generator). The defaults are ``scenario=random_encounters`` (the safety report's set, which
+includes encounters no manoeuvre avoids: :mod:`safeguard_nn.scoring.avoidability`); the
+training mix (``scenario=mixed_train``, :mod:`safeguard_nn.scenarios.mixed`) draws 1–3
+obstacles at least 10 m from the start.
 """
 
 from __future__ import annotations
@@ -85,11 +89,13 @@ def _frame(path: Path, theta: float) -> tuple[Tensor, Tensor]:
     return p[0], torch.stack((-t[0, 1], t[0, 0]))
 
 
-def _draw_encounter(d: _Draw, current_speed_max: float, label: str) -> Encounter | None:
+def _draw_encounter(
+    d: _Draw, current_speed_max: float, label: str, max_obstacles: int, min_gap_m: float
+) -> Encounter | None:
     path = _random_path(d)
     obstacles: list[tuple[float, float, float]] = []
     theta = d.uniform(25.0, 50.0)
-    for j in range(d.integer(1, 2)):
+    for j in range(d.integer(1, max_obstacles)):
         if j:
             theta += d.uniform(35.0, 60.0)
         r = d.uniform(3.0, 10.0)
@@ -107,30 +113,43 @@ def _draw_encounter(d: _Draw, current_speed_max: float, label: str) -> Encounter
     if current_speed_max > 0:
         cs, cd = d.uniform(0.0, current_speed_max), d.uniform(-math.pi, math.pi)
         current = (cs * math.cos(cd), cs * math.sin(cd))
-    if any(math.dist(start, o[:2]) - o[2] < MIN_GAP_M for o in obstacles):
+    if any(math.dist(start, o[:2]) - o[2] < min_gap_m for o in obstacles):
         return None
-    if len(obstacles) == 2:
-        (n1, e1, r1), (n2, e2, r2) = obstacles
-        if math.dist((n1, e1), (n2, e2)) - r1 - r2 < MIN_GAP_M:
-            return None
+    for i, (n1, e1, r1) in enumerate(obstacles):
+        for n2, e2, r2 in obstacles[i + 1 :]:
+            if math.dist((n1, e1), (n2, e2)) - r1 - r2 < MIN_GAP_M:
+                return None
     return Encounter(start, path, tuple(obstacles), heading, None, speed, current, label)
 
 
-def random_encounters(count: int, seed: int, current_speed_max: float = 0.0) -> list[Encounter]:
+def random_encounters(
+    count: int,
+    seed: int,
+    current_speed_max: float = 0.0,
+    max_obstacles: int = 2,
+    min_gap_m: float = MIN_GAP_M,
+) -> list[Encounter]:
     """``count`` random encounters drawn as described in the module docstring.
 
     Raises:
-        ConfigError: count < 1 or a negative/non-finite ``current_speed_max``.
+        ConfigError: count < 1, max_obstacles < 1, min_gap_m < 0 or a negative/non-finite
+            ``current_speed_max``.
     """
     if int(count) < 1:
         raise ConfigError(f"scenario.count must be >= 1, got {count}")
+    if int(max_obstacles) < 1:
+        raise ConfigError(f"scenario.max_obstacles must be >= 1, got {max_obstacles}")
+    if not (math.isfinite(min_gap_m) and min_gap_m >= 0):
+        raise ConfigError(f"scenario.min_gap_m must be >= 0, got {min_gap_m}")
     if not (math.isfinite(current_speed_max) and current_speed_max >= 0):
         raise ConfigError(f"scenario.current_speed_max must be >= 0, got {current_speed_max}")
     d = _Draw(seed)
     out: list[Encounter] = []
     for i in range(int(count)):
         for _ in range(_MAX_TRIES):
-            enc = _draw_encounter(d, current_speed_max, f"random[{i}]")
+            enc = _draw_encounter(
+                d, current_speed_max, f"random[{i}]", int(max_obstacles), float(min_gap_m)
+            )
             if enc is not None:
                 out.append(enc)
                 break
@@ -146,6 +165,8 @@ def random_encounter_set(
     steady_speed: Callable[[Tensor], Tensor],
     force_for_speed: Callable[[Tensor], Tensor],
     vehicle: str = "otter",
+    max_obstacles: int = 2,
+    min_gap_m: float = MIN_GAP_M,
 ) -> ScenarioSet:
     """The :class:`ScenarioSet` of :func:`random_encounters` (forces from the Otter's steady
     state, see :func:`~safeguard_nn.scenarios.encounter_set.encounter_scenario_set`).
@@ -158,7 +179,7 @@ def random_encounter_set(
             f"scenario.current_speed_max={current_speed_max:g} needs vehicle=otter "
             f"(the unicycle has no current), got vehicle.name={vehicle!r}"
         )
-    encounters = random_encounters(count, seed, current_speed_max)
+    encounters = random_encounters(count, seed, current_speed_max, max_obstacles, min_gap_m)
     return encounter_scenario_set(
         encounters, f"random_encounters_{count}_seed{seed}", steady_speed, force_for_speed, vehicle
     )

@@ -17,7 +17,7 @@ from safeguard_nn.sim._fused.rk4 import FusedRK4, step_indices
 from safeguard_nn.vehicles.otter.model import OtterState
 from safeguard_nn.vehicles.otter_closed_loop import OtterLoopState
 
-__all__ = ["SimulationSetup", "apply_current", "fused_engine", "on_step_grid"]
+__all__ = ["SimulationSetup", "apply_current", "apply_scenarios", "fused_engine", "on_step_grid"]
 
 
 def fused_engine(system: nn.Module, step_s: float) -> FusedRK4:
@@ -85,3 +85,50 @@ def apply_current(setup: SimulationSetup, current: Tensor) -> None:
         setup.x0[..., uv : uv + 2] += delta.to(setup.x0.dtype)
         old.copy_(new)
     setup.scenarios = replace(setup.scenarios, current=old.clone())
+
+
+def apply_scenarios(setup: SimulationSetup, sc: ScenarioSet, x0: Tensor) -> None:
+    """Put a scenario set of the same shapes into ``setup`` in place, with its initial state x0.
+
+    Copies the path tables, obstacles, surge forces (Otter) or speeds (unicycle) and currents
+    into the tensors the closed loop already holds, and x0 into ``setup.x0``: tensor identities,
+    shapes and dtypes stay, so neither ``torch.compile`` nor the fused engine re-traces (the
+    training mix, :func:`safeguard_nn.config.build.redraw`).
+
+    Raises:
+        ValueError: a table of ``sc`` or x0 has another shape than the one in ``setup``, or
+            ``sc`` has currents and the closed loop was built without (or the reverse).
+    """
+    system = setup.system
+    path = getattr(system, "path")  # noqa: B009 - every closed loop holds its path
+    pairs: list[tuple[str, Tensor, Tensor]] = [
+        ("path.start", path.start, sc.path.start),
+        ("path.origin", path.origin, sc.path.origin),
+        ("path.heading", path.heading, sc.path.heading),
+        ("path.curvature", path.curvature, sc.path.curvature),
+        ("obstacles", _tensor(system, "obstacles"), sc.obstacles),
+        ("x0", setup.x0, x0),
+    ]
+    if hasattr(system, "surge_force"):
+        pairs.append(("surge_force", _tensor(system, "surge_force"), sc.surge_force))
+    if isinstance(getattr(system, "speed", None), Tensor):
+        pairs.append(("speed", _tensor(system, "speed"), sc.speed))
+    current = getattr(system, "current", None)
+    if isinstance(current, Tensor):
+        pairs.append(("current", current, sc.current))
+    elif bool((sc.current != 0).any()):
+        raise ValueError("the scenario set has currents, the closed loop was built without")
+    for name, old, new in pairs:
+        if tuple(new.shape) != tuple(old.shape):
+            raise ValueError(f"{name}: shape {tuple(new.shape)} != {tuple(old.shape)}")
+    with torch.no_grad():
+        for _, old, new in pairs:
+            old.copy_(new.to(old.dtype))
+    setup.scenarios = replace(sc, current=sc.current.to(setup.x0.dtype))
+
+
+def _tensor(system: nn.Module, name: str) -> Tensor:
+    value = getattr(system, name)
+    if not isinstance(value, Tensor):
+        raise ValueError(f"the closed loop's {name} is not a tensor: {type(value).__name__}")
+    return value

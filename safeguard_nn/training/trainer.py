@@ -19,7 +19,13 @@ from typing import Any
 import torch
 
 from safeguard_nn.common.rng import rng_state, set_rng_state
-from safeguard_nn.config.build import build_loss_weights, build_setup, randomisation
+from safeguard_nn.config.build import (
+    build_loss_weights,
+    build_setup,
+    randomisation,
+    redraw,
+    scenario_schedule,
+)
 from safeguard_nn.config.composition import to_yaml
 from safeguard_nn.config.schema import TrainConfig
 from safeguard_nn.config.validate import validate_config
@@ -53,7 +59,8 @@ class TrainResult:
         iterations: number of completed iterations.
         status: "completed" or "interrupted".
         metrics: scalar metrics of the last iteration.
-        best_loss: lowest total loss seen (the weights are in ``best.ckpt``).
+        best_loss: lowest selection loss seen (the weights are in ``best.ckpt``): the total loss,
+            or with a redrawn set (``scenario=mixed_train``) the loss of its fixed part.
         wall_s: wall time of the run [s].
     """
 
@@ -122,6 +129,7 @@ def train(cfg: TrainConfig, run_dir: str | Path) -> TrainResult:
     random.seed(seed)
     setup = build_setup(cfg)
     randomised = randomisation(cfg)  # scenario.randomise_current: new currents every iteration
+    schedule = scenario_schedule(cfg)  # scenario=mixed_train: new random encounters every iteration
     sat = setup.saturation
     assert isinstance(sat, NeuralSaturation)
     optimizer = torch.optim.Adam(sat.parameters(), lr=lrs[0] if lrs else 1e-3)
@@ -163,7 +171,6 @@ def train(cfg: TrainConfig, run_dir: str | Path) -> TrainResult:
 
     metrics: dict[str, float] = {}
     seen: set[str] = set()  # guard warnings already logged at WARNING level
-    guard_args = (setup.scenarios.obstacles, setup.scenarios.labels, str(cfg.vehicle.name))
     status = "completed"
     it = start
     stepped = False
@@ -176,6 +183,9 @@ def train(cfg: TrainConfig, run_dir: str | Path) -> TrainResult:
             if randomised is not None:
                 n = len(setup.scenarios)
                 apply_current(setup, random_currents(n, *randomised, it, setup.x0.dtype))
+            if schedule is not None:
+                redraw(setup, schedule.draw(it))
+            guard_args = (setup.scenarios.obstacles, setup.scenarios.labels, str(cfg.vehicle.name))
             traj, lb = evaluate_loss(setup, weights)
             _guard(it, run_dir, check_trajectory, traj, *guard_args, seen=seen)
             if not bool(torch.isfinite(lb.total)):
@@ -214,8 +224,12 @@ def train(cfg: TrainConfig, run_dir: str | Path) -> TrainResult:
                 speeds = setup.scenarios.current.norm(dim=-1)
                 metrics["scenario/current_mean_speed_mps"] = float(speeds.mean())
             _guard(it, run_dir, check_metrics, metrics)
-            if metrics["loss/total"] < best:
-                best = metrics["loss/total"]
+            if schedule is not None:  # a redrawn set: select on the part that stays the same
+                fixed = lb.per_scenario.detach()[: schedule.fixed].sum()
+                metrics["loss/fixed_part"] = float(fixed)
+            selection = metrics.get("loss/fixed_part", metrics["loss/total"])
+            if selection < best:
+                best = selection
                 checkpoint("best.ckpt", evaluated, it, metrics)
             checkpoint("last.ckpt", sat.state_dict(), it + 1, metrics)
             stepped = False
