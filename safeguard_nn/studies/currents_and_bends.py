@@ -38,7 +38,7 @@ import torch
 from safeguard_nn.common.files import atomic_write_text
 from safeguard_nn.common.rng import rng_state
 from safeguard_nn.common.tables import fmt, markdown_table
-from safeguard_nn.config.build import build_scenarios
+from safeguard_nn.config.build import build_scenarios, tanh_saturation
 from safeguard_nn.config.composition import CONF_DIR, compose, to_typed
 from safeguard_nn.config.schema import EvaluateConfig
 from safeguard_nn.saturation.checkpoint import (
@@ -47,8 +47,7 @@ from safeguard_nn.saturation.checkpoint import (
     saturation_spec,
     save_checkpoint,
 )
-from safeguard_nn.saturation.laws import TanhSaturation
-from safeguard_nn.studies.paper_comparison import a_values, simulate_variant, tanh_a_min
+from safeguard_nn.studies.paper_comparison import simulate_variant, tanh_a_min, tanh_values
 
 __all__ = [
     "bend_comparison",
@@ -121,8 +120,10 @@ def bend_comparison(
     cfg = beyond_config(["scenario=bend", *overrides])
     sc = build_scenarios(cfg)
     a_min, history = tanh_a_min(cfg, sc, bracket)
-    values = a_values(a_min, count, step)
-    tanh = [simulate_variant(cfg, sc, TanhSaturation(a), f"tanh a={a:.4g} m").row for a in values]
+    values = tanh_values(cfg, sc, a_min, count, step)
+    tanh = [
+        simulate_variant(cfg, sc, tanh_saturation(cfg, a), f"tanh a={a:.4g} m").row for a in values
+    ]
     safe = [r for r in tanh if r["entered"] == 0 and r["loss_total"] is not None]
     best = min(safe, key=lambda r: r["loss_total"]) if safe else None
     for r in tanh:

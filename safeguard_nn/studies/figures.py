@@ -120,9 +120,12 @@ def figure_3(length_m: float = 45.0) -> Figure:
     return fig
 
 
-def figure_4(saturation: Saturation, nu1: float = 3.2, nu2: float = 0.0) -> Figure:
-    """The learned σ over B and the angle of z_obs at ν₁, ν₂ [m/s] (Fig. 4)."""
-    return plot_sigma_surface(saturation, nu1=nu1, nu2=nu2)
+def figure_4(
+    saturation: Saturation, nu1: float = 3.2, nu2: float = 0.0, offset: float = 0.0
+) -> Figure:
+    """The learned σ over B and the angle of z_obs at ν₁, ν₂ [m/s] (Fig. 4); ``offset`` is the
+    Otter safeguard's c = atanh(sin ē) (0: the paper's σ)."""
+    return plot_sigma_surface(saturation, nu1=nu1, nu2=nu2, offset=offset)
 
 
 def figure_comparison(

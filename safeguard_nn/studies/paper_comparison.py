@@ -41,7 +41,13 @@ import torch
 from safeguard_nn.common.files import atomic_write_bytes, atomic_write_text
 from safeguard_nn.common.summary import files_summary
 from safeguard_nn.common.tables import fmt, markdown_table
-from safeguard_nn.config.build import build_loss_weights, build_scenarios, build_setup
+from safeguard_nn.config.build import (
+    a_min_time,
+    build_loss_weights,
+    build_scenarios,
+    build_setup,
+    tanh_saturation,
+)
 from safeguard_nn.config.composition import CONF_DIR, compose, to_typed
 from safeguard_nn.config.schema import EvaluateConfig, RunConfig
 from safeguard_nn.evaluation.evaluator import trajectory_arrays
@@ -55,6 +61,7 @@ from safeguard_nn.studies.figures import figure_comparison
 from safeguard_nn.studies.results import ComparisonResult, VariantResult
 
 __all__ = [
+    "FLOOR_LAW_A_M",
     "ComparisonResult",
     "VariantResult",
     "a_values",
@@ -65,6 +72,7 @@ __all__ = [
     "save_comparison",
     "simulate_variant",
     "tanh_a_min",
+    "tanh_values",
 ]
 
 
@@ -159,13 +167,41 @@ def tanh_a_min(
     clearance_tol_m: float = 0.01,
     a_tol_m: float = 1e-3,
 ) -> tuple[float, list[dict[str, float]]]:
-    """:func:`find_a_min` of tanh(B/a) on ``scenarios`` (clearances of :func:`simulate_variant`)."""
+    """:func:`find_a_min` of tanh(B/a) on ``scenarios`` (clearances of :func:`simulate_variant`).
+
+    Under a speed floor (``safeguard=otter``: the slope parameter is max(a, T_a·U),
+    :func:`a_min_time`) a → 0 is the floor law itself; the search then first tries
+    :data:`FLOOR_LAW_A_M` and returns it if it is safe.
+    """
 
     def clearance(a: float) -> float:
-        row = simulate_variant(cfg, scenarios, TanhSaturation(a), f"tanh a={a:.4g}").row
+        row = simulate_variant(cfg, scenarios, tanh_saturation(cfg, a), f"tanh a={a:.4g}").row
         return math.nan if row["min_clearance_m"] is None else float(row["min_clearance_m"])
 
+    if a_min_time(cfg) > 0:
+        c = clearance(FLOOR_LAW_A_M)
+        if c >= 0:
+            return FLOOR_LAW_A_M, [{"a": FLOOR_LAW_A_M, "min_clearance_m": c}]
+        bracket = (FLOOR_LAW_A_M, bracket[1])
+
     return find_a_min(clearance, *bracket, clearance_tol_m, a_tol_m)
+
+
+#: a of "the floor law" under a speed floor: max(a, T_a·U) = T_a·U for every U ≥ 1e-3 / T_a.
+FLOOR_LAW_A_M = 1e-3
+
+
+def tanh_values(
+    cfg: RunConfig, scenarios: ScenarioSet, a_min: float, count: int = 10, step: float = 0.25
+) -> list[float]:
+    """The a values of the comparison [m]: ``a_min·(1 + k·step)``, k = 0 … count−1; under a
+    speed floor T_a (:func:`a_min_time`) with a_min below T_a·min U (U the scenarios' steady
+    speeds), a_min then T_a·min U·(1 + k·step), k = 1 … count−1 (the values below the floor are
+    one law)."""
+    floor = a_min_time(cfg) * float(scenarios.speed.min())
+    if floor <= a_min:
+        return a_values(a_min, count, step)
+    return [a_min] + [floor * (1.0 + k * step) for k in range(1, count)]
 
 
 def a_values(a_min: float, count: int = 10, step: float = 0.25) -> list[float]:
@@ -200,8 +236,8 @@ def paper_comparison(
         sc = sc.subset(list(scenarios))
 
     a_min, history = tanh_a_min(cfg, sc, bracket, clearance_tol_m, a_tol_m)
-    values = a_values(a_min, count, step)
-    tanh = [simulate_variant(cfg, sc, TanhSaturation(a), f"tanh a={a:.4g} m") for a in values]
+    values = tanh_values(cfg, sc, a_min, count, step)
+    tanh = [simulate_variant(cfg, sc, tanh_saturation(cfg, a), f"tanh a={a:.4g} m") for a in values]
     learned = simulate_variant(cfg, sc, load_saturation(str(checkpoint)), "learned σ_φ")
     meta = {
         "speed_mps": speed_mps,

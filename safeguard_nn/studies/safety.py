@@ -33,13 +33,14 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from safeguard_nn.config.build import build_setup
+from safeguard_nn.config.build import build_loss_weights, build_setup
 from safeguard_nn.config.replace import replace_paths
 from safeguard_nn.config.schema import RunConfig
 from safeguard_nn.geometry.obstacles import clearance, entered
-from safeguard_nn.geometry.plane import ssa
+from safeguard_nn.geometry.plane import angle, ssa
 from safeguard_nn.saturation.laws import Saturation
 from safeguard_nn.scenarios.sets import ScenarioSet
+from safeguard_nn.scoring.loss import closed_loop_loss
 from safeguard_nn.sim.solve import run_setup
 from safeguard_nn.studies.bisection import smallest_safe_on_grid
 
@@ -74,12 +75,21 @@ class ClearanceResult:
         passed: the final path parameter θ lies beyond every obstacle (θ of the centre's
             projection plus its radius), i.e. the whole encounter was simulated.
         wall_s: wall time of the simulation [s].
+        course_error_rad: max of the course-over-ground tracking error |ssa(χ − χ_d)| [rad]
+            over the samples within ``near_m`` of an obstacle's true boundary (clearance below
+            ``near_m``), which ``guidance.tracking_error_deg`` bounds by assumption
+            (docs/otter_safety.md, Proposition 1); 0 where no sample comes that near, and
+            always 0 for the unicycle.
+        loss: the total loss (25)–(28) of each scenario on the report's sample grid
+            (``loss`` group of the config, true radii for the entry term).
     """
 
     min_clearance_m: FloatArray
     time_s: FloatArray
     passed: NDArray[np.bool_]
     wall_s: float = 0.0
+    course_error_rad: FloatArray | None = None
+    loss: FloatArray | None = None
 
     @property
     def entries(self) -> int:
@@ -121,6 +131,7 @@ def simulate_clearance(
     scenarios: ScenarioSet,
     saturation: Saturation,
     chunk: int = 500,
+    near_m: float = 1.0,
 ) -> ClearanceResult:
     """Simulate ``scenarios`` with ``saturation`` in chunks and keep the clearance figures.
 
@@ -130,12 +141,17 @@ def simulate_clearance(
         saturation: σ (used for every chunk).
         chunk: scenarios per simulated batch (bounds memory: the trajectory of a chunk holds
             ``sim.samples × chunk`` samples).
+        near_m: clearance [m] below which a sample's course error counts in
+            :attr:`ClearanceResult.course_error_rad`.
     """
     t0 = time.perf_counter()
     n = len(scenarios)
     clear = np.empty(n)
     when = np.empty(n)
     passed = np.empty(n, dtype=bool)
+    course_error = np.zeros(n)
+    loss = np.zeros(n)
+    weights = build_loss_weights(cfg)
     beyond = obstacle_progress(scenarios).numpy()
     for lo in range(0, n, max(1, int(chunk))):
         idx = list(range(lo, min(n, lo + int(chunk))))
@@ -144,12 +160,17 @@ def simulate_clearance(
         with torch.no_grad():
             traj = run_setup(setup)
         c = clearance(traj.p.detach().to(torch.float64), sub.obstacles.to(torch.float64))
+        err = ssa(traj.course.detach() - angle(traj.course_cmd.detach())).abs()
+        near = torch.where(c < near_m, err.to(torch.float64), 0.0)
+        course_error[idx] = near.amax(dim=0).numpy()
+        per = closed_loop_loss(traj, weights, sub.obstacles.to(traj.p.dtype)).per_scenario
+        loss[idx] = per.detach().to(torch.float64).numpy()
         k = c.argmin(dim=0)
         clear[idx] = c.min(dim=0).values.numpy()
         when[idx] = traj.t.detach().to(torch.float64).numpy()[k.numpy()]
         passed[idx] = traj.theta[-1].detach().to(torch.float64).numpy() >= beyond[idx]
         log.debug("chunk %d-%d: min clearance %.3g m", lo, idx[-1], float(clear[idx].min()))
-    return ClearanceResult(clear, when, passed, time.perf_counter() - t0)
+    return ClearanceResult(clear, when, passed, time.perf_counter() - t0, course_error, loss)
 
 
 def histogram(
@@ -157,11 +178,15 @@ def histogram(
 ) -> dict[str, list[float]]:
     """Histogram of clearances ``c`` [m] in bins of ``width_m`` from min(−1, ⌊min c⌋).
 
+    Clearances in [−ENTRY_TOLERANCE_M, 0) are not entries (rk4 error of a vehicle sliding
+    along a boundary) and count in the bin that starts at 0, so every bar below 0 is an entry.
+
     Args:
         c: clearances [m].
         hi_m: upper end [m] (values beyond it count in the last bin); default ⌈max c⌉ (≥ 1).
         width_m: bin width [m].
     """
+    c = np.where((c < 0) & ~entered(c), 0.0, c)
     lo = min(-1.0, math.floor(float(c.min())))
     hi = max(1.0, math.ceil(float(c.max()))) if hi_m is None else hi_m
     edges = np.linspace(lo, hi, max(1, round((hi - lo) / width_m)) + 1)

@@ -15,6 +15,7 @@ import numpy as np
 
 from safeguard_nn.common.files import atomic_write_bytes, atomic_write_text
 from safeguard_nn.common.tables import fmt, table_lines
+from safeguard_nn.geometry.obstacles import ENTRY_TOLERANCE_M
 
 __all__ = ["FILES", "markdown_report", "save_report"]
 
@@ -68,47 +69,105 @@ def markdown_report(p: dict[str, Any]) -> str:
     )
     if not p["meta"].get("complete", True):
         out.insert(1, "**Partial report: the run has not finished.**\n")
-    if "otter" not in p:
-        return "\n".join(out) + "\n"
-    o, m = p["otter"], p.get("margin")
-    out += [
-        f"\n## Otter (shipped network): {o['encounters']} random encounters, currents up to "
+    if "avoidability" in p:
+        out += _otter_lines(p)
+    return "\n".join(out) + "\n"
+
+
+#: The columns of the Otter variants' table.
+VARIANT_COLUMNS = (
+    "variant",
+    "a [m]",
+    "entries (avoidable)",
+    "entries (unavoidable)",
+    "min clearance, avoidable [m]",
+    "min clearance, all [m]",
+    "total loss (avoidable)",
+    "max course error within 1 m [deg]",
+)
+
+
+def _otter_lines(p: dict[str, Any]) -> list[str]:
+    st, av = p["meta"]["settings"], p["avoidability"]
+    out = [
+        f"\n## Otter: {av['encounters']} random encounters, currents up to "
         f"{st['current_speed_max']:g} m/s, T = {st['otter_horizon_s']:g} s, rk4 h = "
         f"{st['otter_step_s']:g} s\n",
-        f"Entries: **{o['entries']}** of {o['encounters']}; "
-        f"min clearance {o['min_clearance_m']:.3f} m; "
-        f"median {o['clearance_quantiles_m']['p50']:.3f} m; passed all obstacles: "
-        f"{o['passed_all_obstacles']}; wall {o['wall_s']:.0f} s.\n",
+        f"Avoidable (a manoeuvre within the actuator limits avoids every obstacle, "
+        f"`safeguard_nn.scoring.avoidability`): **{av['avoidable']}**; unavoidable: "
+        f"**{av['unavoidable']}**"
+        + (
+            " (" + ", ".join(f"{u['label']}" for u in av["unavoidable_encounters"][:25]) + ")"
+            if av["unavoidable"]
+            else ""
+        )
+        + ".\n",
     ]
+    rows = p.get("otter_variants", [])
     out += table_lines(
-        WORST_COLUMNS,
-        "llrl" + "r" * 8,
+        VARIANT_COLUMNS,
+        "lrrrrrrr",
         (
             [
-                w["label"],
-                w["path"],
-                w["obstacles"],
-                ", ".join(f"{x:.2f}" for x in w["radii_m"]),
-                f"{w['start_offset_m']:.2f}",
-                f"{w['heading_offset_deg']:.1f}",
-                f"{w['speed_mps']:.2f}",
-                f"{w['surge_force_n']:.1f}",
-                f"{w['current_mps']:.2f}",
-                f"{w['current_direction_deg']:.0f}",
-                f"{w['min_clearance_m']:.3f}",
-                f"{w['time_s']:.1f}",
+                r["variant"],
+                fmt(r["a_m"], ".3f"),
+                r["entries_avoidable"],
+                r["entries_unavoidable"],
+                fmt(r["min_clearance_avoidable_m"], ".3f"),
+                f"{r['min_clearance_m']:.3f}",
+                f"{r['loss_avoidable']:.4g}",
+                f"{r['max_course_error_near_boundary_deg']:.1f}",
             ]
-            for w in o["worst"]
+            for r in rows
         ),
     )
-    out += ["\n## Guidance margin (`guidance.safety_margin_m`, guidance radius only)\n"]
+    search = p.get("tanh_search")
+    if search is not None:
+        grid = ", ".join(
+            f"{g['a_m']:.3f} m: {g['entries']} entries, loss {g['loss_avoidable']:.4g}"
+            for g in search["grid"]
+        )
+        out.append(
+            f"\nBest safe tanh: smallest safe a = {search['a_min_m']:.3f} m (bisection on the "
+            f"avoidable encounters, {len(search['bisection'])} evaluations); grid {grid}.\n"
+        )
+    worst = next((r["worst"] for r in rows if "worst" in r), None)
+    if worst is not None:
+        out += ["\nThe five smallest clearances of the default variant:\n"]
+        out += table_lines(
+            WORST_COLUMNS,
+            "llrl" + "r" * 8,
+            (
+                [
+                    w["label"],
+                    w["path"],
+                    w["obstacles"],
+                    ", ".join(f"{x:.2f}" for x in w["radii_m"]),
+                    f"{w['start_offset_m']:.2f}",
+                    f"{w['heading_offset_deg']:.1f}",
+                    f"{w['speed_mps']:.2f}",
+                    f"{w['surge_force_n']:.1f}",
+                    f"{w['current_mps']:.2f}",
+                    f"{w['current_direction_deg']:.0f}",
+                    f"{w['min_clearance_m']:.3f}",
+                    f"{w['time_s']:.1f}",
+                ]
+                for w in worst
+            ),
+        )
+    m = p.get("margin")
     if m is None:
-        return "\n".join(out) + "\n"
+        return out
+    out += [
+        f"\n## Guidance margin for {m.get('variant', 'the first variant')} "
+        "(`guidance.safety_margin_m`, guidance radius only, avoidable encounters)\n"
+    ]
     if m["margin_m"] is not None:
         out.append(
             f"Smallest margin with zero entries: **{m['margin_m']:.3f} m** (entries at "
             f"{fmt(m['largest_unsafe_m'], '.3f')} m); min clearance with it "
-            f"{m['min_clearance_m']:.3f} m (true radius), verified on all {o['encounters']}.\n"
+            f"{m['min_clearance_m']:.3f} m (true radius), verified on all {av['avoidable']} "
+            "avoidable encounters.\n"
         )
     else:
         out.append("No margin of the grid removes every entry (see the evaluations below).\n")
@@ -126,7 +185,7 @@ def markdown_report(p: dict[str, Any]) -> str:
             for h in rnd["history"]
         ),
     )
-    return "\n".join(out) + "\n"
+    return out
 
 
 def _bars(ax: Any, hist: dict[str, list[float]], **kw: Any) -> float:
@@ -143,28 +202,39 @@ def _figure(payload: dict[str, Any]) -> bytes:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 3.6))
-    o = payload.get("otter")
-    if o is not None:
-        right = _bars(ax1, o["histogram"], fill=True, color="tab:blue")
-        ax1.set_xlim(o["histogram"]["edges_m"][0], right + 0.5)
-        ax1.axvspan(o["histogram"]["edges_m"][0], 0.0, color="tab:red", alpha=0.15, label="entry")
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 3.8))
+    variants = payload.get("otter_variants", [])
+    if variants:
+        lo = min(v["histogram"]["edges_m"][0] for v in variants)
+        right = 1.0
+        for v in variants:
+            n = v["entries_avoidable"]
+            label = f"{v['variant']}: {n} avoidable enter"
+            right = max(right, _bars(ax1, v["histogram"], label=label))
+        ax1.set_xlim(lo, right + 0.5)
+        ax1.axvspan(lo, 0.0, color="tab:red", alpha=0.12, label="inside an obstacle")
         ax1.axvline(0, color="k", lw=0.8)
         ax1.set(
             xlabel="min clearance [m] (true radius)",
             ylabel="encounters",
             yscale="log",
-            title=f"Otter, shipped σ_φ: {o['entries']} of {o['encounters']} enter",
+            title=f"Otter, {payload['avoidability']['encounters']} random encounters",
         )
         ax1.legend(fontsize=7)
     rows = [r for r in payload.get("unicycle", []) if "histogram" in r]
     right = 1.0
     for r in rows:
-        label = r["network"].replace("pretrained/", "")[:40]
+        label = f"{r['network'].replace('pretrained/', '')[:36]}: {r['entries']} entries"
         right = max(right, _bars(ax2, r["histogram"], label=label))
     ax2.set_xlim(-0.25, right + 0.25)
     ax2.axvline(0, color="k", lw=0.8)
-    ax2.set(xlabel="min clearance [m]", yscale="log", title="Unicycle (all: 0 entries expected)")
+    tol = ENTRY_TOLERANCE_M
+    ax2.axvspan(-0.25, -tol, color="tab:red", alpha=0.12, label=f"entry: clearance < −{tol:g} m")
+    ax2.set(
+        xlabel=f"min clearance [m] (bins of 0.25 m; entry below −{tol:g} m)",
+        yscale="log",
+        title=f"Unicycle: clearances in [−{tol:g}, 0) m count as 0 (rk4 error, not entries)",
+    )
     if rows:
         ax2.legend(fontsize=7)
     buf = io.BytesIO()

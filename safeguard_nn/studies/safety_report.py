@@ -8,13 +8,19 @@
    (``--fresh-seeds``): entries (Theorem 2: none expected), minimum clearance. The up to
    ``--refine`` deepest sub-zero clearances are re-simulated at half the step to show that they
    are rk4 error (it shrinks as h⁴).
-2. **Otter** with the shipped network: ``--otter-count`` (1,000) random encounters with currents
-   up to ``--current`` (0.5 m/s): entries, the clearance distribution and the five worst cases.
-3. **Margin**: the smallest ``guidance.safety_margin_m`` (it inflates the radius used by the
-   guidance only; clearances use the true radius) with zero Otter entries on the same set, by
-   :func:`safeguard_nn.studies.safety.find_margin` on the encounters whose clearance at margin 0 is
-   below ``--candidate`` m, verified on the whole set (encounters that enter at the found margin
-   join the candidates and the search repeats, at most three rounds).
+2. **Otter**: ``--otter-count`` (1,000) random encounters with currents up to ``--current``
+   (0.5 m/s); the avoidability oracle's verdict (the unavoidable encounters listed), then one row
+   per variant of :data:`~safeguard_nn.studies.safety_otter.DEFAULT_VARIANTS` (the paper's law
+   with its model, the Otter safeguard with the default model, the Otter safeguard with the best
+   safe tanh): entries among the avoidable and the unavoidable encounters, worst clearance,
+   total loss (:mod:`safeguard_nn.studies.safety_otter`), and the five worst cases of the
+   default variant.
+3. **Margin**: for the paper's law with its model, the smallest ``guidance.safety_margin_m``
+   (it inflates the radius used by the guidance only; clearances use the true radius) with zero
+   entries among the avoidable encounters, by :func:`safeguard_nn.studies.safety.find_margin` on
+   the encounters whose clearance at margin 0 is below ``--candidate`` m, verified on all the
+   avoidable ones (encounters that enter at the found margin join the candidates and the search
+   repeats, at most three rounds).
 
 Every simulation goes through :func:`safeguard_nn.config.build.build_setup` and
 :func:`safeguard_nn.sim.solve.run_setup` on ``conf/evaluate.yaml``, with one output sample per
@@ -54,6 +60,13 @@ from safeguard_nn.studies.safety import (
     summary_stats,
     with_overrides,
 )
+from safeguard_nn.studies.safety_otter import (
+    DEFAULT_VARIANTS,
+    OtterVariant,
+    avoidability_section,
+    best_safe_tanh,
+    variant_row,
+)
 from safeguard_nn.studies.safety_render import markdown_report, save_report
 
 log = logging.getLogger(__name__)
@@ -62,7 +75,7 @@ __all__ = [
     "QUICK",
     "ReportSettings",
     "margin_section",
-    "otter_section",
+    "otter_sections",
     "report_config",
     "safety_report",
     "unicycle_section",
@@ -96,8 +109,10 @@ class ReportSettings:
     margin_tol_m: float = 0.01
     candidate_m: float = 1.0
     refine: int = 200
-    checkpoint: str = "pretrained/paper_otter.ckpt"
+    checkpoint: str = "pretrained/otter.ckpt"
     compile: bool = True
+    variants: tuple[OtterVariant, ...] = DEFAULT_VARIANTS
+    margin: bool = True
     parts: tuple[str, ...] = ("otter", "unicycle")
     overrides: tuple[str, ...] = ()
 
@@ -208,18 +223,42 @@ def _refine(
     }
 
 
-def otter_section(
-    s: ReportSettings, sat: Saturation
-) -> tuple[dict[str, Any], ClearanceResult, EvaluateConfig, ScenarioSet]:
-    """The Otter with ``sat`` on the random set with currents: statistics and the 5 worst."""
-    cfg = report_config("otter", s.otter_count, s, s.otter_step_s, s.otter_horizon_s)
-    sc = build_scenarios(cfg)
+def otter_sections(
+    s: ReportSettings, payload: dict[str, Any], results: dict[str, ClearanceResult], step: Any
+) -> None:
+    """The Otter part (module docstring, 2–3) into ``payload``; ``step()`` after each piece."""
+    base = report_config("otter", s.otter_count, s, s.otter_step_s, s.otter_horizon_s)
+    sc = build_scenarios(base)
     log.info("otter: %d encounters, currents up to %g m/s", len(sc), s.current_speed_max)
-    r = simulate_clearance(cfg, sc, sat, s.otter_chunk)
-    worst = np.argsort(r.min_clearance_m)[:5]
-    section = {**summary_stats(r), "worst": [scenario_parameters(sc, int(i), r) for i in worst]}
-    section["histogram"] = histogram(r.min_clearance_m)
-    return section, r, cfg, sc
+    payload["avoidability"], verdict = avoidability_section(base, sc)
+    avoidable = verdict.avoidable.numpy()
+    step()
+    payload["otter_variants"] = []
+    for k, v in enumerate(s.variants):
+        vs = replace(s, overrides=(*s.overrides, *v.overrides))
+        cfg = report_config("otter", s.otter_count, vs, s.otter_step_s, s.otter_horizon_s)
+        log.info("otter: %s", v.label)
+        if v.checkpoint is None:
+            a, r, payload["tanh_search"] = best_safe_tanh(cfg, sc, avoidable, s.otter_chunk)
+            row = variant_row(v.label, r, avoidable, a)
+        else:
+            sat = load_saturation(v.checkpoint)
+            r = simulate_clearance(cfg, sc, sat, s.otter_chunk)
+            row = variant_row(v.label, r, avoidable, None)
+            if k == 1 or len(s.variants) == 1:  # the default variant: its worst five
+                worst = np.argsort(r.min_clearance_m)[:5]
+                row["worst"] = [scenario_parameters(sc, int(i), r) for i in worst]
+        payload["otter_variants"].append(row)
+        results[f"otter: {v.label}"] = r
+        step()
+        if k == 0 and s.margin and v.checkpoint is not None:
+            sub = sc.subset(np.flatnonzero(avoidable).tolist())
+            base_r = ClearanceResult(
+                r.min_clearance_m[avoidable], r.time_s[avoidable], r.passed[avoidable]
+            )
+            payload["margin"] = margin_section(s, cfg, sub, sat, base_r)
+            payload["margin"]["variant"] = v.label
+            step()
 
 
 def _margin_evaluator(
@@ -327,10 +366,7 @@ def safety_report(
             progress(payload, results)
 
     if "otter" in s.parts:
-        payload["otter"], results["otter"], cfg, sc = otter_section(s, shipped)
-        step()
-        payload["margin"] = margin_section(s, cfg, sc, shipped, results["otter"])
-        step()
+        otter_sections(s, payload, results, step)
     if "unicycle" not in s.parts:
         meta["complete"] = True
         step()

@@ -19,12 +19,12 @@ from typing import Any
 
 import torch
 
-from safeguard_nn.config.build import build_loss_weights, build_setup
+from safeguard_nn.config.build import build_loss_weights, build_setup, tanh_saturation
 from safeguard_nn.config.composition import CONF_DIR, compose, to_typed
 from safeguard_nn.config.schema import RunConfig
 from safeguard_nn.geometry.obstacles import entered, min_clearance
 from safeguard_nn.saturation.checkpoint import load_saturation
-from safeguard_nn.saturation.laws import Saturation, TanhSaturation
+from safeguard_nn.saturation.laws import Saturation
 from safeguard_nn.scoring.loss import evaluate_loss
 
 log = logging.getLogger(__name__)
@@ -52,7 +52,7 @@ def compare(cfg: RunConfig, checkpoint: str, a_values: list[float]) -> list[dict
     """Rows for the trained model and for tanh(B/a) for every a (same cfg, same loss)."""
     rows: list[dict[str, Any]] = [{"variant": "learned", **score(cfg, load_saturation(checkpoint))}]
     for a in a_values:
-        rows.append({"variant": f"tanh a={a:g}", "a": a, **score(cfg, TanhSaturation(a))})
+        rows.append({"variant": f"tanh a={a:g}", "a": a, **score(cfg, tanh_saturation(cfg, a))})
     return rows
 
 

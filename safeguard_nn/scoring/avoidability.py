@@ -1,0 +1,206 @@
+"""Avoidability oracle: can *any* admissible course manoeuvre of the Otter avoid the obstacles?
+
+An encounter is **avoidable** when one manoeuvre of a small family keeps the 6-DOF Otter outside
+every obstacle (:func:`~safeguard_nn.geometry.obstacles.entered` is false) over the horizon.
+The manoeuvres are those the course guidance could ask for: the encounter's constant surge force
+u₁ and a yaw moment |u₆| ≤ u₆_max (the autopilot's limit,
+:func:`~safeguard_nn.vehicles.otter.autopilot.max_yaw_moment`); the speed is not a control of
+this guidance, so braking is not admissible. For each side (port, starboard):
+
+1. **loiter**: u₆ = ±u₆_max from t = 0 for the whole horizon (the tightest turn the vessel can
+   make; without current it circles for ever, so it is a witness for all time);
+2. **turn then hold**: u₆ = ±u₆_max for T₁ ∈ ``turn_s``, then the course autopilot holds the
+   course over ground reached at T₁ (straight ahead for T₁ = 0).
+
+The family is tried in that order, each stage only on the encounters still undecided. A witness
+proves avoidability; its absence means *no manoeuvre of the family* avoids, which is exact for
+the extreme cases (the fastest turn to either side enters a large obstacle straight ahead:
+tests/test_avoidability.py) and otherwise a conservative verdict: metrics and the safety report
+list those encounters as unavoidable, never drop them. docs/otter_safety.md.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor, nn
+from torchdiffeq import odeint
+
+from safeguard_nn.geometry.obstacles import clearance, entered
+from safeguard_nn.geometry.plane import safe_norm
+from safeguard_nn.scenarios.currents import start_in_current
+from safeguard_nn.scenarios.sets import ScenarioSet
+from safeguard_nn.vehicles.otter.autopilot import CourseAutopilot
+from safeguard_nn.vehicles.otter.equilibrium import steady_state
+from safeguard_nn.vehicles.otter.model import Otter, OtterState
+
+__all__ = ["TURN_S", "Avoidability", "avoidability"]
+
+#: Default turn durations T₁ [s] of the turn-then-hold manoeuvres (0: straight ahead).
+TURN_S = (0.0, 1.0, 2.0, 3.0, 4.0, 6.0)
+
+
+@dataclass(frozen=True)
+class Avoidability:
+    """Verdict of :func:`avoidability` per encounter.
+
+    Attributes:
+        avoidable: (S,) bool, a manoeuvre of the family avoids every obstacle.
+        clearance_m: (S,) the best witness's minimum clearance [m] (the largest over the
+            family where none avoids).
+        witness: one label per encounter, e.g. ``"loiter port"``, ``"turn starboard 2 s, hold"``,
+            or ``""`` when none avoids.
+    """
+
+    avoidable: Tensor
+    clearance_m: Tensor
+    witness: tuple[str, ...]
+
+    @property
+    def unavoidable_indices(self) -> list[int]:
+        """Indices of the encounters without a witness."""
+        return [int(i) for i in torch.nonzero(~self.avoidable).flatten()]
+
+
+class _Manoeuvre(nn.Module):
+    """Otter + integral state under u₆ = side·u₆_max (turn) or the autopilot holding z_d."""
+
+    def __init__(
+        self,
+        otter: Otter,
+        autopilot: CourseAutopilot,
+        surge_force: Tensor,
+        current: Tensor | None,
+        side: Tensor | None = None,
+        hold: Tensor | None = None,
+    ) -> None:
+        super().__init__()
+        self.otter, self.autopilot = otter, autopilot
+        self.surge_force, self.current = surge_force, current
+        self.side, self.hold = side, hold
+
+    def forward(self, t: Tensor, x: Tensor) -> Tensor:
+        xo = x[..., : OtterState.SIZE]
+        if self.hold is None:
+            assert self.side is not None
+            u6 = self.side * self.autopilot.u6_max
+            integral_dot = torch.zeros_like(u6)
+        else:
+            u6, integral_dot = self.autopilot.yaw_moment(self.hold, xo, x[..., -1], self.current)
+        zero = torch.zeros_like(u6)
+        tau = torch.stack((self.surge_force, zero, zero, zero, zero, u6), dim=-1)
+        xo_dot = self.otter.rates(xo, tau, self.current)
+        return torch.cat((xo_dot, integral_dot.unsqueeze(-1)), dim=-1)
+
+
+def _run(system: nn.Module, x0: Tensor, duration: float, step_s: float) -> Tensor:
+    """States (N, M, 14) on the step grid of [0, duration] (at least the two ends)."""
+    n = max(1, math.ceil(duration / step_s - 1e-9))
+    t = torch.linspace(0.0, n * step_s, n + 1, dtype=x0.dtype)
+    with torch.no_grad():
+        return odeint(system, x0, t, method="rk4", options={"step_size": step_s})
+
+
+def _tile(x: Tensor, m: int) -> Tensor:
+    return x.repeat((m,) + (1,) * (x.dim() - 1))
+
+
+def avoidability(
+    otter: Otter,
+    autopilot: CourseAutopilot,
+    scenarios: ScenarioSet,
+    horizon_s: float,
+    step_s: float = 0.1,
+    turn_s: Sequence[float] = TURN_S,
+) -> Avoidability:
+    """Decide for each encounter whether a manoeuvre of the family avoids every obstacle.
+
+    Args:
+        otter: the plant (its dtype is used).
+        autopilot: the course autopilot (its u₆_max bounds the yaw moment; it holds the course).
+        scenarios: S encounters (start, heading, surge force, current, obstacles).
+        horizon_s: the horizon over which the witness must stay outside [s].
+        step_s: rk4 step [s].
+        turn_s: turn durations T₁ of the turn-then-hold manoeuvres [s].
+    """
+    sc = scenarios.to(otter.dtype)
+    s = len(sc)
+    cur = sc.current if bool((sc.current != 0).any()) else None
+    x_otter = steady_state(otter, sc.surge_force, heading=sc.heading, position_ne=sc.start)
+    if cur is not None:
+        x_otter = start_in_current(x_otter, cur, sc.heading)
+    x0 = torch.cat((x_otter, torch.zeros(s, 1, dtype=x_otter.dtype)), dim=-1)
+    best = torch.full((s,), -math.inf, dtype=x0.dtype)
+    witness = [""] * s
+    sides = (-1.0, 1.0)
+    names = {-1.0: "port", 1.0: "starboard"}
+
+    def offer(idx: Tensor, c: Tensor, labels: list[str]) -> None:
+        """c (M, len(idx)): candidates' clearances; keep each encounter's best."""
+        k = c.argmax(dim=0)
+        top = c.max(dim=0).values
+        for j, i in enumerate(idx.tolist()):
+            if bool(top[j] > best[i]):
+                best[i] = top[j]
+                witness[i] = labels[int(k[j])] if not bool(entered(top[j])) else ""
+
+    def undecided() -> Tensor:
+        return torch.nonzero(entered(best)).flatten()
+
+    # stage 1: loiter to either side
+    m = len(sides)
+    side = torch.tensor(sides, dtype=x0.dtype).repeat_interleave(s)
+    loop = _Manoeuvre(
+        otter, autopilot, _tile(sc.surge_force, m), None if cur is None else _tile(cur, m), side
+    )
+    xs = _run(loop, _tile(x0, m), horizon_s, step_s)
+    c = clearance(xs[..., OtterState.NE], _tile(sc.obstacles, m)).min(dim=0).values
+    offer(torch.arange(s), c.view(m, s), [f"loiter {names[v]}" for v in sides])
+
+    # stage 2: turn for T1, then hold the course reached
+    for t1 in sorted(float(v) for v in turn_s):
+        idx = undecided()
+        if idx.numel() == 0 or t1 >= horizon_s:
+            break
+        n = idx.numel()
+        sub_x0, sub_u1 = x0[idx], sc.surge_force[idx]
+        sub_cur = None if cur is None else cur[idx]
+        sub_obs = sc.obstacles[idx]
+        labels: list[str] = []
+        if t1 > 0:
+            side = torch.tensor(sides, dtype=x0.dtype).repeat_interleave(n)
+            turn = _Manoeuvre(
+                otter,
+                autopilot,
+                _tile(sub_u1, m),
+                None if sub_cur is None else _tile(sub_cur, m),
+                side,
+            )
+            xs1 = _run(turn, _tile(sub_x0, m), t1, step_s)
+            c1 = clearance(xs1[..., OtterState.NE], _tile(sub_obs, m)).min(dim=0).values
+            start = xs1[-1]
+            labels = [f"turn {names[v]} {t1:g} s, hold" for v in sides]
+            reps = m
+        else:
+            start = sub_x0
+            c1 = torch.full((n,), math.inf, dtype=x0.dtype)
+            labels = ["straight"]
+            reps = 1
+        vel = Otter.velocity_ned(start[..., : OtterState.SIZE])[..., :2]
+        hold = vel / safe_norm(vel).clamp(min=1e-9).unsqueeze(-1)
+        start = start.clone()
+        start[..., -1] = 0.0
+        keep = _Manoeuvre(
+            otter,
+            autopilot,
+            _tile(sub_u1, reps),
+            None if sub_cur is None else _tile(sub_cur, reps),
+            hold=hold,
+        )
+        xs2 = _run(keep, start, horizon_s - t1, step_s)
+        c2 = clearance(xs2[..., OtterState.NE], _tile(sub_obs, reps)).min(dim=0).values
+        offer(idx, torch.minimum(c1, c2).view(reps, n), labels)
+    return Avoidability(~entered(best), best, tuple(witness))

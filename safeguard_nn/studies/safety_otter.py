@@ -1,0 +1,168 @@
+"""The Otter part of the safety report: avoidability, one row per guidance variant, best safe tanh.
+
+On the report's random Otter set (:func:`~safeguard_nn.studies.safety_report.report_config`):
+
+1. **Avoidability** (:func:`~safeguard_nn.scoring.avoidability.avoidability`): which encounters
+   some admissible manoeuvre avoids; the others are listed (index, label, best clearance) and
+   never dropped.
+2. **Variants** (:data:`DEFAULT_VARIANTS`): the paper's law with its model
+   (``safeguard=paper``), the Otter safeguard with the default model, and the Otter safeguard
+   with tanh(B/a) at its best safe a. Each row: entries among the avoidable encounters, entries
+   among the unavoidable ones, the worst clearance (avoidable / all), the total loss (25)–(28)
+   summed over the avoidable encounters, and the largest course-tracking error within 1 m of a
+   boundary (the hypothesis of Proposition 1, docs/otter_safety.md).
+3. **Best safe tanh**: the smallest a with no entry among the avoidable encounters (bisection,
+   :func:`~safeguard_nn.studies.paper_comparison.find_a_min`; under the safeguard's speed floor
+   the floor law a → 0 first), then the values of
+   :func:`~safeguard_nn.studies.paper_comparison.tanh_values` (k < 4); the best safe tanh is
+   the safe one with the lowest total loss.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+
+from safeguard_nn.config.build import a_min_time, build_autopilot, tanh_saturation
+from safeguard_nn.config.schema import RunConfig
+from safeguard_nn.geometry.obstacles import entered
+from safeguard_nn.scenarios.sets import ScenarioSet
+from safeguard_nn.scoring.avoidability import Avoidability, avoidability
+from safeguard_nn.studies.paper_comparison import FLOOR_LAW_A_M, find_a_min, tanh_values
+from safeguard_nn.studies.safety import ClearanceResult, histogram, simulate_clearance
+from safeguard_nn.vehicles.otter.model import Otter
+
+log = logging.getLogger(__name__)
+
+__all__ = [
+    "DEFAULT_VARIANTS",
+    "OtterVariant",
+    "avoidability_section",
+    "best_safe_tanh",
+    "variant_row",
+]
+
+
+@dataclass(frozen=True)
+class OtterVariant:
+    """A guidance variant of the report.
+
+    Attributes:
+        label: row name.
+        overrides: Hydra overrides of ``conf/evaluate.yaml`` (e.g. ``safeguard=paper``).
+        checkpoint: the σ_φ network; None for tanh(B/a) at the best safe a.
+    """
+
+    label: str
+    overrides: tuple[str, ...]
+    checkpoint: str | None
+
+
+#: The report's rows: the paper's law with its model, the Otter safeguard with the default
+#: model, and the Otter safeguard with the best safe tanh.
+DEFAULT_VARIANTS = (
+    OtterVariant("paper law, paper model", ("safeguard=paper",), "pretrained/paper_otter.ckpt"),
+    OtterVariant("Otter safeguard, default model", (), "pretrained/otter.ckpt"),
+    OtterVariant("Otter safeguard, best safe tanh", (), None),
+)
+
+
+def avoidability_section(
+    cfg: RunConfig, sc: ScenarioSet, step_s: float = 0.1
+) -> tuple[dict[str, Any], Avoidability]:
+    """The oracle's verdict on ``sc`` over the report's horizon, with the unavoidable listed."""
+    otter = Otter(dtype=torch.float64)
+    verdict = avoidability(otter, build_autopilot(cfg, otter), sc, float(cfg.sim.horizon_s), step_s)
+    listed = [
+        {"index": i, "label": sc.labels[i], "best_clearance_m": float(verdict.clearance_m[i])}
+        for i in verdict.unavoidable_indices
+    ]
+    section = {
+        "encounters": len(sc),
+        "avoidable": int(verdict.avoidable.sum()),
+        "unavoidable": len(listed),
+        "unavoidable_encounters": listed,
+        "horizon_s": float(cfg.sim.horizon_s),
+        "witnesses": _witness_counts(verdict.witness),
+    }
+    return section, verdict
+
+
+def _witness_counts(witness: Sequence[str]) -> dict[str, int]:
+    counts: dict[str, int] = {}
+    for w in witness:
+        key = w or "none"
+        counts[key] = counts.get(key, 0) + 1
+    return dict(sorted(counts.items()))
+
+
+def variant_row(
+    label: str, r: ClearanceResult, avoidable: NDArray[np.bool_], a_m: float | None
+) -> dict[str, Any]:
+    """One table row of ``r`` (see the module docstring); ``avoidable`` (S,) bool."""
+    c = r.min_clearance_m
+    bad = entered(c)
+    assert r.loss is not None and r.course_error_rad is not None
+    return {
+        "variant": label,
+        "a_m": a_m,
+        "entries_avoidable": int(np.sum(bad & avoidable)),
+        "entries_unavoidable": int(np.sum(bad & ~avoidable)),
+        "entering_avoidable": [int(i) for i in np.flatnonzero(bad & avoidable)][:25],
+        "min_clearance_avoidable_m": float(c[avoidable].min()) if avoidable.any() else None,
+        "min_clearance_m": float(c.min()),
+        "loss_avoidable": float(r.loss[avoidable].sum()),
+        "max_course_error_near_boundary_deg": math.degrees(float(r.course_error_rad.max())),
+        "histogram": histogram(c),
+        "wall_s": r.wall_s,
+    }
+
+
+def best_safe_tanh(
+    cfg: RunConfig,
+    sc: ScenarioSet,
+    avoidable: NDArray[np.bool_],
+    chunk: int,
+    bracket: tuple[float, float] = (1.0, 8.0),
+    a_tol_m: float = 0.02,
+    count: int = 4,
+) -> tuple[float, ClearanceResult, dict[str, Any]]:
+    """The best safe tanh(B/a) on the avoidable encounters of ``sc`` (module docstring, 3).
+
+    Returns ``(a, result at a, {"a_min_m", "bisection", "grid"})``.
+    """
+    sub = sc.subset(np.flatnonzero(avoidable).tolist())
+    cache: dict[float, ClearanceResult] = {}
+
+    def run(a: float) -> ClearanceResult:
+        if a not in cache:
+            cache[a] = simulate_clearance(cfg, sub, tanh_saturation(cfg, a), chunk)
+            log.info("tanh a=%.4g m: %d entries", a, cache[a].entries)
+        return cache[a]
+
+    def clearance(a: float) -> float:
+        c = run(a).min_clearance_m
+        return math.nan if bool(np.isnan(c).any()) else float(c.min())
+
+    if a_min_time(cfg) > 0 and clearance(FLOOR_LAW_A_M) >= 0:  # the floor law is safe
+        a_min = FLOOR_LAW_A_M
+        history = [{"a": a_min, "min_clearance_m": clearance(a_min)}]
+    else:
+        lo_hi = (FLOOR_LAW_A_M, bracket[1]) if a_min_time(cfg) > 0 else bracket
+        a_min, history = find_a_min(clearance, *lo_hi, clearance_tol_m=0.05, a_tol_m=a_tol_m)
+    grid = []
+    for a in tanh_values(cfg, sub, a_min, count, 0.25):
+        r = run(a)
+        assert r.loss is not None
+        grid.append({"a_m": a, "entries": r.entries, "loss_avoidable": float(r.loss.sum())})
+    safe = [g for g in grid if g["entries"] == 0]
+    best = min(safe, key=lambda g: g["loss_avoidable"])["a_m"]
+    full = simulate_clearance(cfg, sc, tanh_saturation(cfg, best), chunk)
+    return best, full, {"a_min_m": a_min, "bisection": history, "grid": grid}
