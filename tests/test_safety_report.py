@@ -26,11 +26,11 @@ from safeguard_nn.studies.safety import (
     with_overrides,
 )
 from safeguard_nn.studies.safety_render import FILES, markdown_report, save_report
+from safeguard_nn.studies.safety_otter import margin_section
 from safeguard_nn.studies.safety_report import (
     QUICK,
     ReportSettings,
     main,
-    margin_section,
     safety_report,
     unicycle_section,
 )
@@ -188,22 +188,23 @@ def test_small_report_files_and_numbers(tmp_path: Path) -> None:
     data = json.loads((tmp_path / "report.json").read_text())
     assert data["meta"]["complete"] is True
     assert [r["network"] for r in data["unicycle"]][1] == "fresh seed=1 a_max=10 m"
-    o = data["otter"]
-    c = results["otter"].min_clearance_m
-    assert o["encounters"] == 6 and sum(o["histogram"]["counts"]) == 6
-    assert o["entries"] == count_entries(c) and o["min_clearance_m"] == float(c.min())
-    assert [w["min_clearance_m"] for w in o["worst"]] == sorted(c)[:5]
-    assert {"speed_mps", "surge_force_n", "current_mps", "start_offset_m"} <= set(o["worst"][0])
-    assert all(w["current_mps"] <= 0.5 for w in o["worst"])
-    m = data["margin"]
-    if o["entries"]:
-        first = m["rounds"][0]["history"][0]
-        assert first["margin_m"] == 0.0 and first["entries"] == o["entries"]
-        assert first["min_clearance_m"] == o["min_clearance_m"]
-        worst = [w["label"] for w in o["worst"] if w["min_clearance_m"] < -ENTRY_TOLERANCE_M]
-        assert set(worst) <= set(first["entering"])
-    else:
-        assert m["margin_m"] == 0.0 and m["rounds"] == []
+    av = data["avoidability"]
+    assert av["encounters"] == 6 and av["avoidable"] + av["unavoidable"] == 6
+    assert len(av["unavoidable_encounters"]) == av["unavoidable"]
+    rows = data["otter_variants"]
+    assert [r["variant"] for r in rows] == [v.label for v in s.variants]
+    for row in rows:
+        c = results[f"otter: {row['variant']}"].min_clearance_m
+        assert sum(row["histogram"]["counts"]) == 6
+        assert row["entries_avoidable"] + row["entries_unavoidable"] == count_entries(c)
+        assert row["min_clearance_m"] == float(c.min())
+    worst = next(r["worst"] for r in rows if "worst" in r)
+    c = results[f"otter: {rows[1]['variant']}"].min_clearance_m
+    assert [w["min_clearance_m"] for w in worst] == sorted(c)[:5]
+    assert {"speed_mps", "surge_force_n", "current_mps", "start_offset_m"} <= set(worst[0])
+    assert all(w["current_mps"] <= 0.5 for w in worst)
+    assert rows[2]["a_m"] in [g["a_m"] for g in data["tanh_search"]["grid"]]
+    assert data["margin"]["variant"] == rows[0]["variant"]
     md = (tmp_path / "report.md").read_text()
     assert md == markdown_report(data) and "## Otter" in md and "## Unicycle" in md
     assert (tmp_path / "clearance_histogram.png").read_bytes()[:4] == b"\x89PNG"
@@ -214,8 +215,11 @@ def test_full_safety_report(tmp_path: Path) -> None:
     """The documented full report (docs/safety.md): about an hour on 2 cores."""
     assert main(["--out", str(tmp_path)]) == 0
     data = json.loads((tmp_path / "report.json").read_text())
-    assert data["unicycle"][0]["encounters"] >= 10_000 and data["otter"]["encounters"] >= 1_000
+    assert data["unicycle"][0]["encounters"] >= 10_000
+    assert data["avoidability"]["encounters"] >= 1_000
     for row in data["unicycle"]:
         assert row["entries"] == 0, row
+    for row in data["otter_variants"][1:]:  # the Otter safeguard: no avoidable encounter enters
+        assert row["entries_avoidable"] == 0, row
     assert QUICK.unicycle_count < ReportSettings().unicycle_count
     assert (ROOT / "docs" / "safety.md").is_file()

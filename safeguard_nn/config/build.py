@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, replace
 from pathlib import PurePath
 
 import torch
@@ -33,7 +33,7 @@ from safeguard_nn.scenarios.mixed import MIX_PIECES, concat_sets, iteration_seed
 from safeguard_nn.scenarios.random import random_encounter_set
 from safeguard_nn.scenarios.sets import ScenarioSet, paper_evaluation_set, paper_training_set
 from safeguard_nn.scoring.loss import LossWeights
-from safeguard_nn.sim.setup import SimulationSetup, apply_scenarios, fused_engine, on_step_grid
+from safeguard_nn.sim.setup import SimulationSetup, fused_engine, on_step_grid
 from safeguard_nn.vehicles.otter.autopilot import CourseAutopilot
 from safeguard_nn.vehicles.otter.equilibrium import (
     steady_speed,
@@ -50,7 +50,6 @@ PAPER_SET_SIZE = 81
 __all__ = [
     "PAPER_SET_SIZE",
     "ConfigError",
-    "ScenarioSchedule",
     "SimulationSetup",
     "a_min_time",
     "build_autopilot",
@@ -62,9 +61,8 @@ __all__ = [
     "configure_currents",
     "dtype_of",
     "mixed_training_set",
+    "otter_initial_state",
     "randomisation",
-    "redraw",
-    "scenario_schedule",
     "tanh_saturation",
     "time_grid",
 ]
@@ -238,43 +236,7 @@ def mixed_training_set(cfg: RunConfig, iteration: int) -> ScenarioSet:
     return concat_sets([paper, drawn], name, MIX_PIECES, int(sc.max_obstacles))
 
 
-@dataclass(frozen=True)
-class ScenarioSchedule:
-    """A training set redrawn every iteration (``scenario=mixed_train``).
-
-    Attributes:
-        draw: iteration → the scenario set of that iteration (same shapes every time).
-        fixed: the first ``fixed`` scenarios are the same in every draw (the paper's 81); the
-            trainer selects ``best.ckpt`` on their loss, which is comparable across iterations.
-    """
-
-    draw: Callable[[int], ScenarioSet]
-    fixed: int
-
-
-def scenario_schedule(cfg: RunConfig) -> ScenarioSchedule | None:
-    """The schedule of a redrawn training set (``scenario=mixed_train``), else None (the set of
-    :func:`build_scenarios` every iteration)."""
-    if cfg.scenario.name != "mixed_train":
-        return None
-    return ScenarioSchedule(lambda iteration: mixed_training_set(cfg, iteration), PAPER_SET_SIZE)
-
-
-def redraw(setup: SimulationSetup, sc: ScenarioSet) -> None:
-    """Put the scenario set ``sc`` (same shapes) into ``setup`` in place, with its initial state
-    (:func:`~safeguard_nn.sim.setup.apply_scenarios`; the compiled closed loop is reused)."""
-    system = setup.system
-    sc = sc.to(setup.x0.dtype)
-    if isinstance(system, OtterClosedLoop):
-        x0 = _otter_initial_state(system, sc)
-    elif isinstance(system, UnicycleClosedLoop):
-        x0 = system.initial_state(sc.start, sc.theta0)
-    else:
-        raise TypeError(f"cannot redraw scenarios of {type(system).__name__}")
-    apply_scenarios(setup, sc, x0)
-
-
-def _otter_initial_state(loop: OtterClosedLoop, sc: ScenarioSet) -> Tensor:
+def otter_initial_state(loop: OtterClosedLoop, sc: ScenarioSet) -> Tensor:
     """x₀ of the Otter closed loop: the steady state of each surge force (relative to the
     water when there is a current), at the start, heading as given."""
     x_otter = steady_state(loop.otter, sc.surge_force, heading=sc.heading, position_ne=sc.start)
@@ -364,7 +326,7 @@ def _otter_setup(
     loop = OtterClosedLoop(
         otter, autopilot, sc.path, sc.surge_force, sat, sc.obstacles, guidance, current
     )
-    return loop, _otter_initial_state(loop, sc)
+    return loop, otter_initial_state(loop, sc)
 
 
 def randomisation(cfg: RunConfig) -> tuple[float, int] | None:

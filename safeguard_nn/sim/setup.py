@@ -93,7 +93,7 @@ def apply_scenarios(setup: SimulationSetup, sc: ScenarioSet, x0: Tensor) -> None
     Copies the path tables, obstacles, surge forces (Otter) or speeds (unicycle) and currents
     into the tensors the closed loop already holds, and x0 into ``setup.x0``: tensor identities,
     shapes and dtypes stay, so neither ``torch.compile`` nor the fused engine re-traces (the
-    training mix, :func:`safeguard_nn.config.build.redraw`).
+    training mix, :func:`safeguard_nn.config.schedule.redraw`).
 
     Raises:
         ValueError: a table of ``sc`` or x0 has another shape than the one in ``setup``, or

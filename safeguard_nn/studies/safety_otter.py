@@ -22,9 +22,9 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import Any
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+from typing import Any, Protocol
 
 import numpy as np
 import torch
@@ -33,10 +33,19 @@ from numpy.typing import NDArray
 from safeguard_nn.config.build import a_min_time, build_autopilot, tanh_saturation
 from safeguard_nn.config.schema import RunConfig
 from safeguard_nn.geometry.obstacles import entered
+from safeguard_nn.saturation.laws import Saturation
 from safeguard_nn.scenarios.sets import ScenarioSet
 from safeguard_nn.scoring.avoidability import Avoidability, avoidability
 from safeguard_nn.studies.paper_comparison import FLOOR_LAW_A_M, find_a_min, tanh_values
-from safeguard_nn.studies.safety import ClearanceResult, histogram, simulate_clearance
+from safeguard_nn.studies.safety import (
+    ClearanceResult,
+    count_entries,
+    find_margin,
+    histogram,
+    simulate_clearance,
+    summary_stats,
+    with_overrides,
+)
 from safeguard_nn.vehicles.otter.model import Otter
 
 log = logging.getLogger(__name__)
@@ -46,6 +55,7 @@ __all__ = [
     "OtterVariant",
     "avoidability_section",
     "best_safe_tanh",
+    "margin_section",
     "variant_row",
 ]
 
@@ -166,3 +176,94 @@ def best_safe_tanh(
     best = min(safe, key=lambda g: g["loss_avoidable"])["a_m"]
     full = simulate_clearance(cfg, sc, tanh_saturation(cfg, best), chunk)
     return best, full, {"a_min_m": a_min, "bisection": history, "grid": grid}
+
+
+#: The margin search lists the entering encounters' labels when there are at most this many.
+MAX_LISTED = 25
+
+
+class MarginSettings(Protocol):
+    """What :func:`margin_section` reads of the report settings."""
+
+    @property
+    def otter_chunk(self) -> int: ...
+    @property
+    def margin_grid_m(self) -> tuple[float, ...]: ...
+    @property
+    def margin_tol_m(self) -> float: ...
+    @property
+    def candidate_m(self) -> float: ...
+
+
+def _margin_evaluator(
+    s: MarginSettings,
+    cfg: RunConfig,
+    sub: ScenarioSet,
+    sat: Saturation,
+    clearance_at_zero: np.ndarray,
+    entering: dict[float, list[str]],
+) -> Callable[[float], tuple[int, float]]:
+    """margin [m] → (entries, min clearance [m]) on ``sub``; fills ``entering`` with labels."""
+
+    def evaluate(m: float) -> tuple[int, float]:
+        if m == 0.0:
+            c = clearance_at_zero
+        else:
+            margin_cfg = with_overrides(cfg, guidance__safety_margin_m=m)
+            c = simulate_clearance(margin_cfg, sub, sat, s.otter_chunk).min_clearance_m
+        bad = np.flatnonzero(entered(c))
+        if bad.size <= MAX_LISTED:
+            entering[m] = [sub.labels[int(k)] for k in bad]
+        return count_entries(c), float(c.min())
+
+    return evaluate
+
+
+def margin_section(
+    s: MarginSettings, cfg: RunConfig, sc: ScenarioSet, sat: Saturation, base: ClearanceResult
+) -> dict[str, Any]:
+    """Smallest guidance margin with zero Otter entries on ``sc`` (module docstring, step 3)."""
+    if base.entries == 0:
+        return {
+            "margin_m": 0.0,
+            "largest_unsafe_m": None,
+            "min_clearance_m": float(base.min_clearance_m.min()),
+            "verified_on_full_set": True,
+            "candidate_threshold_m": s.candidate_m,
+            "rounds": [],
+        }
+    cand = set(np.flatnonzero(base.min_clearance_m < s.candidate_m).tolist())
+    cand |= set(np.flatnonzero(entered(base.min_clearance_m)).tolist())
+    rounds: list[dict[str, Any]] = []
+    for _ in range(3):
+        idx = sorted(cand)
+        sub = sc.subset(idx)
+        eager = with_overrides(cfg, sim__compile=False)
+
+        entering: dict[float, list[str]] = {}
+        evaluate = _margin_evaluator(s, eager, sub, sat, base.min_clearance_m[idx], entering)
+        search = find_margin(evaluate, s.margin_grid_m, s.margin_tol_m)
+        for h in search.history:
+            h["entering"] = entering.get(h["margin_m"])  # type: ignore[assignment]
+        entry: dict[str, Any] = {"candidates": len(idx), **asdict(search)}
+        rounds.append(entry)
+        if search.margin_m is None:
+            break
+        full = simulate_clearance(
+            with_overrides(cfg, guidance__safety_margin_m=search.margin_m), sc, sat, s.otter_chunk
+        )
+        entry["verification"] = summary_stats(full)
+        new = set(np.flatnonzero(entered(full.min_clearance_m)).tolist()) - cand
+        if full.entries == 0 or not new:
+            break
+        cand |= new
+    last = rounds[-1]
+    verified = last.get("verification", {}).get("entries") == 0
+    return {
+        "margin_m": last["margin_m"] if verified else None,
+        "largest_unsafe_m": last["lower_m"],
+        "min_clearance_m": last["verification"]["min_clearance_m"] if verified else None,
+        "verified_on_full_set": verified,
+        "candidate_threshold_m": s.candidate_m,
+        "rounds": rounds,
+    }

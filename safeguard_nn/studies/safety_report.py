@@ -46,14 +46,12 @@ from safeguard_nn.common.summary import files_summary
 from safeguard_nn.config.build import build_scenarios
 from safeguard_nn.config.composition import compose, to_typed
 from safeguard_nn.config.schema import EvaluateConfig, RunConfig
-from safeguard_nn.geometry.obstacles import ENTRY_TOLERANCE_M, entered
+from safeguard_nn.geometry.obstacles import ENTRY_TOLERANCE_M
 from safeguard_nn.saturation.checkpoint import load_saturation
 from safeguard_nn.saturation.laws import NeuralSaturation, Saturation
 from safeguard_nn.scenarios.sets import ScenarioSet
 from safeguard_nn.studies.safety import (
     ClearanceResult,
-    count_entries,
-    find_margin,
     histogram,
     scenario_parameters,
     simulate_clearance,
@@ -65,6 +63,7 @@ from safeguard_nn.studies.safety_otter import (
     OtterVariant,
     avoidability_section,
     best_safe_tanh,
+    margin_section,
     variant_row,
 )
 from safeguard_nn.studies.safety_render import markdown_report, save_report
@@ -80,9 +79,6 @@ __all__ = [
     "safety_report",
     "unicycle_section",
 ]
-
-#: The margin search lists the entering encounters' labels when there are at most this many.
-MAX_LISTED = 25
 
 
 @dataclass(frozen=True)
@@ -259,80 +255,6 @@ def otter_sections(
             payload["margin"] = margin_section(s, cfg, sub, sat, base_r)
             payload["margin"]["variant"] = v.label
             step()
-
-
-def _margin_evaluator(
-    s: ReportSettings,
-    cfg: RunConfig,
-    sub: ScenarioSet,
-    sat: Saturation,
-    clearance_at_zero: np.ndarray,
-    entering: dict[float, list[str]],
-) -> Callable[[float], tuple[int, float]]:
-    """margin [m] → (entries, min clearance [m]) on ``sub``; fills ``entering`` with labels."""
-
-    def evaluate(m: float) -> tuple[int, float]:
-        if m == 0.0:
-            c = clearance_at_zero
-        else:
-            margin_cfg = with_overrides(cfg, guidance__safety_margin_m=m)
-            c = simulate_clearance(margin_cfg, sub, sat, s.otter_chunk).min_clearance_m
-        bad = np.flatnonzero(entered(c))
-        if bad.size <= MAX_LISTED:
-            entering[m] = [sub.labels[int(k)] for k in bad]
-        return count_entries(c), float(c.min())
-
-    return evaluate
-
-
-def margin_section(
-    s: ReportSettings, cfg: RunConfig, sc: ScenarioSet, sat: Saturation, base: ClearanceResult
-) -> dict[str, Any]:
-    """Smallest guidance margin with zero Otter entries on ``sc`` (module docstring, step 3)."""
-    if base.entries == 0:
-        return {
-            "margin_m": 0.0,
-            "largest_unsafe_m": None,
-            "min_clearance_m": float(base.min_clearance_m.min()),
-            "verified_on_full_set": True,
-            "candidate_threshold_m": s.candidate_m,
-            "rounds": [],
-        }
-    cand = set(np.flatnonzero(base.min_clearance_m < s.candidate_m).tolist())
-    cand |= set(np.flatnonzero(entered(base.min_clearance_m)).tolist())
-    rounds: list[dict[str, Any]] = []
-    for _ in range(3):
-        idx = sorted(cand)
-        sub = sc.subset(idx)
-        eager = with_overrides(cfg, sim__compile=False)
-
-        entering: dict[float, list[str]] = {}
-        evaluate = _margin_evaluator(s, eager, sub, sat, base.min_clearance_m[idx], entering)
-        search = find_margin(evaluate, s.margin_grid_m, s.margin_tol_m)
-        for h in search.history:
-            h["entering"] = entering.get(h["margin_m"])  # type: ignore[assignment]
-        entry: dict[str, Any] = {"candidates": len(idx), **asdict(search)}
-        rounds.append(entry)
-        if search.margin_m is None:
-            break
-        full = simulate_clearance(
-            with_overrides(cfg, guidance__safety_margin_m=search.margin_m), sc, sat, s.otter_chunk
-        )
-        entry["verification"] = summary_stats(full)
-        new = set(np.flatnonzero(entered(full.min_clearance_m)).tolist()) - cand
-        if full.entries == 0 or not new:
-            break
-        cand |= new
-    last = rounds[-1]
-    verified = last.get("verification", {}).get("entries") == 0
-    return {
-        "margin_m": last["margin_m"] if verified else None,
-        "largest_unsafe_m": last["lower_m"],
-        "min_clearance_m": last["verification"]["min_clearance_m"] if verified else None,
-        "verified_on_full_set": verified,
-        "candidate_threshold_m": s.candidate_m,
-        "rounds": rounds,
-    }
 
 
 Progress = Callable[[dict[str, Any], dict[str, ClearanceResult]], object]

@@ -19,14 +19,9 @@ from typing import Any
 import torch
 
 from safeguard_nn.common.rng import rng_state, set_rng_state
-from safeguard_nn.config.build import (
-    build_loss_weights,
-    build_setup,
-    randomisation,
-    redraw,
-    scenario_schedule,
-)
+from safeguard_nn.config.build import build_loss_weights, build_setup, randomisation
 from safeguard_nn.config.composition import to_yaml
+from safeguard_nn.config.schedule import redraw, scenario_schedule
 from safeguard_nn.config.schema import TrainConfig
 from safeguard_nn.config.validate import validate_config
 from safeguard_nn.errors import CheckpointError, ConfigError, SimulationError, TrainingError

@@ -1,0 +1,85 @@
+# Provenance of the shipped checkpoints (pretrained/README.md); tests/test_pretrained.py checks
+# that each stored config equals conf/train.yaml + overrides except exactly stale_keys.
+otter.ckpt:
+  command: python train.py seed=0 torch_threads=1 logger.progress=false
+  selected: last.ckpt
+  overrides:
+  - seed=0
+  - torch_threads=1
+  - logger.progress=false
+  commit: 308fcc11e068342b0048ad4e3e30a09bdfcffa63
+  seed: 0
+  iteration: 130
+  wall_s: 259.2
+  stale_keys: []
+  metrics:
+    loss/total: 233062.6445317716
+    loss/cross_track: 201839.98305187418
+    loss/turn_rate: 31222.66147989739
+    loss/entry: 0.0
+    loss/penalised_fraction: 0.052304524928331375
+    loss/evasive_fraction: 0.09737997502088547
+    safety/min_clearance_m: 1.1270556556845825
+    safety/entered: 0.0
+paper_otter.ckpt:
+  command: python train.py safeguard=paper seed=0 torch_threads=1 logger.progress=false
+  selected: best.ckpt
+  overrides:
+  - safeguard=paper
+  - seed=0
+  - torch_threads=1
+  - logger.progress=false
+  commit: 308fcc11e068342b0048ad4e3e30a09bdfcffa63
+  seed: 0
+  iteration: 70
+  wall_s: 256.6
+  stale_keys: []
+  metrics:
+    loss/total: 69357.01741192273
+    loss/cross_track: 60473.3246610999
+    loss/turn_rate: 8541.960245197826
+    loss/entry: 341.73250562500397
+    loss/penalised_fraction: 0.024362139403820038
+    loss/evasive_fraction: 0.07397805154323578
+    safety/min_clearance_m: -0.09400506448059431
+    safety/entered: 2.0
+current_otter.ckpt:
+  command: python train.py experiment=current_training 'optim.phases=[{lr:0.01,iterations:40}]' resume=outputs/beyond_paper/fine_tune_start.ckpt logger.progress=false
+  selected: last.ckpt
+  overrides:
+  - experiment=current_training
+  - optim.phases=[{lr:0.01,iterations:40}]
+  - logger.progress=false
+  commit: 94e833d
+  seed: 0
+  iteration: 40
+  wall_s: 1194.0
+  stale_keys:
+  - guidance.side
+  - guidance.side_tolerance
+  - guidance.tracking_error_deg
+  - saturation.a_min_time_s
+  - scenario.max_obstacles
+  - scenario.min_gap_m
+  - sim.engine
+  - vehicle.rk4_step_s
+curved_otter.ckpt:
+  command: python train.py experiment=curved_training 'optim.phases=[{lr:0.003,iterations:40}]' resume=outputs/beyond_paper/fine_tune_start.ckpt logger.progress=false
+  selected: best.ckpt
+  overrides:
+  - experiment=curved_training
+  - optim.phases=[{lr:0.003,iterations:40}]
+  - logger.progress=false
+  commit: 94e833d
+  seed: 0
+  iteration: 24
+  wall_s: 977.0
+  stale_keys:
+  - guidance.side
+  - guidance.side_tolerance
+  - guidance.tracking_error_deg
+  - saturation.a_min_time_s
+  - scenario.max_obstacles
+  - scenario.min_gap_m
+  - sim.engine
+  - vehicle.rk4_step_s

@@ -1,0 +1,69 @@
+"""Every shipped checkpoint is what today's defaults plus its recorded overrides compose (issue 17).
+
+``pretrained/models.yaml`` records, per checkpoint, the overrides of ``conf/train.yaml`` it was
+trained with and the config keys that are knowingly stale (``stale_keys``: trained under older
+defaults, declared in pretrained/README.md). The stored config must differ from the composed one
+in exactly those keys: a change of a default fails here until the model is retrained or the
+README and the manifest say honestly what differs.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pytest
+import yaml
+
+from safeguard_nn.config.composition import to_yaml
+from safeguard_nn.saturation.checkpoint import PRETRAINED_DIR, load_checkpoint
+from tests.hydra_config import compose_config
+
+MANIFEST = PRETRAINED_DIR / "models.yaml"
+README = PRETRAINED_DIR / "README.md"
+#: Keys that describe where or how a run was launched, not what it trained.
+LAUNCH_KEYS = {"resume", "torch_threads"}
+
+
+def _flat(d: Any, prefix: str = "") -> dict[str, Any]:
+    if isinstance(d, dict):
+        out: dict[str, Any] = {}
+        for k, v in d.items():
+            out |= _flat(v, f"{prefix}{k}.")
+        return out
+    return {prefix[:-1]: d}
+
+
+def _manifest() -> dict[str, Any]:
+    data = yaml.safe_load(MANIFEST.read_text())
+    assert isinstance(data, dict) and data
+    return data
+
+
+def test_the_manifest_lists_every_shipped_checkpoint_and_the_readme_each() -> None:
+    shipped = sorted(p.name for p in PRETRAINED_DIR.glob("*.ckpt"))
+    assert sorted(_manifest()) == shipped
+    readme = README.read_text()
+    for name, entry in _manifest().items():
+        assert f"`{name}`" in readme, name
+        assert entry["command"] in readme, (name, entry["command"])
+        for key in ("commit", "seed", "iteration", "wall_s", "overrides", "stale_keys"):
+            assert key in entry, (name, key)
+
+
+@pytest.mark.parametrize("name", sorted(_manifest()))
+def test_stored_config_is_defaults_plus_recorded_overrides(name: str) -> None:
+    entry = _manifest()[name]
+    state = load_checkpoint(PRETRAINED_DIR / name)
+    stored = _flat(yaml.safe_load(state["config"]))
+    composed = _flat(yaml.safe_load(to_yaml(compose_config("train", list(entry["overrides"])))))
+    differ = {
+        k
+        for k in stored.keys() | composed.keys()
+        if k not in LAUNCH_KEYS and stored.get(k, "<absent>") != composed.get(k, "<absent>")
+    }
+    assert differ == set(entry["stale_keys"]), {
+        k: (stored.get(k, "<absent>"), composed.get(k, "<absent>"))
+        for k in differ ^ set(entry["stale_keys"])
+    }
+    assert int(state["iteration"]) == int(entry["iteration"])
+    assert int(yaml.safe_load(state["config"])["seed"]) == int(entry["seed"])
