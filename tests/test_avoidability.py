@@ -8,8 +8,6 @@ while 60 m ahead leaves room for a full circle to either side.
 
 from __future__ import annotations
 
-import math
-
 import pytest
 import torch
 
@@ -57,9 +55,10 @@ def test_head_on_close_is_unavoidable_far_is_avoidable(otter: Otter) -> None:
     assert float(verdict.clearance_m[0]) < 0 < float(verdict.clearance_m[1])
 
 
-def test_obstacle_behind_or_abeam_is_avoidable_by_going_straight(otter: Otter) -> None:
-    """An obstacle behind the start: holding the course avoids it (the "straight" witness or
-    a turn away); the verdict's clearance is at least the straight line's."""
+def test_obstacle_behind_is_avoidable_by_the_first_stage(otter: Otter) -> None:
+    """An obstacle 10 m behind the start: a full turn (the first stage) already avoids it; the
+    loiter circle (tactical diameter well below 20 m at 2 m/s) stays outside, so the witness is
+    a loiter and its clearance is positive but below the 10 m of the start."""
     behind = Encounter(
         start=(0.0, 0.0),
         path=paths.line([0.0, 0.0], 0.0),
@@ -69,13 +68,13 @@ def test_obstacle_behind_or_abeam_is_avoidable_by_going_straight(otter: Otter) -
         label="behind",
     )
     verdict = avoidability(otter, CourseAutopilot(otter), _set(otter, [behind]), horizon_s=30.0)
-    assert bool(verdict.avoidable[0])
-    assert float(verdict.clearance_m[0]) >= 10.0 - 1e-6  # straight ahead: 15 − 5 m at t = 0
+    assert bool(verdict.avoidable[0]) and verdict.witness[0].startswith("loiter")
+    assert 0.0 < float(verdict.clearance_m[0]) <= 10.0 + 1e-9  # 15 − 5 m at t = 0
 
 
 def test_walls_on_both_sides_leave_only_the_straight_escape(otter: Otter) -> None:
-    """Two large discs either side of a 16 m wide channel, ahead clear: any full turn hits a
-    wall (a 4 m/s turning circle is wider than 8 m), going straight does not."""
+    """Two large discs abeam of the start, 8 m to either side: any full turn hits a wall (a
+    4 m/s turning circle is wider than 8 m), going straight does not."""
     r = 200.0
     channel = Encounter(
         start=(0.0, 0.0),
@@ -88,10 +87,9 @@ def test_walls_on_both_sides_leave_only_the_straight_escape(otter: Otter) -> Non
     verdict = avoidability(otter, CourseAutopilot(otter), _set(otter, [channel]), horizon_s=20.0)
     assert bool(verdict.avoidable[0])
     assert verdict.witness[0] == "straight"
-    # straight along the channel's axis: clearance = 8 m minus the sagitta of the wall's
-    # curvature over the 80 m travelled, r − √(r² − 40²) ≈ 4.0 m (geometric reference)
-    sagitta = r - math.sqrt(r * r - 40.0**2)
-    assert float(verdict.clearance_m[0]) == pytest.approx(8.0 - sagitta, abs=0.3)
+    # straight along the channel's axis: the closest point of either wall is abeam at t = 0,
+    # |(0, ±208)| − 200 = 8 m, and the vessel moves away from both centres afterwards
+    assert float(verdict.clearance_m[0]) == pytest.approx(8.0, abs=1e-6)
 
 
 def test_current_pushing_into_the_obstacle_makes_a_marginal_case_unavoidable(

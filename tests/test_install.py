@@ -171,7 +171,7 @@ def test_wheel_install_and_console_scripts(tmp_path: Path) -> None:
     eval_dir = _run_dir(out)
     assert eval_dir.is_relative_to(work / "outputs" / "evaluate"), eval_dir
     assert (eval_dir / "metrics.json").is_file()
-    assert "paper_otter.ckpt" in (eval_dir / "metrics.json").read_text()
+    assert "otter.ckpt" in (eval_dir / "metrics.json").read_text()
     assert f"metrics: {eval_dir / 'metrics.json'}" in out
 
     # a scenario whose encounter file the packaged configs name (conf/encounters/bend.yaml)
@@ -185,7 +185,7 @@ def test_wheel_install_and_console_scripts(tmp_path: Path) -> None:
 
     exported = _run([str(bin_ / "safeguard-export")], work, env)  # defaults: the shipped model
     assert (work / "guidance.pt").is_file() and (work / "guidance.pt.json").is_file()
-    assert "paper_otter.ckpt" in (work / "guidance.pt.json").read_text()
+    assert "otter.ckpt" in (work / "guidance.pt.json").read_text()
     assert f"Output folder: {work}" in exported.stdout
 
     for script in ("train", "evaluate", "export", "safety-report", "paper-comparison"):

@@ -25,8 +25,8 @@ from safeguard_nn.studies.safety import (
     simulate_clearance,
     with_overrides,
 )
-from safeguard_nn.studies.safety_render import FILES, markdown_report, save_report
 from safeguard_nn.studies.safety_otter import margin_section
+from safeguard_nn.studies.safety_render import FILES, markdown_report, save_report
 from safeguard_nn.studies.safety_report import (
     QUICK,
     ReportSettings,

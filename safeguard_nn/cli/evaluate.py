@@ -3,7 +3,7 @@
 
 A thin entry point over :func:`safeguard_nn.evaluation.evaluator.evaluate`; see
 docs/configuration.md and docs/encounters.md. The configs are the package's ``safeguard_nn/conf``
-and the default ``checkpoint=pretrained/paper_otter.ckpt`` is the shipped model
+and the default ``checkpoint=pretrained/otter.ckpt`` is the shipped model
 (:func:`safeguard_nn.saturation.checkpoint.resolve_checkpoint`), so it works from any directory.
 A single run ends with its run directory, the files written there and how to look at them.
 Examples::

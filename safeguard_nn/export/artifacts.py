@@ -2,14 +2,17 @@
 
 Command line (``key=value`` arguments)::
 
-    python -m safeguard_nn.export checkpoint=pretrained/paper_otter.ckpt format=onnx out=g.onnx
+    python -m safeguard_nn.export checkpoint=pretrained/otter.ckpt format=onnx out=g.onnx
     python -m safeguard_nn.export saturation=tanh a=6 format=torchscript out=guidance.pt
 
 Keys: ``format`` (``onnx`` | ``torchscript``, default ``torchscript``), ``out`` (default
 ``guidance.onnx`` / ``guidance.pt``), ``checkpoint`` (a trained σ_φ; default the shipped
-``pretrained/paper_otter.ckpt`` unless ``saturation=tanh``), ``saturation`` (``neural`` with a
-checkpoint, or ``tanh`` with ``a`` [m]), ``lookahead_m``, ``mu``, ``safety_margin_m``,
-``side_tolerance`` (default: the checkpoint's ``guidance`` config, else the library defaults).
+``pretrained/otter.ckpt`` unless ``saturation=tanh``), ``saturation`` (``neural`` with a
+checkpoint, or ``tanh`` with ``a`` [m] and ``a_min_time_s`` [s], default 0), ``lookahead_m``,
+``mu``, ``safety_margin_m``, ``side_tolerance``, ``side`` (``nominal`` | ``course``) and
+``tracking_error_deg`` (default: the checkpoint's ``guidance`` config, else the library
+defaults; the Otter safeguard of a checkpoint trained with ``safeguard=otter`` is exported with
+it, and its speed floor travels in the network's ``saturation`` spec).
 Next to the model a JSON sidecar ``<out>.json`` records the input/output specification, the
 baked parameters and the checkpoint's SHA-256. Bad arguments or checkpoints print one ``ERROR``
 line and exit with status 2.
@@ -21,6 +24,7 @@ import copy
 import hashlib
 import io
 import json
+import math
 import os
 import sys
 import warnings
@@ -54,7 +58,7 @@ FORMATS = ("onnx", "torchscript")
 #: ``format`` when none is given: TorchScript needs no extra package (ONNX needs ``[export]``).
 DEFAULT_FORMAT = "torchscript"
 #: ``checkpoint`` when none is given (and not ``saturation=tanh``): the shipped model.
-DEFAULT_CHECKPOINT = "pretrained/paper_otter.ckpt"
+DEFAULT_CHECKPOINT = "pretrained/otter.ckpt"
 SPEC_FORMAT = "safeguard_nn.export/1"
 _KEYS = (
     "checkpoint",
@@ -66,6 +70,9 @@ _KEYS = (
     "mu",
     "safety_margin_m",
     "side_tolerance",
+    "side",
+    "tracking_error_deg",
+    "a_min_time_s",
 )
 
 
@@ -112,6 +119,8 @@ def spec(
             "mu_per_s": params.mu,
             "safety_margin_m": params.safety_margin_m,
             "side_tolerance": params.side_tolerance,
+            "side": params.side,
+            "tracking_error_deg": math.degrees(params.tracking_error_rad),
         },
         "saturation": saturation,
         "checkpoint": checkpoint,
@@ -230,6 +239,10 @@ def run(argv: Sequence[str]) -> Path:
             side_tolerance=_number(
                 opts, "side_tolerance", defaults.get("side_tolerance", base.side_tolerance)
             ),
+            side=str(opts.get("side", defaults.get("side", base.side))),
+            tracking_error_rad=math.radians(
+                _number(opts, "tracking_error_deg", defaults.get("tracking_error_deg", 0.0))
+            ),
         )
     except ValueError as err:
         raise ExportError(str(err)) from err
@@ -250,10 +263,11 @@ def run(argv: Sequence[str]) -> Path:
         if "a" not in opts:
             raise ExportError("saturation=tanh needs a=A, the slope parameter [m]")
         try:
-            sat = TanhSaturation(_number(opts, "a", 0.0))
+            floor = _number(opts, "a_min_time_s", 0.0)
+            sat = TanhSaturation(_number(opts, "a", 0.0), floor)
         except ValueError as err:
             raise ExportError(str(err)) from err
-        meta["saturation"] = {"kind": "tanh", "a": float(opts["a"])}
+        meta["saturation"] = {"kind": "tanh", "a": float(opts["a"]), "a_min_time_s": floor}
     else:
         raise ExportError(f"saturation must be neural or tanh, got {kind!r}")
     out = opts.get("out") or ("guidance.onnx" if fmt == "onnx" else "guidance.pt")

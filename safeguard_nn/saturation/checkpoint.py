@@ -14,7 +14,7 @@ A checkpoint is a ``dict`` saved with ``torch.save`` and loaded with
 
 Paths are resolved by :func:`resolve_checkpoint`: ``pretrained/<name>`` names the checkpoint
 shipped inside the package when no such file exists relative to the working directory, so the
-defaults (``checkpoint: pretrained/paper_otter.ckpt``) work from any directory.
+defaults (``checkpoint: pretrained/otter.ckpt``) work from any directory.
 """
 
 from __future__ import annotations

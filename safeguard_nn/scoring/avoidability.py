@@ -49,8 +49,10 @@ class Avoidability:
 
     Attributes:
         avoidable: (S,) bool, a manoeuvre of the family avoids every obstacle.
-        clearance_m: (S,) the best witness's minimum clearance [m] (the largest over the
-            family where none avoids).
+        clearance_m: (S,) minimum clearance [m] of the best manoeuvre among the stages tried:
+            an encounter leaves the search at the first stage with a witness, so this is a
+            witness's clearance, not the best possible one; where none avoids, the largest over
+            the whole family.
         witness: one label per encounter, e.g. ``"loiter port"``, ``"turn starboard 2 s, hold"``,
             or ``""`` when none avoids.
     """

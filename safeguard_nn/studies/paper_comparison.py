@@ -211,7 +211,7 @@ def a_values(a_min: float, count: int = 10, step: float = 0.25) -> list[float]:
 
 def paper_comparison(
     speed_mps: float,
-    checkpoint: str | Path = "pretrained/paper_otter.ckpt",
+    checkpoint: str | Path = "pretrained/otter.ckpt",
     overrides: Sequence[str] = (),
     count: int = 10,
     step: float = 0.25,
@@ -315,7 +315,7 @@ def save_comparison(result: ComparisonResult, out_dir: str | Path) -> dict[str, 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     parser.add_argument("--speed", type=float, default=3.5, help="steady surge speed [m/s]")
-    parser.add_argument("--checkpoint", default="pretrained/paper_otter.ckpt")
+    parser.add_argument("--checkpoint", default="pretrained/otter.ckpt")
     parser.add_argument("--out", default="outputs/paper_comparison", help="output folder")
     parser.add_argument("--count", type=int, default=10, help="number of a values")
     parser.add_argument("--step", type=float, default=0.25, help="a_k = a_min*(1 + step*k)")

@@ -320,6 +320,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--refine", type=int, help="unicycle sub-zero cases re-run at h/2")
     ap.add_argument("--candidate", type=float, help="margin-search candidates: clearance < m")
     ap.add_argument("--no-compile", action="store_true", help="sim.compile=false")
+    ap.add_argument("--no-margin", action="store_true", help="skip the margin search (step 3)")
     ap.add_argument("--threads", type=int, default=1, help="torch threads")
     ap.add_argument(
         "--parts", nargs="+", choices=("otter", "unicycle"), help="sections (default: both)"
@@ -339,6 +340,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "refine": args.refine,
         "candidate_m": args.candidate,
         "compile": False if args.no_compile else None,
+        "margin": False if args.no_margin else None,
         "overrides": tuple(args.overrides) or None,
         "parts": None if args.parts is None else tuple(args.parts),
     }

@@ -2,7 +2,7 @@
 
 Command line (prints a table, writes JSON with ``--json``)::
 
-    python -m safeguard_nn.studies.tanh_grid --checkpoint pretrained/paper_otter.ckpt \\
+    python -m safeguard_nn.studies.tanh_grid --checkpoint pretrained/otter.ckpt \\
         --a 2 3 4 5 6 7 8 9 10 12 [hydra overrides...]
 
 The overrides select the scenario set, vehicle, loss etc. exactly as for ``train.py``
@@ -58,7 +58,7 @@ def compare(cfg: RunConfig, checkpoint: str, a_values: list[float]) -> list[dict
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
-    parser.add_argument("--checkpoint", default="pretrained/paper_otter.ckpt")
+    parser.add_argument("--checkpoint", default="pretrained/otter.ckpt")
     parser.add_argument("--a", type=float, nargs="+", default=[2, 3, 4, 5, 6, 7, 8, 9, 10, 12])
     parser.add_argument("--config-dir", default=str(CONF_DIR))
     parser.add_argument("--json", action="store_true", help="print one JSON list instead")
