@@ -13,6 +13,10 @@ docs/decisions.md and docs/benchmarks.md).
 
 The defaults run the fused integrator (``sim.engine=fused``: rk4 with AOTInductor-compiled
 stages); the reference runs torchdiffeq, uncompiled (compiling dopri5 would not pay off here).
+
+The problem is the paper's (``safeguard=paper``), the one issue 6 measured. Under the Otter
+safeguard the side decision follows the vessel's own course, and this dopri5 reference did not
+finish within 8 minutes in the issue-17 CI run (not investigated further; docs/benchmarks.md).
 """
 
 from __future__ import annotations
@@ -48,7 +52,7 @@ def _paper_set() -> ScenarioSet:
 
 def positions(sat: Saturation, idx: tuple[int, ...], reference: bool) -> Tensor:
     """NED positions (N, S, 2) on scenarios ``idx``: the defaults, or the dopri5 reference."""
-    overrides = ["logger=none"]
+    overrides = ["logger=none", "safeguard=paper"]
     if reference:
         tol = f"{REFERENCE_TOL:g}"
         overrides += ["solver=dopri5", f"sim.rtol={tol}", f"sim.atol={tol}", "sim.compile=false"]
