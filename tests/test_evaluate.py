@@ -187,6 +187,7 @@ def test_metrics_recomputed_from_npz_equal_metrics_json(tmp_path: Path, vehicle:
         "evaluate",
         [
             f"vehicle={vehicle}",
+            "safeguard=paper",  # the paper's law: the Otter enters in one encounter (a branch)
             "saturation=tanh",
             "saturation.a=4.0",
             "checkpoint=null",

@@ -208,9 +208,12 @@ def test_exact_cases_are_on_the_switching_surfaces(cases: dict[str, Case]) -> No
     assert bool((b[[0, 1]] < 0).all()) and float(b[2]) == 1.0 and float(b[5]) == 5.0  # p = p_o
     ksz = dot(g.nominal.course, S(g.z_o))[-8:]
     assert torch.equal(ksz[[0, 1, 2, 3, 6]], torch.zeros(5, dtype=F64))  # on the sgn surface
-    # head-on, outside or on the boundary: sgn(0) = 1 evades to port
-    assert bool((course[[0, 1, 3]] < 0).all()) and float(course[3]) == -math.pi / 2
-    assert not bool(g.nominal_active[-8:][[0, 1, 2, 3]].any()) and bool(g.nominal_active[-2])
+    # head-on, outside or on the boundary: sgn(0) = 1 evades to port. (Case 0, 25 m out, is
+    # evasive only while σ > −1: the retrained network's tanh(B/a_φ) rounds to −1.0 there, and
+    # κ̄ᵀz_o = −1 ≥ σ keeps the nominal course, the boundary of 𝒩, eq. 19.)
+    assert bool((course[[1, 3]] < 0).all()) and float(course[3]) == -math.pi / 2
+    assert not bool(g.nominal_active[-8:][[1, 2, 3]].any()) and bool(g.nominal_active[-2])
+    assert (float(sigma[0]) == -1.0) == bool(g.nominal_active[-8:][0])
 
 
 @pytest.mark.parametrize("fmt", ["onnx", "torchscript"])
@@ -250,6 +253,8 @@ def test_sidecar(exported: FsPath) -> None:
         "mu_per_s": 0.5,
         "safety_margin_m": 0.0,
         "side_tolerance": 1e-4,
+        "side": "nominal",  # paper_otter.ckpt: trained with safeguard=paper
+        "tracking_error_deg": 0.0,
     }
     assert spec["model_format"] == "onnx" and spec["dtype"] == "float64"
     sess = ort.InferenceSession(str(exported / "g.onnx"), providers=["CPUExecutionProvider"])
@@ -324,7 +329,11 @@ def test_cli_defaults_export_the_shipped_model_as_torchscript(
     assert main([f"out={out}"]) == 0
     spec_json = json.loads(out.with_name("g.pt.json").read_text())
     assert spec_json["model_format"] == "torchscript"
-    assert FsPath(spec_json["checkpoint"]).resolve() == CKPT.resolve()
-    assert spec_json["checkpoint_sha256"] == hashlib.sha256(CKPT.read_bytes()).hexdigest()
+    default = CKPT.with_name("otter.ckpt")  # the default model, exported with its safeguard
+    assert FsPath(spec_json["checkpoint"]).resolve() == default.resolve()
+    assert spec_json["checkpoint_sha256"] == hashlib.sha256(default.read_bytes()).hexdigest()
+    assert spec_json["guidance"]["side"] == "course"
+    assert spec_json["guidance"]["tracking_error_deg"] == 30.0
+    assert spec_json["saturation"]["a_min_time_s"] > 0
     printed = capsys.readouterr().out
     assert f"Output folder: {tmp_path}" in printed and "look at it:" in printed

@@ -120,7 +120,7 @@ def spec(
             "safety_margin_m": params.safety_margin_m,
             "side_tolerance": params.side_tolerance,
             "side": params.side,
-            "tracking_error_deg": math.degrees(params.tracking_error_rad),
+            "tracking_error_deg": round(math.degrees(params.tracking_error_rad), 9),
         },
         "saturation": saturation,
         "checkpoint": checkpoint,
