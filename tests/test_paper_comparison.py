@@ -24,7 +24,9 @@ from safeguard_nn.studies.paper_comparison import (
     save_comparison,
 )
 
-TINY = ["sim.horizon_s=8.0", "sim.samples=81"]
+#: The paper's law (safeguard=paper): the comparison of Figs. 5-6; the Otter safeguard's tanh
+#: family (with its speed floor) is exercised by tests/test_safety_report.py.
+TINY = ["safeguard=paper", "sim.horizon_s=8.0", "sim.samples=81"]
 SUBSET = [3, 5]  # starts E = -2 m and +2 m
 
 
