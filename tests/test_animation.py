@@ -54,6 +54,7 @@ def test_evaluate_animate_writes_gif_with_safeguard_frames(tmp_path: Path) -> No
         [
             "scenario=file",
             f"scenario.path={enc}",
+            "safeguard=paper",  # the geometry below is built for the paper's law
             "saturation=tanh",
             "saturation.a=3.0",
             "checkpoint=null",

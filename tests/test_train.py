@@ -203,10 +203,11 @@ def test_comparison_scores_learned_and_tanh(tmp_path: Path) -> None:
     rows = compare(cfg, str(tmp_path / "last.ckpt"), [3.0, 6.0])
     assert [r["variant"] for r in rows] == ["learned", "tanh a=3", "tanh a=6"]
     # independent check of one row: the loss recomputed with the library's loss on tanh(B/3)
-    from safeguard_nn.config.build import build_loss_weights, build_setup
+    from safeguard_nn.config.build import a_min_time, build_loss_weights, build_setup
     from safeguard_nn.saturation.laws import TanhSaturation
     from safeguard_nn.scoring.loss import evaluate_loss
 
-    _, lb = evaluate_loss(build_setup(cfg, saturation=TanhSaturation(3.0)), build_loss_weights(cfg))
+    sat = TanhSaturation(3.0, a_min_time(cfg))  # the same law under the Otter safeguard's floor
+    _, lb = evaluate_loss(build_setup(cfg, saturation=sat), build_loss_weights(cfg))
     assert rows[1]["loss_total"] == pytest.approx(float(lb.total), rel=1e-12)
     assert rows[2]["min_clearance_m"] >= rows[1]["min_clearance_m"]
