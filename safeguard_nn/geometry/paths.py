@@ -341,11 +341,12 @@ def _waypoint_path(w: Tensor) -> Path:
     )
 
 
-def concat(paths: Sequence[Path]) -> Path:
-    """Concatenate path batches (of any kinds) into one batch, padding the piece tables."""
+def concat(paths: Sequence[Path], pieces: int = 0) -> Path:
+    """Concatenate path batches (of any kinds) into one batch, padding the piece tables to the
+    longest one, or to ``pieces`` if that is more (fixed shapes across batches)."""
     if not paths:
         raise ValueError("concat needs at least one path")
-    k = max(p.start.shape[1] for p in paths)
+    k = max(pieces, *(p.start.shape[1] for p in paths))
     parts: list[tuple[Tensor, Tensor, Tensor, Tensor]] = []
     for p in paths:
         pad = k - p.start.shape[1]

@@ -12,13 +12,13 @@ reused; see docs/training.md.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import replace
 
 import torch
 from torch import Tensor
 
+from safeguard_nn.geometry import paths
 from safeguard_nn.geometry.paths import Path
 from safeguard_nn.scenarios.sets import ScenarioSet
 
@@ -41,20 +41,6 @@ def iteration_seed(seed: int, iteration: int) -> int:
     return SEED_OFFSET + 10_000 * int(seed) + int(iteration)
 
 
-def _pad_path(p: Path, pieces: int) -> Path:
-    n, k = p.start.shape
-    if k > pieces:
-        raise ValueError(f"a path has {k} pieces, more than the {pieces} of the mix")
-    pad = pieces - k
-    dt = p.start.dtype
-    return Path(
-        torch.cat((p.start, torch.full((n, pad), math.inf, dtype=dt)), 1),
-        torch.cat((p.origin, p.origin[:, -1:, :].expand(n, pad, 2)), 1),
-        torch.cat((p.heading, p.heading[:, -1:].expand(n, pad)), 1),
-        torch.cat((p.curvature, torch.zeros((n, pad), dtype=dt)), 1),
-    )
-
-
 def _pad_obstacles(obstacles: Tensor, k: int) -> Tensor:
     """Pad (S, K, 3) to (S, k, 3) by repeating each scenario's last obstacle (changes nothing)."""
     have = obstacles.shape[1]
@@ -65,9 +51,14 @@ def _pad_obstacles(obstacles: Tensor, k: int) -> Tensor:
 
 def pad_set(sc: ScenarioSet, pieces: int, obstacles: int) -> ScenarioSet:
     """``sc`` with its path tables padded to ``pieces`` and its obstacles to ``obstacles``."""
-    return replace(
-        sc, path=_pad_path(sc.path, pieces), obstacles=_pad_obstacles(sc.obstacles, obstacles)
-    )
+    _check_pieces(sc.path, pieces)
+    path = paths.concat([sc.path], pieces)
+    return replace(sc, path=path, obstacles=_pad_obstacles(sc.obstacles, obstacles))
+
+
+def _check_pieces(p: Path, pieces: int) -> None:
+    if p.start.shape[1] > pieces:
+        raise ValueError(f"a path has {p.start.shape[1]} pieces, more than the {pieces} of the mix")
 
 
 def concat_sets(
@@ -77,24 +68,21 @@ def concat_sets(
     if not sets:
         raise ValueError("concat_sets needs at least one set")
     dt = sets[0].start.dtype
-    padded = [pad_set(s.to(dt), pieces, obstacles) for s in sets]
+    padded = [s.to(dt) for s in sets]
+    for s in padded:
+        _check_pieces(s.path, pieces)
 
     def cat(field: str) -> Tensor:
         return torch.cat([getattr(s, field) for s in padded], 0)
 
-    path = Path(
-        *(
-            torch.cat([getattr(s.path, f) for s in padded], 0)
-            for f in ("start", "origin", "heading", "curvature")
-        )
-    )
+    path = paths.concat([s.path for s in padded], pieces)
     return ScenarioSet(
         name=name,
         start=cat("start"),
         heading=cat("heading"),
         path=path,
         theta0=cat("theta0"),
-        obstacles=cat("obstacles"),
+        obstacles=torch.cat([_pad_obstacles(s.obstacles, obstacles) for s in padded], 0),
         surge_force=cat("surge_force"),
         speed=cat("speed"),
         current=cat("current"),
