@@ -8,22 +8,29 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import asdict, replace
+from dataclasses import replace
 from pathlib import PurePath
 
 import torch
 from torch import Tensor, nn
 
 from safeguard_nn.config.composition import resolve_conf_path
+from safeguard_nn.config.otter import (
+    build_actuators,
+    build_autopilot,
+    otter_initial_state,
+    otter_model,
+    otter_setup,
+    speed_maps,
+)
 from safeguard_nn.config.schema import SATURATIONS, VEHICLES, RunConfig
-from safeguard_nn.config.validate import otter_parameters, validate_scenarios
+from safeguard_nn.config.validate import validate_scenarios
 from safeguard_nn.errors import ConfigError
 from safeguard_nn.guidance.law import GuidanceParameters
 from safeguard_nn.saturation.laws import NeuralSaturation, Saturation, TanhSaturation
 from safeguard_nn.scenarios.currents import (
     configured_currents,
     random_currents,
-    start_in_current,
     with_currents,
 )
 from safeguard_nn.scenarios.curved import curved_training_set
@@ -34,14 +41,6 @@ from safeguard_nn.scenarios.random import random_encounter_set
 from safeguard_nn.scenarios.sets import ScenarioSet, paper_evaluation_set, paper_training_set
 from safeguard_nn.scoring.loss import LossWeights
 from safeguard_nn.sim.setup import SimulationSetup, fused_engine, on_step_grid
-from safeguard_nn.vehicles.otter.autopilot import CourseAutopilot
-from safeguard_nn.vehicles.otter.equilibrium import (
-    steady_speed,
-    steady_state,
-    surge_force_for_speed,
-)
-from safeguard_nn.vehicles.otter.model import Otter
-from safeguard_nn.vehicles.otter_closed_loop import OtterClosedLoop
 from safeguard_nn.vehicles.unicycle import UnicycleClosedLoop
 
 #: Scenarios of the paper's training set (Fig. 3), the fixed part of ``scenario=mixed_train``.
@@ -52,6 +51,7 @@ __all__ = [
     "ConfigError",
     "SimulationSetup",
     "a_min_time",
+    "build_actuators",
     "build_autopilot",
     "build_guidance",
     "build_loss_weights",
@@ -117,13 +117,7 @@ def a_min_time(cfg: RunConfig) -> float:
             "saturation.a_min_time_s=null derives the floor from guidance.tracking_error_deg, "
             "which must then be > 0"
         )
-    return build_autopilot(cfg, _otter(cfg, torch.float64)).ramp_lag_s / e
-
-
-def build_autopilot(cfg: RunConfig, otter: Otter) -> CourseAutopilot:
-    """The Otter's course autopilot of ``vehicle.autopilot`` (null gains: pole placement)."""
-    ap_cfg = {k: v for k, v in asdict(cfg.vehicle.autopilot).items() if v is not None}
-    return CourseAutopilot(otter, **{k: float(v) for k, v in ap_cfg.items()})
+    return build_autopilot(cfg, otter_model(cfg, torch.float64)).ramp_lag_s / e
 
 
 def tanh_saturation(cfg: RunConfig, a: float) -> TanhSaturation:
@@ -147,10 +141,6 @@ def build_guidance(cfg: RunConfig) -> GuidanceParameters:
         raise ConfigError(str(err)) from err
 
 
-def _otter(cfg: RunConfig, dtype: torch.dtype | None = None) -> Otter:
-    return Otter(otter_parameters(cfg.vehicle), dtype=dtype or dtype_of(cfg))
-
-
 def build_scenarios(cfg: RunConfig) -> ScenarioSet:
     """The scenario set of the ``scenario`` group (for either vehicle).
 
@@ -168,20 +158,18 @@ def build_scenarios(cfg: RunConfig) -> ScenarioSet:
 def _base_scenarios(cfg: RunConfig) -> ScenarioSet:
     """:func:`build_scenarios` before ``scenario.currents`` / ``scenario.randomise_current``."""
     sc = cfg.scenario
-    otter = _otter(cfg, torch.float64)
+    speed, force = speed_maps(cfg, otter_model(cfg, torch.float64))
     if sc.name == "paper_train":
-        return paper_training_set(lambda f: steady_speed(otter, f))
+        return paper_training_set(speed)
     if sc.name == "curved_train":
-        return curved_training_set(lambda f: steady_speed(otter, f))
+        return curved_training_set(speed)
     if sc.name == "paper_eval":
         assert sc.speed_mps is not None  # validate_config
-        return paper_evaluation_set(float(sc.speed_mps), lambda v: surge_force_for_speed(otter, v))
+        return paper_evaluation_set(float(sc.speed_mps), force)
     if sc.name == "mixed_train":
         return mixed_training_set(cfg, 0)
     if sc.name in ("file", "random_encounters"):
-        return _encounter_scenarios(
-            cfg, lambda f: steady_speed(otter, f), lambda v: surge_force_for_speed(otter, v)
-        )
+        return _encounter_scenarios(cfg, speed, force)
     raise ConfigError(f"unknown scenario.name {sc.name!r} (validate_config lists the names)")
 
 
@@ -220,29 +208,20 @@ def mixed_training_set(cfg: RunConfig, iteration: int) -> ScenarioSet:
     (:mod:`safeguard_nn.scenarios.mixed`).
     """
     sc, vehicle = cfg.scenario, str(cfg.vehicle.name)
-    otter = _otter(cfg, torch.float64)
-    paper = paper_training_set(lambda f: steady_speed(otter, f))
+    speed, force = speed_maps(cfg, otter_model(cfg, torch.float64))
+    paper = paper_training_set(speed)
     drawn = random_encounter_set(
         int(sc.count),
         iteration_seed(int(sc.seed), iteration),
         float(sc.current_speed_max),
-        lambda f: steady_speed(otter, f),
-        lambda v: surge_force_for_speed(otter, v),
+        speed,
+        force,
         vehicle,
         int(sc.max_obstacles),
         float(sc.min_gap_m),
     )
     name = f"mixed_train_{int(sc.count)}_seed{int(sc.seed)}_it{iteration}"
     return concat_sets([paper, drawn], name, MIX_PIECES, int(sc.max_obstacles))
-
-
-def otter_initial_state(loop: OtterClosedLoop, sc: ScenarioSet) -> Tensor:
-    """x₀ of the Otter closed loop: the steady state of each surge force (relative to the
-    water when there is a current), at the start, heading as given."""
-    x_otter = steady_state(loop.otter, sc.surge_force, heading=sc.heading, position_ne=sc.start)
-    if bool((sc.current != 0).any()):
-        x_otter = start_in_current(x_otter, sc.current, sc.heading)
-    return loop.initial_state(x_otter, sc.theta0)
 
 
 def build_setup(
@@ -264,7 +243,7 @@ def build_setup(
         uni = UnicycleClosedLoop(sc.path, sc.speed, sat, sc.obstacles, guidance)
         system, x0 = uni, uni.initial_state(sc.start, sc.theta0)
     elif name == "otter":
-        system, x0 = _otter_setup(cfg, sc, sat, guidance)
+        system, x0 = otter_setup(cfg, sc, sat, guidance, dtype)
     else:
         raise ConfigError(f"vehicle.name must be one of {VEHICLES}, got {name!r}")
     step = cfg.sim.step_s
@@ -315,18 +294,6 @@ def _compiled(system: nn.Module) -> Callable[[Tensor, Tensor], Tensor]:
     """
     compiled = torch.compile(system, dynamic=False)
     return compiled
-
-
-def _otter_setup(
-    cfg: RunConfig, sc: ScenarioSet, sat: Saturation, guidance: GuidanceParameters
-) -> tuple[nn.Module, Tensor]:
-    otter = _otter(cfg)
-    autopilot = build_autopilot(cfg, otter)
-    current = sc.current if bool((sc.current != 0).any()) else None
-    loop = OtterClosedLoop(
-        otter, autopilot, sc.path, sc.surge_force, sat, sc.obstacles, guidance, current
-    )
-    return loop, otter_initial_state(loop, sc)
 
 
 def randomisation(cfg: RunConfig) -> tuple[float, int] | None:

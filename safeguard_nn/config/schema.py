@@ -25,6 +25,7 @@ __all__ = [
     "LossConfig",
     "OptimConfig",
     "PhaseConfig",
+    "PropellerConfig",
     "RandomCurrentConfig",
     "RunConfig",
     "SaturationConfig",
@@ -56,6 +57,22 @@ class AutopilotConfig:
 
 
 @dataclass
+class PropellerConfig:
+    """``vehicle.actuators=propellers`` (Otter): the two propellers and the allocation
+    (docs/propellers.md); defaults = Fossen's ``otter.py``."""
+
+    T_n: float = 0.1  # shaft-speed time constant [s]
+    k_pos: float = 0.01108  # forward thrust coefficient, T = k_pos n|n| [N·s²/rad²]
+    k_neg: float = 0.006445  # reverse thrust coefficient [N·s²/rad²]
+    n_max: float | None = None  # [rad/s]; null: √(½ bollard_pull_fwd g / k_pos) = 103.9
+    n_min: float | None = None  # [rad/s]; null: −√(½ bollard_pull_rev g / k_neg) = −101.7
+    l1: float | None = None  # port propeller's body y [m]; null: −pontoon_y
+    l2: float | None = None  # starboard propeller's body y [m]; null: +pontoon_y
+    allocation: str = "yaw_first"  # yaw_first | surge_first | pvs
+    thrust_blend_newtons: float = 1.0  # ε of the smooth √ near zero thrust [N] (0: exact)
+
+
+@dataclass
 class VehicleConfig:
     """``vehicle=otter`` (6-DOF Otter USV, eq. 23) or ``vehicle=unicycle`` (eq. 1)."""
 
@@ -63,6 +80,10 @@ class VehicleConfig:
     # Overrides of OtterParameters fields, e.g. {m_payload: 40.0} (Otter only).
     parameters: dict[str, Any] = field(default_factory=dict)
     autopilot: AutopilotConfig = field(default_factory=AutopilotConfig)
+    # How (u₁, u₆) reach the hull (Otter): generalized (τ applied directly, the paper's) or
+    # propellers (allocation + shaft dynamics + thrust limits, ``propellers``).
+    actuators: str = "generalized"
+    propellers: PropellerConfig = field(default_factory=PropellerConfig)
     # The vehicle's default fixed step [s] (``solver=rk4`` reads it as sim.step_s): small
     # enough that the rk4 error stays below ENTRY_TOLERANCE_M (docs/safety.md).
     rk4_step_s: float = 0.1

@@ -46,7 +46,10 @@ from safeguard_nn.guidance.law import SIDES
 from safeguard_nn.saturation.checkpoint import resolve_checkpoint
 from safeguard_nn.saturation.laws import NeuralSaturation
 from safeguard_nn.scenarios.sets import ScenarioSet
+from safeguard_nn.vehicles.otter.actuators import ACTUATORS
+from safeguard_nn.vehicles.otter.allocation import ALLOCATIONS
 from safeguard_nn.vehicles.otter.parameters import OtterParameters
+from safeguard_nn.vehicles.otter.propellers import PropellerParameters
 
 log = logging.getLogger(__name__)
 
@@ -54,7 +57,13 @@ log = logging.getLogger(__name__)
 #: the selection up to :data:`~safeguard_nn.guidance.kappa.UNROLL_OBSTACLES`).
 MIX_OBSTACLES_MAX = 8
 
-__all__ = ["otter_parameters", "solver_methods", "validate_config", "validate_scenarios"]
+__all__ = [
+    "otter_parameters",
+    "propeller_parameters",
+    "solver_methods",
+    "validate_config",
+    "validate_scenarios",
+]
 
 DTYPES = ("float64", "float32")
 SCENARIOS = (
@@ -230,9 +239,26 @@ def otter_parameters(v: VehicleConfig) -> OtterParameters:
         raise ConfigError(f"vehicle.parameters: {err}") from err
 
 
+def propeller_parameters(v: VehicleConfig) -> PropellerParameters:
+    """The :class:`PropellerParameters` of ``vehicle.propellers`` (ConfigError if invalid)."""
+    keys = ("T_n", "k_pos", "k_neg", "n_max", "n_min", "l1", "l2")
+    try:
+        return PropellerParameters.from_dict({k: getattr(v.propellers, k) for k in keys})
+    except ValueError as err:
+        raise ConfigError(f"vehicle.propellers: {err}") from err
+
+
 def _vehicle(v: VehicleConfig) -> None:
     _choice(v.name, "vehicle.name", VEHICLES)
     otter_parameters(v)
+    _choice(v.actuators, "vehicle.actuators", ACTUATORS)
+    if v.actuators == "propellers" and v.name != "otter":
+        raise ConfigError(
+            "vehicle.actuators=propellers is a model of the Otter (the unicycle: generalized)"
+        )
+    propeller_parameters(v)
+    _choice(v.propellers.allocation, "vehicle.propellers.allocation", ALLOCATIONS)
+    _non_negative(v.propellers.thrust_blend_newtons, "vehicle.propellers.thrust_blend_newtons")
     ap = v.autopilot
     _positive(ap.omega_n, "vehicle.autopilot.omega_n")
     _positive(ap.zeta, "vehicle.autopilot.zeta")

@@ -2,9 +2,13 @@
 
 ONE torchdiffeq ODE function over the state
 
-    x = (Otter state (13): north, east, down [m], q (4), ν (6) | θ [m] | autopilot integral)
+    x = (Otter state (13): north, east, down [m], q (4), ν (6) | θ [m] | autopilot integral
+         | actuator states: none, or the shaft speeds n₁, n₂ [rad/s] with propellers)
 
-batched over S scenarios (shape (..., S, 15)); names of the slices in :class:`OtterLoopState`.
+batched over S scenarios (shape (..., S, 15 + n_a)); slice names in :class:`OtterLoopState`.
+The commanded (u₁, u₆) reach the hull through the actuators
+(:mod:`safeguard_nn.vehicles.otter.actuators`): directly, or through the allocation and the
+propellers, whose *delivered* (X, N) the trajectory records as its inputs.
 The speed v in (8) and (17) is the speed over ground |ṗ| (safe at 0: only the LOS speed
 assignment uses it, and the autopilot blends its course measurement to the heading at low speed).
 """
@@ -25,6 +29,7 @@ from safeguard_nn.guidance.law import (
 )
 from safeguard_nn.guidance.los import path_errors_at
 from safeguard_nn.saturation.laws import Saturation
+from safeguard_nn.vehicles.otter.actuators import Actuators, GeneralizedForces
 from safeguard_nn.vehicles.otter.autopilot import CourseAutopilot
 from safeguard_nn.vehicles.otter.model import Otter, OtterState
 from safeguard_nn.vehicles.trajectory import Trajectory
@@ -33,12 +38,13 @@ __all__ = ["OtterClosedLoop", "OtterLoopState"]
 
 
 class OtterLoopState:
-    """Named slices of the closed-loop state (..., S, 15)."""
+    """Named slices of the closed-loop state (..., S, 15 + n_a)."""
 
     OTTER = slice(0, OtterState.SIZE)
     THETA = OtterState.SIZE
     INTEGRAL = OtterState.SIZE + 1
-    SIZE = OtterState.SIZE + 2
+    SIZE = OtterState.SIZE + 2  #: without actuator states (generalised forces)
+    ACTUATORS = slice(OtterState.SIZE + 2, None)  #: actuator states (shaft speeds), may be empty
 
 
 class OtterClosedLoop(nn.Module):
@@ -53,6 +59,7 @@ class OtterClosedLoop(nn.Module):
         obstacles: (S, K, 3) rows (north, east, radius) [m], or None.
         guidance: Δ, μ and the guidance margin.
         current: constant ocean current, NED velocity [m/s], (S, 2), or None.
+        actuators: how (u₁, u₆) reach the hull; default generalised forces (the paper's).
     """
 
     def __init__(
@@ -65,6 +72,7 @@ class OtterClosedLoop(nn.Module):
         obstacles: Tensor | None = None,
         guidance: GuidanceParameters | None = None,
         current: Tensor | None = None,
+        actuators: Actuators | None = None,
     ) -> None:
         super().__init__()
         self.otter = otter
@@ -76,6 +84,7 @@ class OtterClosedLoop(nn.Module):
         self.surge_force: Tensor
         self.register_buffer("surge_force", torch.as_tensor(surge_force).clone())
         self.current = current
+        self.actuators = actuators if actuators is not None else GeneralizedForces()
 
     def _parts(self, x: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
         xo = x[..., OtterLoopState.OTTER]
@@ -95,27 +104,27 @@ class OtterClosedLoop(nn.Module):
             self.path, obs, self.saturation, self.params, p, theta, v, heading, nu[..., 0:2]
         )
 
-    def _inputs(self, x: Tensor, g: SafeGuidance) -> tuple[Tensor, Tensor, Tensor]:
+    def _inputs(self, x: Tensor, g: SafeGuidance) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        """τ on the hull (..., 6), the delivered (u₁, u₆) (..., 2), ξ̇ and the actuator rates."""
         xo = x[..., OtterLoopState.OTTER]
         current = None if self.current is None else self.current.to(x.dtype)
         u6, integral_dot = self.autopilot.yaw_moment(
             g.course, xo, x[..., OtterLoopState.INTEGRAL], current
         )
         u1 = self.surge_force.to(x.dtype).expand_as(u6)
-        zero = torch.zeros_like(u6)
-        tau = torch.stack((u1, zero, zero, zero, zero, u6), dim=-1)
-        return tau, u6, integral_dot
+        tau, act_dot = self.actuators.force(x[..., OtterLoopState.ACTUATORS], u1, u6)
+        return tau, torch.stack((tau[..., 0], tau[..., 5]), dim=-1), integral_dot, act_dot
 
     def _evaluate(self, x: Tensor) -> tuple[Tensor, SafeGuidance, Tensor]:
-        """dx/dt, the guidance and u₆ at states x."""
+        """dx/dt, the guidance and the delivered (u₁, u₆) at states x."""
         g = self.guide(x)
-        tau, u6, integral_dot = self._inputs(x, g)
+        tau, delivered, integral_dot, act_dot = self._inputs(x, g)
         current = None if self.current is None else self.current.to(x.dtype)
         xo_dot = self.otter.rates(x[..., OtterLoopState.OTTER], tau, current)
-        dx = torch.cat(
-            (xo_dot, g.nominal.theta_dot.unsqueeze(-1), integral_dot.unsqueeze(-1)), dim=-1
-        )
-        return dx, g, u6
+        parts = [xo_dot, g.nominal.theta_dot.unsqueeze(-1), integral_dot.unsqueeze(-1)]
+        if self.actuators.n_states:
+            parts.append(act_dot)
+        return torch.cat(parts, dim=-1), g, delivered
 
     def forward(self, t: Tensor, x: Tensor) -> Tensor:
         """Right-hand side dx/dt at time t [s] (the closed loop is autonomous)."""
@@ -123,16 +132,25 @@ class OtterClosedLoop(nn.Module):
 
     def forward_with_record(self, t: Tensor, x: Tensor) -> tuple[Tensor, Tensor]:
         """dx/dt and the guidance record (..., S, 13) of this evaluation
-        (:mod:`safeguard_nn.guidance.record`; extra column: u₆ [N·m])."""
-        dx, g, u6 = self._evaluate(x)
-        return dx, record.pack(g, (u6,))
+        (:mod:`safeguard_nn.guidance.record`; extra column: the delivered u₆ [N·m]; with actuator
+        states a second one, the delivered u₁ [N])."""
+        dx, g, delivered = self._evaluate(x)
+        extra = [delivered[..., 1]]
+        if self.actuators.n_states:
+            extra.append(delivered[..., 0])
+        return dx, record.pack(g, extra)
 
     def initial_state(self, x_otter: Tensor, theta0: Tensor | None = None) -> Tensor:
-        """x₀ from Otter states (S, 13); θ₀ defaults to the closest point of the path."""
+        """x₀ from Otter states (S, 13); θ₀ defaults to the closest point of the path; the
+        actuators start in the steady state of each surge force (N = 0)."""
         p0 = x_otter[..., OtterState.NE]
         th = self.path.project(p0.detach()) if theta0 is None else theta0
         zero = torch.zeros_like(th)
-        return torch.cat((x_otter, th.unsqueeze(-1).to(x_otter.dtype), zero.unsqueeze(-1)), -1)
+        parts = [x_otter, th.unsqueeze(-1).to(x_otter.dtype), zero.unsqueeze(-1)]
+        if self.actuators.n_states:
+            force = self.surge_force.to(x_otter.dtype).expand_as(th)
+            parts.append(self.actuators.initial_state(force).to(x_otter.dtype))
+        return torch.cat(parts, -1)
 
     def trajectory(
         self, t: Tensor, xs: Tensor, rec: Tensor | None = None, constant_guidance: bool = False
@@ -156,16 +174,23 @@ class OtterClosedLoop(nn.Module):
         xo, theta, nu, heading, vel_ned = self._parts(xs)
         p = xo[..., OtterState.NE]
         recording = torch.is_grad_enabled() and xs.requires_grad
+        u1: Tensor | None
         if rec is None or (recording and not constant_guidance):
             g = guide_in_blocks(self.guide, xs)
-            u6 = self._inputs(xs, g)[1]
+            delivered = self._inputs(xs, g)[1]
+            u1, u6 = delivered[..., 0], delivered[..., 1]
             r = record.from_guidance(g)
             eps = r.eps
         else:
             r = record.unpack(rec)
             u6 = r.extra[..., 0]
+            u1 = r.extra[..., 1] if self.actuators.n_states else None
             eps = path_errors_at(self.path, p, theta) if recording else r.eps
-        u1 = self.surge_force.to(xs.dtype).expand_as(theta)
+        if u1 is None:
+            u1 = self.surge_force.to(xs.dtype).expand_as(theta)
+        diagnostics = {"theta_dot": r.theta_dot, "z_o": r.z_o, "nu": nu}
+        if self.actuators.n_states:
+            diagnostics["shaft_speed"] = xs[..., OtterLoopState.ACTUATORS]
         return Trajectory(
             t=t,
             x=xs,
@@ -182,5 +207,5 @@ class OtterClosedLoop(nn.Module):
             turn_rate=nu[..., 5],
             speed=safe_norm(vel_ned),
             inputs=torch.stack((u1, u6), dim=-1),
-            diagnostics={"theta_dot": r.theta_dot, "z_o": r.z_o, "nu": nu},
+            diagnostics=diagnostics,
         )

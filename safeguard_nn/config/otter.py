@@ -1,0 +1,143 @@
+"""Build the Otter's parts from a typed run config: the plant, the course autopilot, the
+actuators (``vehicle.actuators``), the force ↔ speed maps of the scenario sets, the closed loop and
+its initial state. Used by :mod:`safeguard_nn.config.build`."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import asdict
+
+import torch
+from torch import Tensor
+
+from safeguard_nn.config.schema import RunConfig
+from safeguard_nn.config.validate import otter_parameters, propeller_parameters
+from safeguard_nn.errors import ConfigError
+from safeguard_nn.guidance.law import GuidanceParameters
+from safeguard_nn.saturation.laws import Saturation
+from safeguard_nn.scenarios.currents import start_in_current
+from safeguard_nn.scenarios.sets import ScenarioSet
+from safeguard_nn.vehicles.otter.actuators import Actuators, GeneralizedForces, PropellerActuators
+from safeguard_nn.vehicles.otter.allocation import ThrustAllocation
+from safeguard_nn.vehicles.otter.autopilot import CourseAutopilot
+from safeguard_nn.vehicles.otter.equilibrium import (
+    steady_speed,
+    steady_state,
+    surge_force_for_speed,
+)
+from safeguard_nn.vehicles.otter.model import Otter
+from safeguard_nn.vehicles.otter.propellers import Propellers
+from safeguard_nn.vehicles.otter_closed_loop import OtterClosedLoop
+
+__all__ = [
+    "build_actuators",
+    "build_autopilot",
+    "otter_initial_state",
+    "otter_model",
+    "otter_setup",
+    "speed_maps",
+]
+
+log = logging.getLogger(__name__)
+
+
+def otter_model(cfg: RunConfig, dtype: torch.dtype) -> Otter:
+    """The plant of ``vehicle.parameters``."""
+    return Otter(otter_parameters(cfg.vehicle), dtype=dtype)
+
+
+def build_autopilot(cfg: RunConfig, otter: Otter) -> CourseAutopilot:
+    """The Otter's course autopilot of ``vehicle.autopilot`` (null gains: pole placement)."""
+    ap_cfg = {k: v for k, v in asdict(cfg.vehicle.autopilot).items() if v is not None}
+    return CourseAutopilot(otter, **{k: float(v) for k, v in ap_cfg.items()})
+
+
+def build_actuators(cfg: RunConfig, otter: Otter) -> Actuators:
+    """The actuators of ``vehicle.actuators`` (``propellers``: ``vehicle.propellers``)."""
+    v = cfg.vehicle
+    if v.actuators == "generalized":
+        return GeneralizedForces()
+    if v.actuators != "propellers":
+        raise ConfigError(
+            f"vehicle.actuators must be generalized or propellers, got {v.actuators!r}"
+        )
+    propellers = Propellers(otter.params, propeller_parameters(v))
+    try:
+        allocation = ThrustAllocation(
+            propellers, str(v.propellers.allocation), float(v.propellers.thrust_blend_newtons)
+        )
+    except ValueError as err:
+        raise ConfigError(f"vehicle.propellers: {err}") from err
+    return PropellerActuators(propellers, allocation)
+
+
+def speed_maps(
+    cfg: RunConfig, otter: Otter
+) -> tuple[Callable[[Tensor], Tensor], Callable[[Tensor], Tensor]]:
+    """``(steady_speed, force_for_speed)`` of the configured Otter and actuators: surge force
+    [N] → steady surge speed [m/s] and back.
+
+    With propellers the steady speed is that of the force the propellers deliver (a demand above
+    their largest surge force runs at the saturated thrust), and a speed the propellers cannot
+    reach maps to that largest force: the scenario runs slower than asked, and
+    :func:`otter_setup` warns.
+    """
+    actuators = build_actuators(cfg, otter)
+    if isinstance(actuators, GeneralizedForces):
+        return (lambda f: steady_speed(otter, f)), (lambda v: surge_force_for_speed(otter, v))
+    limit = actuators.max_surge_force
+
+    def speed(force: Tensor) -> Tensor:
+        return steady_speed(otter, actuators.delivered_surge_force(force.to(otter.dtype)))
+
+    def force(v: Tensor) -> Tensor:
+        return torch.clamp(surge_force_for_speed(otter, v), max=limit)
+
+    return speed, force
+
+
+def otter_initial_state(loop: OtterClosedLoop, sc: ScenarioSet) -> Tensor:
+    """x₀ of the Otter closed loop: the steady state of the surge force each scenario's
+    actuators deliver (relative to the water when there is a current), at the start, heading
+    as given, the actuators in their steady state."""
+    delivered = loop.actuators.delivered_surge_force(sc.surge_force.to(loop.otter.dtype))
+    x_otter = steady_state(loop.otter, delivered, heading=sc.heading, position_ne=sc.start)
+    if bool((sc.current != 0).any()):
+        x_otter = start_in_current(x_otter, sc.current, sc.heading)
+    return loop.initial_state(x_otter, sc.theta0)
+
+
+def otter_setup(
+    cfg: RunConfig,
+    sc: ScenarioSet,
+    sat: Saturation,
+    guidance: GuidanceParameters,
+    dtype: torch.dtype,
+) -> tuple[OtterClosedLoop, Tensor]:
+    """The Otter closed loop on ``sc`` and its initial state.
+
+    With propellers, scenarios whose surge force exceeds the propellers' largest surge force run
+    at the saturated thrust: logged as a warning (count, the force and the speed they get).
+    """
+    otter = otter_model(cfg, dtype)
+    autopilot = build_autopilot(cfg, otter)
+    actuators = build_actuators(cfg, otter)
+    above = sc.surge_force > actuators.max_surge_force + 1e-9
+    if bool(above.any()):
+        limit = actuators.max_surge_force
+        speed = float(steady_speed(otter, torch.tensor(limit, dtype=otter.dtype)))
+        log.warning(
+            "%d of %d scenarios command a surge force above the propellers' %.1f N (up to "
+            "%.1f N): they run at the saturated thrust, %.2f m/s steady (docs/propellers.md)",
+            int(above.sum()),
+            len(sc),
+            limit,
+            float(sc.surge_force.max()),
+            speed,
+        )
+    current = sc.current if bool((sc.current != 0).any()) else None
+    loop = OtterClosedLoop(
+        otter, autopilot, sc.path, sc.surge_force, sat, sc.obstacles, guidance, current, actuators
+    )
+    return loop, otter_initial_state(loop, sc)

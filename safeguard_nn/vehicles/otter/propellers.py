@@ -1,0 +1,178 @@
+"""The Otter's two fixed propellers: shaft-speed dynamics and thrust (the plant side).
+
+Fossen's PythonVehicleSimulator ``otter.py`` (the project's reference,
+``../shared/reference/otter_pvs_actuators.json``) models the Otter's actuators as two shaft speeds
+n = (n₁, n₂) [rad/s] (left/port, right/starboard) with a first-order lag and a quadratic thrust:
+
+    n̄ᵢ = sat(nᵢ, n_min, n_max)                     (the physical shaft-speed limits)
+    Tᵢ = k_pos n̄ᵢ |n̄ᵢ|  if n̄ᵢ > 0,  k_neg n̄ᵢ |n̄ᵢ|  otherwise      [N]
+    τ = (T₁ + T₂, 0, 0, 0, 0, −l₁ T₁ − l₂ T₂)                       [N, N m]
+    ṅ = (n_c − n̄) / T_n                                              [rad/s²]
+
+with the shaft-speed command n_c (from :mod:`safeguard_nn.vehicles.otter.allocation`) and the
+propellers at y = l₁ (port, < 0) and y = l₂ (starboard, > 0). As in the reference, the *actual*
+shaft speed is clipped inside the model before both the thrust and the lag (so a command beyond the
+limits winds n up beyond them; the package's allocations never command beyond them). The limits
+are derived from the bollard pulls, as PVS does: n_max = √(½ F_fwd g / k_pos),
+n_min = −√(½ F_rev g / k_neg), so each propeller gives at most half the bollard pull and the largest
+yaw moment, one propeller at n_max and the other at n_min, is exactly the course autopilot's
+u₆_max (:func:`~safeguard_nn.vehicles.otter.autopilot.max_yaw_moment`, 73.6 N m).
+
+The shaft speeds are plant states; the allocation (a controller) is not part of this module.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+from torch import Tensor, nn
+
+from safeguard_nn.vehicles.otter.parameters import OtterParameters
+
+__all__ = ["PropellerParameters", "Propellers"]
+
+
+@dataclass(frozen=True)
+class PropellerParameters:
+    """Propeller data of the Otter (SI units; defaults = PVS ``otter.py``).
+
+    Attributes:
+        T_n: Time constant of the shaft-speed lag [s].
+        k_pos: Thrust coefficient for forward thrust (n > 0) [N s²/rad²].
+        k_neg: Thrust coefficient for reverse thrust (n ≤ 0) [N s²/rad²].
+        n_max: Largest shaft speed [rad/s]; None = √(½ bollard_pull_fwd g / k_pos).
+        n_min: Smallest (most negative) shaft speed [rad/s];
+            None = −√(½ bollard_pull_rev g / k_neg).
+        l1: Lateral position of the left (port) propeller, body y [m]; None = −pontoon_y.
+        l2: Lateral position of the right (starboard) propeller [m]; None = +pontoon_y.
+    """
+
+    T_n: float = 0.1
+    k_pos: float = 0.02216 / 2.0
+    k_neg: float = 0.01289 / 2.0
+    n_max: float | None = None
+    n_min: float | None = None
+    l1: float | None = None
+    l2: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("T_n", "k_pos", "k_neg"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"propeller {name} must be > 0, got {value}")
+        if self.n_max is not None and not self.n_max > 0:
+            raise ValueError(f"propeller n_max must be > 0, got {self.n_max}")
+        if self.n_min is not None and not self.n_min < 0:
+            raise ValueError(f"propeller n_min must be < 0, got {self.n_min}")
+        if self.l1 is not None and self.l2 is not None and not self.l1 < 0 < self.l2:
+            raise ValueError(
+                f"propellers need l1 < 0 < l2 (port, starboard), got {self.l1}, {self.l2}"
+            )
+
+    @classmethod
+    def from_dict(cls, values: Mapping[str, Any]) -> PropellerParameters:
+        """Parameters from a mapping of field names (unknown names raise ``ValueError``)."""
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(f"unknown propeller parameters {unknown}; known: {sorted(known)}")
+        converted: dict[str, Any] = {k: None if v is None else float(v) for k, v in values.items()}
+        return cls(**converted)
+
+
+class Propellers(nn.Module):
+    """Shaft-speed lag and thrust of the Otter's two propellers (see the module docstring).
+
+    Args:
+        vessel: The Otter's physical parameters (bollard pulls, g, pontoon_y for the defaults).
+        params: Propeller data.
+
+    Attributes (resolved, floats): ``T_n`` [s], ``k_pos``, ``k_neg`` [N s²/rad²], ``n_max``,
+    ``n_min`` [rad/s], ``l1``, ``l2`` [m], ``max_thrust`` (> 0) and ``min_thrust`` (< 0) of one
+    propeller [N].
+    """
+
+    def __init__(
+        self, vessel: OtterParameters | None = None, params: PropellerParameters | None = None
+    ) -> None:
+        super().__init__()
+        v = vessel if vessel is not None else OtterParameters()
+        p = params if params is not None else PropellerParameters()
+        self.params = p
+        self.T_n = float(p.T_n)
+        self.k_pos = float(p.k_pos)
+        self.k_neg = float(p.k_neg)
+        self.n_max = float(
+            p.n_max if p.n_max is not None else _limit(v.bollard_pull_fwd, v.g, p.k_pos)
+        )
+        self.n_min = float(
+            p.n_min if p.n_min is not None else -_limit(v.bollard_pull_rev, v.g, p.k_neg)
+        )
+        self.l1 = float(p.l1 if p.l1 is not None else -v.pontoon_y)
+        self.l2 = float(p.l2 if p.l2 is not None else v.pontoon_y)
+        if not self.l1 < 0 < self.l2:
+            raise ValueError(f"propellers need l1 < 0 < l2, got {self.l1}, {self.l2}")
+        self.max_thrust = self.k_pos * self.n_max**2
+        self.min_thrust = -self.k_neg * self.n_min**2
+
+    # ------------------------------------------------------------------ plant
+    def clip(self, n: Tensor) -> Tensor:
+        """The shaft speeds clipped to [n_min, n_max] (..., 2) [rad/s]."""
+        return torch.clamp(n, self.n_min, self.n_max)
+
+    def thrust(self, n: Tensor) -> Tensor:
+        """Thrust (T₁, T₂) (..., 2) [N] of actual shaft speeds n (..., 2) [rad/s] (clipped)."""
+        nc = self.clip(n)
+        return torch.where(nc > 0, self.k_pos * nc, self.k_neg * nc) * nc.abs()
+
+    def force_of_thrust(self, thrust: Tensor) -> Tensor:
+        """τ = (T₁ + T₂, 0, 0, 0, 0, −l₁T₁ − l₂T₂) (..., 6) [N, N m] of thrusts (..., 2)."""
+        t1, t2 = thrust[..., 0], thrust[..., 1]
+        zero = torch.zeros_like(t1)
+        yaw = -self.l1 * t1 - self.l2 * t2
+        return torch.stack((t1 + t2, zero, zero, zero, zero, yaw), dim=-1)
+
+    def force(self, n: Tensor) -> Tensor:
+        """Generalised force τ (..., 6) [N, N m] of the actual shaft speeds n (..., 2) [rad/s]."""
+        return self.force_of_thrust(self.thrust(n))
+
+    def shaft_rate(self, n: Tensor, n_command: Tensor) -> Tensor:
+        """ṅ = (n_c − sat(n)) / T_n (..., 2) [rad/s²]."""
+        return (n_command - self.clip(n)) / self.T_n
+
+    def forward(self, n: Tensor, n_command: Tensor) -> tuple[Tensor, Tensor]:
+        """``(τ, ṅ)`` of actual shaft speeds n and commands n_c, both (..., 2) [rad/s]."""
+        return self.force(n), self.shaft_rate(n, n_command)
+
+    # ------------------------------------------------------------------ limits
+    @property
+    def max_surge_force(self) -> float:
+        """Largest surge force, both propellers at n_max [N] (239.4 N for the defaults)."""
+        return 2.0 * self.max_thrust
+
+    @property
+    def max_yaw_moment(self) -> float:
+        """Largest |yaw moment| [N m]: port at n_max and starboard at n_min (or the reverse)."""
+        port_fwd = -self.l1 * self.max_thrust - self.l2 * self.min_thrust
+        stbd_fwd = -self.l1 * self.min_thrust - self.l2 * self.max_thrust
+        return min(port_fwd, -stbd_fwd)
+
+    def yaw_moment_at_surge(self, surge_force: float) -> float:
+        """Largest |yaw moment| [N m] the thrust limits allow with surge force X held [N]
+        (0 outside [2 T_min, 2 T_max]; the surge-first priority's limit)."""
+        lo, hi = self.min_thrust, self.max_thrust
+        width = self.l2 - self.l1
+        # T₁ = (N + l₂X)/(l₂ − l₁) and T₂ = (−l₁X − N)/(l₂ − l₁) inside [lo, hi]
+        upper = min(width * hi - self.l2 * surge_force, -self.l1 * surge_force - width * lo)
+        lower = max(width * lo - self.l2 * surge_force, -self.l1 * surge_force - width * hi)
+        return max(0.0, min(upper, -lower))
+
+
+def _limit(bollard_pull_kgf: float, g: float, k: float) -> float:
+    """√(½ F g / k) [rad/s]: the shaft speed at which one propeller gives half the bollard pull."""
+    return math.sqrt(0.5 * bollard_pull_kgf * g / k)
