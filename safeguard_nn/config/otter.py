@@ -92,7 +92,19 @@ def speed_maps(
         return steady_speed(otter, actuators.delivered_surge_force(force.to(otter.dtype)))
 
     def force(v: Tensor) -> Tensor:
-        return torch.clamp(surge_force_for_speed(otter, v), max=limit)
+        wanted = surge_force_for_speed(otter, v)
+        above = wanted > limit
+        if bool(above.any()) and wanted.numel() > 1:
+            top = float(steady_speed(otter, torch.tensor(limit, dtype=otter.dtype)))
+            log.warning(
+                "%d of %d speeds are above the Otter's top speed with propellers, %.2f m/s "
+                "(%.1f N): they run at it (docs/propellers.md)",
+                int(above.sum()),
+                wanted.numel(),
+                top,
+                limit,
+            )
+        return torch.clamp(wanted, max=limit)
 
     return speed, force
 

@@ -105,13 +105,19 @@ def _forces_and_speeds(
         inside = [i for i, x in zip(by_speed, v.tolist(), strict=True) if lo <= x <= hi]
         if inside:
             force[inside] = force_for_speed(speed[inside]).to(f64)
-            error = (steady_speed(force[inside]).to(f64) - speed[inside]).abs()
+            reached = steady_speed(force[inside]).to(f64)
+            # A map that saturates (the propellers' largest surge force) gives its top force
+            # below the top of the range: those encounters run at the speed that force reaches.
+            top = force_for_speed(torch.tensor([hi], dtype=f64)).to(f64)
+            saturated = (force[inside] >= top) & (reached < speed[inside])
+            error = torch.where(saturated, 0.0, (reached - speed[inside]).abs())
             if bool((error > 1e-6).any()):
                 k = inside[int(error.argmax())]
                 raise ConfigError(
                     f"encounters[{k}].speed = {float(speed[k]):g} m/s: no Otter steady state "
                     "found for it"
                 )
+            speed[inside] = torch.where(saturated, reached, speed[inside])
     return force, speed
 
 

@@ -33,6 +33,7 @@ from safeguard_nn.geometry.obstacles import clearance, entered
 from safeguard_nn.geometry.plane import safe_norm
 from safeguard_nn.scenarios.currents import start_in_current
 from safeguard_nn.scenarios.sets import ScenarioSet
+from safeguard_nn.vehicles.otter.actuators import Actuators, GeneralizedForces
 from safeguard_nn.vehicles.otter.autopilot import CourseAutopilot
 from safeguard_nn.vehicles.otter.equilibrium import steady_state
 from safeguard_nn.vehicles.otter.model import Otter, OtterState
@@ -68,11 +69,12 @@ class Avoidability:
 
 
 class _Manoeuvre(nn.Module):
-    """Otter + integral state under u₆ = side·u₆_max (turn) or the autopilot holding z_d."""
+    """Otter + actuator states + integral under the demand u₆ = side·u₆_max (turn) or the
+    autopilot holding z_d; the demands reach the hull through the actuators."""
 
     def __init__(
         self,
-        otter: Otter,
+        plant: tuple[Otter, Actuators],
         autopilot: CourseAutopilot,
         surge_force: Tensor,
         current: Tensor | None,
@@ -80,26 +82,26 @@ class _Manoeuvre(nn.Module):
         hold: Tensor | None = None,
     ) -> None:
         super().__init__()
-        self.otter, self.autopilot = otter, autopilot
+        (self.otter, self.actuators), self.autopilot = plant, autopilot
         self.surge_force, self.current = surge_force, current
         self.side, self.hold = side, hold
 
     def forward(self, t: Tensor, x: Tensor) -> Tensor:
         xo = x[..., : OtterState.SIZE]
+        act = x[..., OtterState.SIZE : -1]
         if self.hold is None:
             assert self.side is not None
             u6 = self.side * self.autopilot.u6_max
             integral_dot = torch.zeros_like(u6)
         else:
             u6, integral_dot = self.autopilot.yaw_moment(self.hold, xo, x[..., -1], self.current)
-        zero = torch.zeros_like(u6)
-        tau = torch.stack((self.surge_force, zero, zero, zero, zero, u6), dim=-1)
+        tau, act_dot = self.actuators.force(act, self.surge_force, u6)
         xo_dot = self.otter.rates(xo, tau, self.current)
-        return torch.cat((xo_dot, integral_dot.unsqueeze(-1)), dim=-1)
+        return torch.cat((xo_dot, act_dot, integral_dot.unsqueeze(-1)), dim=-1)
 
 
 def _run(system: nn.Module, x0: Tensor, duration: float, step_s: float) -> Tensor:
-    """States (N, M, 14) on the step grid of [0, duration] (at least the two ends)."""
+    """States (N, M, 14 + n_a) on the step grid of [0, duration] (at least the two ends)."""
     n = max(1, math.ceil(duration / step_s - 1e-9))
     t = torch.linspace(0.0, n * step_s, n + 1, dtype=x0.dtype)
     with torch.no_grad():
@@ -117,6 +119,7 @@ def avoidability(
     horizon_s: float,
     step_s: float = 0.1,
     turn_s: Sequence[float] = TURN_S,
+    actuators: Actuators | None = None,
 ) -> Avoidability:
     """Decide for each encounter whether a manoeuvre of the family avoids every obstacle.
 
@@ -127,14 +130,20 @@ def avoidability(
         horizon_s: the horizon over which the witness must stay outside [s].
         step_s: rk4 step [s].
         turn_s: turn durations T₁ of the turn-then-hold manoeuvres [s].
+        actuators: how the demands reach the hull (default: generalised forces); with
+            propellers the turns are limited by the allocation and the shaft dynamics.
     """
     sc = scenarios.to(otter.dtype)
     s = len(sc)
     cur = sc.current if bool((sc.current != 0).any()) else None
-    x_otter = steady_state(otter, sc.surge_force, heading=sc.heading, position_ne=sc.start)
+    act = actuators if actuators is not None else GeneralizedForces()
+    plant = (otter, act)
+    delivered = act.delivered_surge_force(sc.surge_force)
+    x_otter = steady_state(otter, delivered, heading=sc.heading, position_ne=sc.start)
     if cur is not None:
         x_otter = start_in_current(x_otter, cur, sc.heading)
-    x0 = torch.cat((x_otter, torch.zeros(s, 1, dtype=x_otter.dtype)), dim=-1)
+    a0 = act.initial_state(sc.surge_force).to(x_otter.dtype)
+    x0 = torch.cat((x_otter, a0, torch.zeros(s, 1, dtype=x_otter.dtype)), dim=-1)
     best = torch.full((s,), -math.inf, dtype=x0.dtype)
     witness = [""] * s
     sides = (-1.0, 1.0)
@@ -156,7 +165,7 @@ def avoidability(
     m = len(sides)
     side = torch.tensor(sides, dtype=x0.dtype).repeat_interleave(s)
     loop = _Manoeuvre(
-        otter, autopilot, _tile(sc.surge_force, m), None if cur is None else _tile(cur, m), side
+        plant, autopilot, _tile(sc.surge_force, m), None if cur is None else _tile(cur, m), side
     )
     xs = _run(loop, _tile(x0, m), horizon_s, step_s)
     c = clearance(xs[..., OtterState.NE], _tile(sc.obstacles, m)).min(dim=0).values
@@ -175,7 +184,7 @@ def avoidability(
         if t1 > 0:
             side = torch.tensor(sides, dtype=x0.dtype).repeat_interleave(n)
             turn = _Manoeuvre(
-                otter,
+                plant,
                 autopilot,
                 _tile(sub_u1, m),
                 None if sub_cur is None else _tile(sub_cur, m),
@@ -196,7 +205,7 @@ def avoidability(
         start = start.clone()
         start[..., -1] = 0.0
         keep = _Manoeuvre(
-            otter,
+            plant,
             autopilot,
             _tile(sub_u1, reps),
             None if sub_cur is None else _tile(sub_cur, reps),

@@ -30,7 +30,8 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from safeguard_nn.config.build import a_min_time, build_autopilot, tanh_saturation
+from safeguard_nn.config.build import a_min_time, build_actuators, build_autopilot, tanh_saturation
+from safeguard_nn.config.otter import otter_model
 from safeguard_nn.config.schema import RunConfig
 from safeguard_nn.geometry.obstacles import entered
 from safeguard_nn.saturation.laws import Saturation
@@ -46,7 +47,6 @@ from safeguard_nn.studies.safety import (
     summary_stats,
     with_overrides,
 )
-from safeguard_nn.vehicles.otter.model import Otter
 
 log = logging.getLogger(__name__)
 
@@ -88,8 +88,15 @@ def avoidability_section(
     cfg: RunConfig, sc: ScenarioSet, step_s: float = 0.1
 ) -> tuple[dict[str, Any], Avoidability]:
     """The oracle's verdict on ``sc`` over the report's horizon, with the unavoidable listed."""
-    otter = Otter(dtype=torch.float64)
-    verdict = avoidability(otter, build_autopilot(cfg, otter), sc, float(cfg.sim.horizon_s), step_s)
+    otter = otter_model(cfg, torch.float64)
+    verdict = avoidability(
+        otter,
+        build_autopilot(cfg, otter),
+        sc,
+        float(cfg.sim.horizon_s),
+        step_s,
+        actuators=build_actuators(cfg, otter),
+    )
     listed = [
         {"index": i, "label": sc.labels[i], "best_clearance_m": float(verdict.clearance_m[i])}
         for i in verdict.unavoidable_indices

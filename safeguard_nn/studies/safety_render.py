@@ -90,7 +90,8 @@ VARIANT_COLUMNS = (
 def _otter_lines(p: dict[str, Any]) -> list[str]:
     st, av = p["meta"]["settings"], p["avoidability"]
     out = [
-        f"\n## Otter: {av['encounters']} random encounters, currents up to "
+        f"\n## Otter ({av.get('actuators', 'generalised forces')}): {av['encounters']} random "
+        "encounters, currents up to "
         f"{st['current_speed_max']:g} m/s, T = {st['otter_horizon_s']:g} s, rk4 h = "
         f"{st['otter_step_s']:g} s\n",
         f"Avoidable (a manoeuvre within the actuator limits avoids every obstacle, "

@@ -219,6 +219,14 @@ def _refine(
     }
 
 
+def _actuators_label(cfg: RunConfig) -> str:
+    """How the Otter's forces were applied (``vehicle.actuators``), for the report's heading."""
+    v = cfg.vehicle
+    if v.actuators != "propellers":
+        return "generalised forces"
+    return f"propellers, {v.propellers.allocation} allocation"
+
+
 def otter_sections(
     s: ReportSettings, payload: dict[str, Any], results: dict[str, ClearanceResult], step: Any
 ) -> None:
@@ -227,6 +235,7 @@ def otter_sections(
     sc = build_scenarios(base)
     log.info("otter: %d encounters, currents up to %g m/s", len(sc), s.current_speed_max)
     payload["avoidability"], verdict = avoidability_section(base, sc)
+    payload["avoidability"]["actuators"] = _actuators_label(base)
     avoidable = verdict.avoidable.numpy()
     step()
     payload["otter_variants"] = []
