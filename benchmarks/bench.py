@@ -11,6 +11,8 @@ command line) and measures, as medians over ``--repeats`` after one warm-up:
 * ``unicycle_10k_s``: 10,000 random unicycle encounters over 60 s, forward; its accuracy
   (``unicycle_max_position_error_m`` ...) on the first ``--unicycle-accuracy-count`` of them
   against dopri5 at rtol = atol = 1e-9;
+* ``propeller_train_iteration_s`` (and ``propeller_forward_s``, ``propeller_first_iteration_s``):
+  the same with ``vehicle.actuators=propellers`` (``--no-propellers`` skips it);
 * ``peak_rss_mb``: ``resource.getrusage`` ``ru_maxrss`` after the training measurements
   (``peak_rss_mb_whole_bench``: at the end, incl. the unicycles and the references).
 
@@ -300,6 +302,24 @@ def full_training(overrides: list[str], threads: int | None) -> dict[str, Any]:
     }
 
 
+def propellers(base: list[str], repeats: int, warmup: int) -> dict[str, Any]:
+    """``propeller_*``: the same problem with ``vehicle.actuators=propellers`` (docs/propellers.md):
+    build, first iteration (compile), forward and training iteration [s]."""
+    cfg = compose_cfg([*base, "vehicle.actuators=propellers"])
+    t0 = time.perf_counter()
+    setup = build_setup(cfg)
+    out: dict[str, Any] = {"propeller_build_s": time.perf_counter() - t0}
+    t1 = time.perf_counter()
+    train_iteration(setup, cfg)
+    out["propeller_first_iteration_s"] = time.perf_counter() - t1
+    out["propeller_forward_s"], _ = timed(lambda: forward(setup), repeats, warmup)
+    out["propeller_train_iteration_s"], out["propeller_train_iteration_times_s"] = timed(
+        lambda: train_iteration(setup, cfg), repeats, warmup
+    )
+    log.info("propellers: train iteration %.3f s", out["propeller_train_iteration_s"])
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark; print a report (or one JSON object with ``--json``)."""
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
@@ -317,6 +337,9 @@ def main(argv: list[str] | None = None) -> int:
         help="also measure a whole default training run (python train.py in a fresh process)",
     )
     ap.add_argument("--no-accuracy", action="store_true")
+    ap.add_argument(
+        "--no-propellers", action="store_true", help="skip the vehicle.actuators=propellers times"
+    )
     ap.add_argument("--no-unicycle", action="store_true")
     ap.add_argument(
         "--unicycle-accuracy-count",
@@ -380,6 +403,8 @@ def main(argv: list[str] | None = None) -> int:
     res["full_training_s"] = startup + ITERATIONS * res["train_iteration_s"]
     res["full_training_estimate"] = "build + first iteration (compile) + 130 x train_iteration_s"
     res["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    if not args.no_propellers:
+        res.update(propellers(base, args.repeats, args.warmup))
     if args.full:
         res.update(full_training(args.overrides, args.threads))
     p_uni = None

@@ -7,12 +7,16 @@ speed follows ṅ = (n_c − n)/T_n, and the generalised-force Otter gets N = u�
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 from functools import cache
+from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
+import yaml
 from torch import Tensor, nn
 from torchdiffeq import odeint
 
@@ -24,6 +28,7 @@ from safeguard_nn.config.build import (
 )
 from safeguard_nn.config.validate import validate_config
 from safeguard_nn.errors import ConfigError
+from safeguard_nn.evaluation.evaluator import evaluate
 from safeguard_nn.geometry import paths
 from safeguard_nn.saturation.checkpoint import load_saturation
 from safeguard_nn.saturation.laws import TanhSaturation
@@ -32,12 +37,13 @@ from safeguard_nn.scenarios.sets import ScenarioSet
 from safeguard_nn.scoring.avoidability import avoidability
 from safeguard_nn.scoring.loss import evaluate_loss
 from safeguard_nn.sim.solve import run_setup
+from safeguard_nn.training.trainer import train
 from safeguard_nn.vehicles.otter.actuators import Actuators, GeneralizedForces
 from safeguard_nn.vehicles.otter.autopilot import CourseAutopilot
 from safeguard_nn.vehicles.otter.equilibrium import steady_speed, steady_state
 from safeguard_nn.vehicles.otter.model import Otter, OtterState
 from safeguard_nn.vehicles.otter_closed_loop import OtterLoopState
-from tests.hydra_config import ROOT, compose_config
+from tests.hydra_config import ROOT, SHRINK, compose_config
 
 F64 = torch.float64
 G = 9.81
@@ -246,3 +252,28 @@ def test_fused_engine_within_1cm_of_dopri5_with_propellers() -> None:
 
     err = torch.linalg.vector_norm(positions(False) - positions(True), dim=-1).max(dim=0).values
     assert bool((err <= 0.01).all()), f"position errors {err.tolist()} m"
+
+
+def test_train_and_evaluate_with_propellers(tmp_path: Path) -> None:
+    """A short training run and an evaluation with propellers: finite loss, the checkpoint's
+    config says propellers, ``trajectories.npz`` has the shaft speeds within their limits."""
+    cfg = compose_config("train", [*SHRINK, PROPELLERS, "optim.max_iterations=2", "logger=none"])
+    result = train(cfg, tmp_path / "train")
+    assert result.status == "completed" and math.isfinite(result.best_loss)
+    ckpt = tmp_path / "train" / "last.ckpt"
+    stored = yaml.safe_load(torch.load(ckpt, weights_only=True)["config"])
+    assert stored["vehicle"]["actuators"] == "propellers"
+    ev = compose_config(
+        "evaluate", [*SHRINK, PROPELLERS, f"checkpoint={ckpt}", "scenario=paper_eval_2_2"]
+    )
+    evaluate(ev, tmp_path / "eval")
+    metrics = json.loads((tmp_path / "eval" / "metrics.json").read_text())
+    assert metrics["meta"]["actuators"] == "propellers"
+    with np.load(tmp_path / "eval" / "trajectories.npz") as z:
+        n = z["shaft_speed"]
+        assert n.shape == (9, 11, 2)
+        assert n.max() <= math.sqrt(T_MAX / 0.01108) + 1e-9
+        assert n.min() >= -math.sqrt(-T_MIN / 0.006445) - 1e-9
+        thrust = np.where(n > 0, 0.01108, 0.006445) * n * np.abs(n)
+        assert np.allclose(thrust.sum(-1), z["u"][..., 0], atol=1e-9)
+        assert np.allclose(ARM * (thrust[..., 0] - thrust[..., 1]), z["u"][..., 1], atol=1e-9)

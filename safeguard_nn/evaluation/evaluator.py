@@ -131,7 +131,9 @@ def trajectory_arrays(traj: Trajectory, scenarios: ScenarioSet, vehicle: str) ->
     (S, N, 2) the inputs — Otter: (u₁ N, u₆ N·m); unicycle: (speed over ground m/s, course rate
     rad/s); ``obstacles`` (S, K, 3) (north, east, radius) m with the true radius; ``start``
     (S, 2) m; ``surge_force`` (S,) N; ``speed_setpoint`` (S,) m/s; ``current`` (S, 2) m/s NED;
-    ``labels`` (S,) str; ``vehicle`` () str.
+    ``labels`` (S,) str; ``vehicle`` () str; with ``vehicle.actuators=propellers`` also
+    ``shaft_speed`` (S, N, 2) rad/s, the actual (n₁, n₂), and ``u`` holds the force and moment
+    the propellers deliver.
     """
     if traj.inputs is not None:
         u = traj.inputs
@@ -139,7 +141,7 @@ def trajectory_arrays(traj: Trajectory, scenarios: ScenarioSet, vehicle: str) ->
         u = torch.stack((traj.speed, traj.turn_rate), dim=-1)
     p_ref, _ = scenarios.path.to(traj.theta.dtype).evaluate(traj.theta.detach())
     sc = scenarios.to(torch.float64)
-    return {
+    arrays = {
         "t": traj.t.detach().to(torch.float64).cpu().numpy(),
         "p": _sf(traj.p),
         "p_ref": _sf(p_ref),
@@ -162,6 +164,9 @@ def trajectory_arrays(traj: Trajectory, scenarios: ScenarioSet, vehicle: str) ->
         "labels": np.array(scenarios.labels, dtype=str),
         "vehicle": np.array(vehicle),
     }
+    if "shaft_speed" in traj.diagnostics:
+        arrays["shaft_speed"] = _sf(traj.diagnostics["shaft_speed"])
+    return arrays
 
 
 def plot_evaluation(arrays: dict[str, Array], title: str) -> Figure:
@@ -273,6 +278,7 @@ def evaluate(cfg: EvaluateConfig, run_dir: str | Path) -> EvaluationResult:
         meta = {
             "variant": variant,
             "vehicle": vehicle,
+            "actuators": str(cfg.vehicle.actuators) if vehicle == "otter" else None,
             "scenario_set": setup.scenarios.name,
             "samples": int(arrays["t"].shape[0]),
             "horizon_s": float(arrays["t"][-1]),
