@@ -158,6 +158,7 @@ def test_speeds_above_the_top_speed_run_at_it() -> None:
     top = float(steady_speed(Otter(), torch.tensor(X_FULL, dtype=F64)))
     assert torch.allclose(sc.surge_force, torch.tensor(X_FULL, dtype=F64))
     assert 3.2 < top < 3.25
+    assert torch.allclose(sc.speed, torch.tensor(top, dtype=F64), atol=1e-9)
     ok = build_scenarios(compose_config("evaluate", [PROPELLERS, "scenario=paper_eval_2_2"]))
     gen = build_scenarios(compose_config("evaluate", ["scenario=paper_eval_2_2"]))
     assert torch.allclose(ok.surge_force, gen.surge_force, rtol=1e-12)
@@ -235,6 +236,7 @@ def test_fused_engine_matches_torchdiffeq_with_propellers() -> None:
     assert float(shafts.min()) < 0.0  # a propeller reversed: the blend was crossed
 
 
+@pytest.mark.slow
 def test_fused_engine_within_1cm_of_dopri5_with_propellers() -> None:
     """The accuracy bar of issue 6 (≤ 1 cm against dopri5 at 1e-9) with propellers, on the
     paper's law (tests/test_accuracy.py says why) and tanh a = 6 m."""

@@ -165,7 +165,9 @@ def _base_scenarios(cfg: RunConfig) -> ScenarioSet:
         return curved_training_set(speed)
     if sc.name == "paper_eval":
         assert sc.speed_mps is not None  # validate_config
-        return paper_evaluation_set(float(sc.speed_mps), force)
+        ev = paper_evaluation_set(float(sc.speed_mps), force)
+        reached = speed(ev.surge_force)  # below the asked speed where the force saturates
+        return replace(ev, speed=torch.where(reached < ev.speed - 1e-9, reached, ev.speed))
     if sc.name == "mixed_train":
         return mixed_training_set(cfg, 0)
     if sc.name in ("file", "random_encounters"):

@@ -5,7 +5,9 @@ every obstacle (:func:`~safeguard_nn.geometry.obstacles.entered` is false) over 
 The manoeuvres are those the course guidance could ask for: the encounter's constant surge force
 u₁ and a yaw moment |u₆| ≤ u₆_max (the autopilot's limit,
 :func:`~safeguard_nn.vehicles.otter.autopilot.max_yaw_moment`); the speed is not a control of
-this guidance, so braking is not admissible. For each side (port, starboard):
+this guidance, so braking is not admissible. The demands reach the hull through the configured
+actuators (``actuators``: generalised forces, or the propellers with their allocation and shaft
+lag, :mod:`safeguard_nn.vehicles.otter.actuators`). For each side (port, starboard):
 
 1. **loiter**: u₆ = ±u₆_max from t = 0 for the whole horizon (the tightest turn the vessel can
    make; without current it circles for ever, so it is a witness for all time);

@@ -47,26 +47,29 @@ def markdown_report(p: dict[str, Any]) -> str:
         "# Safety report\n",
         f"Entry: {p['meta']['entry_definition']}. Machine: {p['meta']['machine']}; "
         f"wall time {p['meta']['wall_s']:.0f} s.\n",
-        f"## Unicycle: {st['unicycle_count']} random encounters, "
-        f"T = {st['unicycle_horizon_s']:g} s, "
-        f"rk4 h = {st['unicycle_step_s']:g} s\n",
     ]
-    out += table_lines(
-        UNICYCLE_COLUMNS,
-        "lrrrrrr",
-        (
-            [
-                r["network"],
-                r["entries"],
-                r["below_zero"],
-                f"{r['min_clearance_m']:.3g}",
-                fmt((r["refinement"] or {}).get("max_excursion_half_step_m")),
-                r["passed_all_obstacles"],
-                f"{r['wall_s']:.0f}",
-            ]
-            for r in p.get("unicycle", [])
-        ),
-    )
+    if "unicycle" in st.get("parts", ("unicycle",)):
+        out.append(
+            f"## Unicycle: {st['unicycle_count']} random encounters, "
+            f"T = {st['unicycle_horizon_s']:g} s, "
+            f"rk4 h = {st['unicycle_step_s']:g} s\n"
+        )
+        out += table_lines(
+            UNICYCLE_COLUMNS,
+            "lrrrrrr",
+            (
+                [
+                    r["network"],
+                    r["entries"],
+                    r["below_zero"],
+                    f"{r['min_clearance_m']:.3g}",
+                    fmt((r["refinement"] or {}).get("max_excursion_half_step_m")),
+                    r["passed_all_obstacles"],
+                    f"{r['wall_s']:.0f}",
+                ]
+                for r in p.get("unicycle", [])
+            ),
+        )
     if not p["meta"].get("complete", True):
         out.insert(1, "**Partial report: the run has not finished.**\n")
     if "avoidability" in p:
