@@ -403,8 +403,6 @@ def main(argv: list[str] | None = None) -> int:
     res["full_training_s"] = startup + ITERATIONS * res["train_iteration_s"]
     res["full_training_estimate"] = "build + first iteration (compile) + 130 x train_iteration_s"
     res["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    if not args.no_propellers:
-        res.update(propellers(base, args.repeats, args.warmup))
     if args.full:
         res.update(full_training(args.overrides, args.threads))
     p_uni = None
@@ -420,6 +418,8 @@ def main(argv: list[str] | None = None) -> int:
             res.update(unicycle_accuracy(base, p_uni, args))
         elif not args.no_unicycle:
             res["unicycle_reference"] = "not tried (--reference-timeout <= 0)"
+    if not args.no_propellers:  # last: its compile and memory do not touch the figures above
+        res.update(propellers(base, args.repeats, args.warmup))
     res["peak_rss_mb_whole_bench"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     res["total_bench_s"] = time.perf_counter() - t0
     if args.json:

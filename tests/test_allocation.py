@@ -40,7 +40,7 @@ T_MIN = -0.5 * 13.6 * G  # -66.708 N
 N_MAX_SHAFT = math.sqrt(T_MAX / K_POS)  # 103.93 rad/s
 N_MIN_SHAFT = -math.sqrt(-T_MIN / K_NEG)  # -101.74 rad/s
 YAW_MAX = A * (T_MAX - T_MIN)  # 73.62405 N m
-EPS = 1.0  # default thrust_blend_N [N]
+EPS = 1.0  # default thrust_blend_newtons [N]
 PRIORITY_MODES = ("yaw_first", "surge_first")
 
 
@@ -322,7 +322,7 @@ def test_pvs_unlimited_commands_and_clipped_plant() -> None:
 def test_blend_is_the_cubic_below_eps_and_the_root_above(eps: float) -> None:
     """n(T) = c T (5/4 − T²/(4ε²)) for |T| < ε (different from the root strictly inside),
     sgn(T)√(|T|/k(T)) for |T| ≥ ε."""
-    alloc = ThrustAllocation(Propellers(), thrust_blend_N=eps)
+    alloc = ThrustAllocation(Propellers(), thrust_blend_newtons=eps)
     t = torch.linspace(-3.0 * eps, 3.0 * eps, 6001, dtype=F64)
     n = alloc.shaft_speed_for_thrust(t)
     inner = t.abs() < eps
@@ -336,7 +336,7 @@ def test_blend_is_the_cubic_below_eps_and_the_root_above(eps: float) -> None:
 def test_blend_is_continuous_at_eps_and_zero(eps: float) -> None:
     """n is continuous at |T| = ε (cubic c ε = √(ε/k) = root; both sides to 1e-12 relative) and at
     0 (n(0) = 0, |n(T)| ≤ 5c|T|/4 for tiny T)."""
-    alloc = ThrustAllocation(Propellers(), thrust_blend_N=eps)
+    alloc = ThrustAllocation(Propellers(), thrust_blend_newtons=eps)
     for edge in (eps, -eps):
         e = torch.tensor(edge, dtype=F64)
         inside = torch.nextafter(e, torch.tensor(0.0, dtype=F64))
@@ -358,7 +358,7 @@ def test_blend_is_continuous_at_eps_and_zero(eps: float) -> None:
 def test_blend_derivative_is_finite_and_bounded(eps: float) -> None:
     """dn/dT (autograd) is finite everywhere, T = 0 and denormals included, and ≤ 5c/4 =
     1.25/√(k(T) ε); it is positive (the map is monotone)."""
-    alloc = ThrustAllocation(Propellers(), thrust_blend_N=eps)
+    alloc = ThrustAllocation(Propellers(), thrust_blend_newtons=eps)
     special = torch.tensor(
         [0.0, 5e-324, -5e-324, 1e-300, -1e-300, 1e-12, -1e-12, eps, -eps], dtype=F64
     )
@@ -374,7 +374,7 @@ def test_blend_derivative_is_finite_and_bounded(eps: float) -> None:
     # Gradients through the whole allocation at zero demand are finite as well.
     for mode in PRIORITY_MODES:
         xy = torch.zeros(2, dtype=F64, requires_grad=True)
-        n_c = ThrustAllocation(Propellers(), mode=mode, thrust_blend_N=eps)(xy[0], xy[1])
+        n_c = ThrustAllocation(Propellers(), mode=mode, thrust_blend_newtons=eps)(xy[0], xy[1])
         (g,) = torch.autograd.grad(n_c.sum(), xy)
         assert bool(torch.isfinite(g).all()), mode
 
@@ -384,7 +384,7 @@ def test_blend_thrust_error_is_bounded(eps: float) -> None:
     """The delivered thrust k n|n| of the blended command differs from T by at most
     ε max_s |s²(5/4 − s²/4)² − s| (≈ 0.168 ε, reached at s ≈ 0.355) and not at all for |T| ≥ ε."""
     p = Propellers()
-    alloc = ThrustAllocation(p, thrust_blend_N=eps)
+    alloc = ThrustAllocation(p, thrust_blend_newtons=eps)
     e_max = _blend_error_max()
     assert 0.16 < e_max < 0.17
     t = torch.linspace(-eps, eps, 40001, dtype=F64)
@@ -398,8 +398,8 @@ def test_blend_thrust_error_is_bounded(eps: float) -> None:
 
 
 def test_zero_blend_is_the_exact_root() -> None:
-    """thrust_blend_N = 0: n = sgn(T)√(|T|/k(T)) for every T, tiny ones included, and n(0) = 0."""
-    alloc = ThrustAllocation(Propellers(), thrust_blend_N=0.0)
+    """ε = 0: n = sgn(T)√(|T|/k(T)) for every T, tiny ones included, and n(0) = 0."""
+    alloc = ThrustAllocation(Propellers(), thrust_blend_newtons=0.0)
     t = torch.tensor(
         [0.0, 5e-324, -5e-324, 1e-300, -1e-300, 1e-12, -1e-12, 0.5, -0.5, 1.0, -1.0, 50.0, -50.0],
         dtype=F64,
@@ -434,12 +434,17 @@ def test_allocation_modes() -> None:
     """The three documented priorities, in order."""
     assert ALLOCATIONS == ("yaw_first", "surge_first", "pvs")
     assert ThrustAllocation(Propellers()).mode == "yaw_first"
-    assert ThrustAllocation(Propellers()).thrust_blend_N == 1.0
+    assert ThrustAllocation(Propellers()).thrust_blend_newtons == 1.0
 
 
 @pytest.mark.parametrize(
     "kwargs",
-    [{"mode": "yaw"}, {"mode": "PVS"}, {"thrust_blend_N": -1e-9}, {"thrust_blend_N": math.nan}],
+    [
+        {"mode": "yaw"},
+        {"mode": "PVS"},
+        {"thrust_blend_newtons": -1e-9},
+        {"thrust_blend_newtons": math.nan},
+    ],
 )
 def test_invalid_allocation_arguments_raise(kwargs: dict[str, object]) -> None:
     """An unknown mode, a negative (or NaN) blend width raise ValueError."""

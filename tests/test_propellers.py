@@ -151,10 +151,13 @@ def test_paper_forces_above_the_propellers_run_saturated_with_a_warning(
     assert torch.allclose(thrust.sum(-1), sc.surge_force[below], atol=1e-9)
 
 
-def test_speeds_above_the_top_speed_run_at_it() -> None:
+def test_speeds_above_the_top_speed_run_at_it(caplog: pytest.LogCaptureFixture) -> None:
     """``paper_eval`` at 3.5 m/s: above the propellers' top speed (≈ 3.22 m/s at 239.4 N)."""
     cfg = compose_config("evaluate", [PROPELLERS, "scenario=paper_eval_3_5"])
     sc = build_scenarios(cfg)
+    with caplog.at_level(logging.WARNING):
+        build_setup(cfg, scenarios=sc)
+    assert any("9 of 9 scenarios" in r.getMessage() for r in caplog.records)
     top = float(steady_speed(Otter(), torch.tensor(X_FULL, dtype=F64)))
     assert torch.allclose(sc.surge_force, torch.tensor(X_FULL, dtype=F64))
     assert 3.2 < top < 3.25
@@ -171,6 +174,7 @@ def test_propellers_are_an_otter_setting() -> None:
         (["vehicle.propellers.T_n=0"], "T_n"),
         (["vehicle.propellers.thrust_blend_newtons=-1"], "thrust_blend_newtons"),
         (["vehicle.actuators=jets"], "vehicle.actuators"),
+        (["vehicle.propellers.l2=-0.1"], "l1 < 0 < l2"),
     ):
         with pytest.raises(ConfigError, match=match):
             validate_config(compose_config("train", [PROPELLERS, *extra]))
@@ -236,7 +240,6 @@ def test_fused_engine_matches_torchdiffeq_with_propellers() -> None:
     assert float(shafts.min()) < 0.0  # a propeller reversed: the blend was crossed
 
 
-@pytest.mark.slow
 def test_fused_engine_within_1cm_of_dopri5_with_propellers() -> None:
     """The accuracy bar of issue 6 (≤ 1 cm against dopri5 at 1e-9) with propellers, on the
     paper's law (tests/test_accuracy.py says why) and tanh a = 6 m."""
@@ -279,3 +282,19 @@ def test_train_and_evaluate_with_propellers(tmp_path: Path) -> None:
         thrust = np.where(n > 0, 0.01108, 0.006445) * n * np.abs(n)
         assert np.allclose(thrust.sum(-1), z["u"][..., 0], atol=1e-9)
         assert np.allclose(ARM * (thrust[..., 0] - thrust[..., 1]), z["u"][..., 1], atol=1e-9)
+
+
+def test_pvs_commands_are_limited_by_the_drives() -> None:
+    """``pvs`` asks for n beyond n_max at 300 N (√(150/k_pos) = 116 rad/s); the drives limit the
+    command, so the actual shaft speed settles at n_max instead of winding up (PVS's clipped
+    Euler update never leaves the limits either) and a later turn gets its yaw moment."""
+    otter = Otter()
+    act = _actuators("pvs")
+    n_max = math.sqrt(T_MAX / 0.01108)
+    a0 = act.initial_state(torch.tensor(300.0, dtype=F64))
+    assert torch.allclose(a0, torch.tensor(n_max, dtype=F64))
+    x0 = steady_state(otter, act.delivered_surge_force(torch.tensor(300.0, dtype=F64)))
+    t = torch.linspace(0.0, 20.0, 201, dtype=F64)
+    with torch.no_grad():
+        xs = odeint(_Turn(otter, act, 300.0, 0.0), torch.cat((x0, a0)), t, method="rk4")
+    assert float(xs[:, OtterState.SIZE :].max()) <= n_max + 1e-9

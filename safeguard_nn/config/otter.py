@@ -48,9 +48,25 @@ def otter_model(cfg: RunConfig, dtype: torch.dtype) -> Otter:
 
 
 def build_autopilot(cfg: RunConfig, otter: Otter) -> CourseAutopilot:
-    """The Otter's course autopilot of ``vehicle.autopilot`` (null gains: pole placement)."""
+    """The Otter's course autopilot of ``vehicle.autopilot`` (null gains: pole placement).
+
+    A null ``u6_max`` is the bollard-pull limit
+    :func:`~safeguard_nn.vehicles.otter.autopilot.max_yaw_moment`; with propellers it is the
+    largest yaw moment of the configured propellers (the same 73.6 N m unless
+    ``vehicle.propellers`` changes the limits or the lever arms).
+    """
     ap_cfg = {k: v for k, v in asdict(cfg.vehicle.autopilot).items() if v is not None}
+    if "u6_max" not in ap_cfg and cfg.vehicle.actuators == "propellers":
+        ap_cfg["u6_max"] = _propellers(cfg, otter).max_yaw_moment
     return CourseAutopilot(otter, **{k: float(v) for k, v in ap_cfg.items()})
+
+
+def _propellers(cfg: RunConfig, otter: Otter) -> Propellers:
+    """The propellers of ``vehicle.propellers``."""
+    try:
+        return Propellers(otter.params, propeller_parameters(cfg.vehicle))
+    except ValueError as err:
+        raise ConfigError(f"vehicle.propellers: {err}") from err
 
 
 def build_actuators(cfg: RunConfig, otter: Otter) -> Actuators:
@@ -62,13 +78,19 @@ def build_actuators(cfg: RunConfig, otter: Otter) -> Actuators:
         raise ConfigError(
             f"vehicle.actuators must be generalized or propellers, got {v.actuators!r}"
         )
-    propellers = Propellers(otter.params, propeller_parameters(v))
+    propellers = _propellers(cfg, otter)
     try:
         allocation = ThrustAllocation(
             propellers, str(v.propellers.allocation), float(v.propellers.thrust_blend_newtons)
         )
     except ValueError as err:
         raise ConfigError(f"vehicle.propellers: {err}") from err
+    if allocation.mode == "pvs":
+        log.warning(
+            "vehicle.propellers.allocation=pvs: Fossen's allocation (forward map for both signs, "
+            "exact square root with an infinite slope at zero thrust): for comparisons with "
+            "the reference, not for training (docs/propellers.md)"
+        )
     return PropellerActuators(propellers, allocation)
 
 
@@ -80,8 +102,8 @@ def speed_maps(
 
     With propellers the steady speed is that of the force the propellers deliver (a demand above
     their largest surge force runs at the saturated thrust), and a speed the propellers cannot
-    reach maps to that largest force: the scenario runs slower than asked, and
-    :func:`otter_setup` warns.
+    reach maps to that largest force: the scenario runs slower than asked (the set records the
+    speed reached), and :func:`otter_setup` warns.
     """
     actuators = build_actuators(cfg, otter)
     if isinstance(actuators, GeneralizedForces):
@@ -92,19 +114,7 @@ def speed_maps(
         return steady_speed(otter, actuators.delivered_surge_force(force.to(otter.dtype)))
 
     def force(v: Tensor) -> Tensor:
-        wanted = surge_force_for_speed(otter, v)
-        above = wanted > limit
-        if bool(above.any()) and wanted.numel() > 1:
-            top = float(steady_speed(otter, torch.tensor(limit, dtype=otter.dtype)))
-            log.warning(
-                "%d of %d speeds are above the Otter's top speed with propellers, %.2f m/s "
-                "(%.1f N): they run at it (docs/propellers.md)",
-                int(above.sum()),
-                wanted.numel(),
-                top,
-                limit,
-            )
-        return torch.clamp(wanted, max=limit)
+        return torch.clamp(surge_force_for_speed(otter, v), max=limit)
 
     return speed, force
 
@@ -129,23 +139,25 @@ def otter_setup(
 ) -> tuple[OtterClosedLoop, Tensor]:
     """The Otter closed loop on ``sc`` and its initial state.
 
-    With propellers, scenarios whose surge force exceeds the propellers' largest surge force run
-    at the saturated thrust: logged as a warning (count, the force and the speed they get).
+    With propellers, scenarios that ask for the propellers' largest surge force or more (a
+    surge force above it, or a speed above the top speed, which :func:`speed_maps` maps to it)
+    run at the saturated thrust: logged as a warning (count, the force and the speed reached).
     """
     otter = otter_model(cfg, dtype)
     autopilot = build_autopilot(cfg, otter)
     actuators = build_actuators(cfg, otter)
-    above = sc.surge_force > actuators.max_surge_force + 1e-9
-    if bool(above.any()):
-        limit = actuators.max_surge_force
+    limit = actuators.max_surge_force
+    saturated = sc.surge_force >= limit * (1.0 - 1e-12)
+    if bool(saturated.any()):
         speed = float(steady_speed(otter, torch.tensor(limit, dtype=otter.dtype)))
         log.warning(
-            "%d of %d scenarios command a surge force above the propellers' %.1f N (up to "
-            "%.1f N): they run at the saturated thrust, %.2f m/s steady (docs/propellers.md)",
-            int(above.sum()),
+            "%d of %d scenarios ask for the propellers' full thrust or more (surge force up "
+            "to %.1f N, or a speed above the top speed): they run at the saturated thrust "
+            "%.1f N, %.2f m/s steady (docs/propellers.md)",
+            int(saturated.sum()),
             len(sc),
-            limit,
             float(sc.surge_force.max()),
+            limit,
             speed,
         )
     current = sc.current if bool((sc.current != 0).any()) else None

@@ -61,9 +61,10 @@ class PropellerConfig:
     """``vehicle.actuators=propellers`` (Otter): the two propellers and the allocation
     (docs/propellers.md); defaults = Fossen's ``otter.py``."""
 
-    T_n: float = 0.1  # shaft-speed time constant [s]
-    k_pos: float = 0.01108  # forward thrust coefficient, T = k_pos n|n| [N·s²/rad²]
-    k_neg: float = 0.006445  # reverse thrust coefficient [N·s²/rad²]
+    # null: Fossen's values (PropellerParameters): 0.1 s, 0.01108 and 0.006445 N·s²/rad²
+    T_n: float | None = None  # shaft-speed time constant [s]
+    k_pos: float | None = None  # forward thrust coefficient, T = k_pos n|n| [N·s²/rad²]
+    k_neg: float | None = None  # reverse thrust coefficient [N·s²/rad²]
     n_max: float | None = None  # [rad/s]; null: √(½ bollard_pull_fwd g / k_pos) = 103.9
     n_min: float | None = None  # [rad/s]; null: −√(½ bollard_pull_rev g / k_neg) = −101.7
     l1: float | None = None  # port propeller's body y [m]; null: −pontoon_y

@@ -49,7 +49,7 @@ from safeguard_nn.scenarios.sets import ScenarioSet
 from safeguard_nn.vehicles.otter.actuators import ACTUATORS
 from safeguard_nn.vehicles.otter.allocation import ALLOCATIONS
 from safeguard_nn.vehicles.otter.parameters import OtterParameters
-from safeguard_nn.vehicles.otter.propellers import PropellerParameters
+from safeguard_nn.vehicles.otter.propellers import PropellerParameters, Propellers
 
 log = logging.getLogger(__name__)
 
@@ -243,7 +243,10 @@ def propeller_parameters(v: VehicleConfig) -> PropellerParameters:
     """The :class:`PropellerParameters` of ``vehicle.propellers`` (ConfigError if invalid)."""
     keys = ("T_n", "k_pos", "k_neg", "n_max", "n_min", "l1", "l2")
     try:
-        return PropellerParameters.from_dict({k: getattr(v.propellers, k) for k in keys})
+        given = {k: getattr(v.propellers, k) for k in keys}
+        params = PropellerParameters.from_dict({k: x for k, x in given.items() if x is not None})
+        Propellers(otter_parameters(v), params)  # the resolved lever arms and limits
+        return params
     except ValueError as err:
         raise ConfigError(f"vehicle.propellers: {err}") from err
 

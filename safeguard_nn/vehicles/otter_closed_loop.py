@@ -131,7 +131,7 @@ class OtterClosedLoop(nn.Module):
         return self._evaluate(x)[0]
 
     def forward_with_record(self, t: Tensor, x: Tensor) -> tuple[Tensor, Tensor]:
-        """dx/dt and the guidance record (..., S, 13) of this evaluation
+        """dx/dt and the guidance record (..., S, 13 + n) of this evaluation
         (:mod:`safeguard_nn.guidance.record`; extra column: the delivered u₆ [N·m]; with actuator
         states a second one, the delivered u₁ [N])."""
         dx, g, delivered = self._evaluate(x)

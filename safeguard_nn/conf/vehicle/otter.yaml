@@ -12,9 +12,9 @@ autopilot:
 # How (u1, u6) reach the hull: generalized (the paper's) | propellers (docs/propellers.md).
 actuators: generalized
 propellers:
-  T_n: 0.1  # shaft-speed time constant [s]
-  k_pos: 0.01108  # forward thrust coefficient [N s^2/rad^2]
-  k_neg: 0.006445  # reverse thrust coefficient [N s^2/rad^2]
+  T_n: null  # shaft-speed time constant [s]; null: 0.1
+  k_pos: null  # forward thrust coefficient [N s^2/rad^2]; null: 0.01108
+  k_neg: null  # reverse thrust coefficient [N s^2/rad^2]; null: 0.006445
   n_max: null  # [rad/s]; null: from the forward bollard pull
   n_min: null  # [rad/s]; null: from the reverse bollard pull
   l1: null  # port propeller's body y [m]; null: -pontoon_y

@@ -3,9 +3,9 @@
 * :class:`GeneralizedForces` (``generalized``, the paper's setting): τ = (X, 0, 0, 0, 0, N)
   applied directly, no actuator state.
 * :class:`PropellerActuators` (``propellers``): the allocation turns (X, N) into shaft-speed
-  commands (:mod:`~safeguard_nn.vehicles.otter.allocation`), the two shaft speeds are plant
-  states with their lag and limits, and τ is the thrust of the *actual* shaft speeds
-  (:mod:`~safeguard_nn.vehicles.otter.propellers`).
+  commands (:mod:`~safeguard_nn.vehicles.otter.allocation`), limited to the shaft-speed range
+  by the drives, the two shaft speeds are plant states with their lag and limits, and τ is the
+  thrust of the *actual* shaft speeds (:mod:`~safeguard_nn.vehicles.otter.propellers`).
 
 Both share one signature, ``force(a, X, N) -> (τ, ȧ)`` over the actuator state a (..., n_states),
 so the closed loop (:class:`~safeguard_nn.vehicles.otter_closed_loop.OtterClosedLoop`) and the
@@ -88,11 +88,18 @@ class PropellerActuators(Actuators):
     def force(
         self, state: Tensor, surge_force: Tensor, yaw_moment: Tensor
     ) -> tuple[Tensor, Tensor]:
-        command = self.allocation.shaft_commands(surge_force, yaw_moment)
+        command = self.command(surge_force, yaw_moment)
         return self.propellers.force(state), self.propellers.shaft_rate(state, command)
 
+    def command(self, surge_force: Tensor, yaw_moment: Tensor) -> Tensor:
+        """Shaft-speed commands (..., 2) [rad/s]: the allocation's, limited to [n_min, n_max]
+        by the motor drives (only ``pvs`` commands beyond; without the limit the lag
+        ṅ = (n_c − sat(n))/T_n would wind n up past the limits, which PVS's clipped Euler
+        update does not)."""
+        return self.propellers.clip(self.allocation.shaft_commands(surge_force, yaw_moment))
+
     def initial_state(self, surge_force: Tensor) -> Tensor:
-        return self.allocation.shaft_commands(surge_force, torch.zeros_like(surge_force))
+        return self.command(surge_force, torch.zeros_like(surge_force))
 
     def delivered_surge_force(self, surge_force: Tensor) -> Tensor:
         return self.allocation.delivered_surge_force(surge_force)

@@ -25,7 +25,7 @@ When the demand is outside that box, the priority decides (``mode``):
 
 ``yaw_first`` and ``surge_first`` invert each propeller's own map, n = sgn(T) √(|T| / k(T)) with
 k_pos for T > 0 and k_neg otherwise, so the allocated thrust is delivered in steady state. Within
-|T| < ε = ``thrust_blend_N`` the square root is replaced by the cubic c T (5/4 − T²/(4ε²)),
+|T| < ε = ``thrust_blend_newtons`` the square root is replaced by the cubic c T (5/4 − T²/(4ε²)),
 c = 1/√(k ε), which matches it in value and slope at |T| = ε: the map is exact for |T| ≥ ε and its
 derivative stays finite (≤ 5c/4) where a propeller reverses, so gradients through a turn are
 finite. ε = 0 gives the exact square root.
@@ -52,20 +52,23 @@ class ThrustAllocation(nn.Module):
     Args:
         propellers: The plant's propellers (limits, coefficients, lever arms).
         mode: ``yaw_first``, ``surge_first`` or ``pvs``.
-        thrust_blend_N: ε [N] of the smooth inverse near zero thrust (≥ 0; not used by ``pvs``).
+        thrust_blend_newtons: ε [N] of the smooth inverse near zero thrust (≥ 0; not used by
+            ``pvs``).
     """
 
     def __init__(
-        self, propellers: Propellers, mode: str = "yaw_first", thrust_blend_N: float = 1.0
+        self, propellers: Propellers, mode: str = "yaw_first", thrust_blend_newtons: float = 1.0
     ) -> None:
         super().__init__()
         if mode not in ALLOCATIONS:
             raise ValueError(f"allocation must be one of {ALLOCATIONS}, got {mode!r}")
-        if not (math.isfinite(thrust_blend_N) and thrust_blend_N >= 0):
-            raise ValueError(f"thrust_blend_N must be finite and >= 0, got {thrust_blend_N}")
+        if not (math.isfinite(thrust_blend_newtons) and thrust_blend_newtons >= 0):
+            raise ValueError(
+                f"thrust_blend_newtons must be finite and >= 0, got {thrust_blend_newtons}"
+            )
         self.propellers = propellers
         self.mode = mode
-        self.thrust_blend_N = float(thrust_blend_N)
+        self.thrust_blend_newtons = float(thrust_blend_newtons)
 
     def thrusts(self, surge_force: Tensor, yaw_moment: Tensor) -> Tensor:
         """The allocated thrusts (T₁, T₂) (..., 2) [N] for demands X (...) [N], N (...) [N m]
@@ -94,7 +97,7 @@ class ThrustAllocation(nn.Module):
         p = self.propellers
         forward = thrust > 0
         mag = thrust.abs()
-        eps = self.thrust_blend_N
+        eps = self.thrust_blend_newtons
         safe = torch.where(mag > eps, mag, 1.0)
         root = torch.where(forward, torch.sqrt(safe / p.k_pos), torch.sqrt(safe / p.k_neg))
         exact = torch.sign(thrust) * root
@@ -120,7 +123,8 @@ class ThrustAllocation(nn.Module):
         return self.shaft_commands(surge_force, yaw_moment)
 
     def delivered_surge_force(self, surge_force: Tensor) -> Tensor:
-        """Steady surge force [N] the propellers deliver for a demand X (...) [N] with N = 0
-        (X itself inside [2 max(ε, ·), 2 T_max] for ``yaw_first``/``surge_first``)."""
+        """Steady surge force [N] the propellers deliver for a demand X (...) [N] with N = 0:
+        X itself for 2ε ≤ |X|, X in [2 T_min, 2 T_max] (``yaw_first``/``surge_first``), the
+        nearest limit beyond; ``pvs`` delivers what the clipped plant gives."""
         n_c = self.shaft_commands(surge_force, torch.zeros_like(surge_force))
         return self.propellers.force(n_c)[..., 0]

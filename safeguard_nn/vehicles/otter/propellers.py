@@ -11,8 +11,9 @@ n = (n₁, n₂) [rad/s] (left/port, right/starboard) with a first-order lag and
 
 with the shaft-speed command n_c (from :mod:`safeguard_nn.vehicles.otter.allocation`) and the
 propellers at y = l₁ (port, < 0) and y = l₂ (starboard, > 0). As in the reference, the *actual*
-shaft speed is clipped inside the model before both the thrust and the lag (so a command beyond the
-limits winds n up beyond them; the package's allocations never command beyond them). The limits
+shaft speed is clipped inside the model before both the thrust and the lag (in continuous time a
+command beyond the limits would wind n up beyond them, so the drives of
+:class:`~safeguard_nn.vehicles.otter.actuators.PropellerActuators` limit the command). The limits
 are derived from the bollard pulls, as PVS does: n_max = √(½ F_fwd g / k_pos),
 n_min = −√(½ F_rev g / k_neg), so each propeller gives at most half the bollard pull and the largest
 yaw moment, one propeller at n_max and the other at n_min, is exactly the course autopilot's
