@@ -150,10 +150,14 @@ def best_safe_tanh(
     bracket: tuple[float, float] = (1.0, 8.0),
     a_tol_m: float = 0.02,
     count: int = 4,
+    a_search_max_m: float = 64.0,
 ) -> tuple[float, ClearanceResult, dict[str, Any]]:
     """The best safe tanh(B/a) on the avoidable encounters of ``sc`` (module docstring, 3).
 
-    Returns ``(a, result at a, {"a_min_m", "bisection", "grid"})``.
+    Returns ``(a, result at a, {"a_min_m", "bisection", "grid"})``. When no a up to
+    ``a_search_max_m`` is safe (e.g. propellers with ``surge_first``, which leave no yaw moment
+    at full thrust), ``a_min_m`` is None, the grid is empty and the row is the a tried with the
+    largest clearance, so that the report still shows how far from safe tanh gets.
     """
     sub = sc.subset(np.flatnonzero(avoidable).tolist())
     cache: dict[float, ClearanceResult] = {}
@@ -173,6 +177,21 @@ def best_safe_tanh(
         history = [{"a": a_min, "min_clearance_m": clearance(a_min)}]
     else:
         lo_hi = (FLOOR_LAW_A_M, bracket[1]) if a_min_time(cfg) > 0 else bracket
+        if not clearance(a_search_max_m) >= 0:  # nothing safe (NaN counts as unsafe)
+            tried = {a: clearance(a) for a in cache}
+            a = max(tried, key=lambda k: -math.inf if math.isnan(tried[k]) else tried[k])
+            log.warning("no safe tanh up to a = %g m; the row shows a = %g m", max(tried), a)
+            history = [{"a": k, "min_clearance_m": v} for k, v in tried.items()]
+            return (
+                a,
+                simulate_clearance(cfg, sc, tanh_saturation(cfg, a), chunk),
+                {
+                    "a_min_m": None,
+                    "no_safe_a_up_to_m": max(tried),
+                    "bisection": history,
+                    "grid": [],
+                },
+            )
         a_min, history = find_a_min(clearance, *lo_hi, clearance_tol_m=0.05, a_tol_m=a_tol_m)
     grid = []
     for a in tanh_values(cfg, sub, a_min, count, 0.25):

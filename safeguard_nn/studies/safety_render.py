@@ -131,10 +131,17 @@ def _otter_lines(p: dict[str, Any]) -> list[str]:
             f"{g['a_m']:.3f} m: {g['entries']} entries, loss {g['loss_avoidable']:.4g}"
             for g in search["grid"]
         )
-        out.append(
-            f"\nBest safe tanh: smallest safe a = {search['a_min_m']:.3f} m (bisection on the "
-            f"avoidable encounters, {len(search['bisection'])} evaluations); grid {grid}.\n"
-        )
+        if search["a_min_m"] is None:
+            out.append(
+                f"\nBest safe tanh: **no a up to {search['no_safe_a_up_to_m']:g} m is safe** on "
+                f"the avoidable encounters ({len(search['bisection'])} evaluations); the row shows "
+                "the a with the largest clearance.\n"
+            )
+        else:
+            out.append(
+                f"\nBest safe tanh: smallest safe a = {search['a_min_m']:.3f} m (bisection on "
+                f"the avoidable encounters, {len(search['bisection'])} evaluations); grid {grid}.\n"
+            )
     worst = next((r["worst"] for r in rows if "worst" in r), None)
     if worst is not None:
         out += ["\nThe five smallest clearances of the default variant:\n"]
