@@ -4,7 +4,9 @@
 trained with and the config keys that are knowingly stale (``stale_keys``: trained under older
 defaults, declared in pretrained/README.md). The stored config must differ from the composed one
 in exactly those keys: a change of a default fails here until the model is retrained or the
-README and the manifest say honestly what differs.
+README and the manifest say honestly what differs. ``added_keys`` are keys introduced after the
+model was trained whose value today is the behaviour it was trained with (e.g.
+``vehicle.actuators: generalized``): not stale, and checked to keep that value.
 """
 
 from __future__ import annotations
@@ -50,6 +52,20 @@ def test_the_manifest_lists_every_shipped_checkpoint_and_the_readme_each() -> No
             assert key in entry, (name, key)
 
 
+def _added(added: dict[str, Any], stored: dict[str, Any], composed: dict[str, Any]) -> set[str]:
+    """Keys that did not exist when the model was trained (absent from its stored config) and
+    whose value today reproduces how it was trained: ``key: value`` (the composed value must be
+    that one) or ``prefix.*: any`` (every key under the prefix, settings that only act when
+    another key selects them)."""
+    out = set()
+    for key, value in added.items():
+        if key.endswith(".*"):
+            out |= {k for k in composed if k.startswith(key[:-1]) and k not in stored}
+        elif key not in stored and composed.get(key, "<absent>") == value:
+            out.add(key)
+    return out
+
+
 @pytest.mark.parametrize("name", sorted(_manifest()))
 def test_stored_config_is_defaults_plus_recorded_overrides(name: str) -> None:
     entry = _manifest()[name]
@@ -61,6 +77,7 @@ def test_stored_config_is_defaults_plus_recorded_overrides(name: str) -> None:
         for k in stored.keys() | composed.keys()
         if k not in LAUNCH_KEYS and stored.get(k, "<absent>") != composed.get(k, "<absent>")
     }
+    differ -= _added(entry.get("added_keys", {}), stored, composed)
     assert differ == set(entry["stale_keys"]), {
         k: (stored.get(k, "<absent>"), composed.get(k, "<absent>"))
         for k in differ ^ set(entry["stale_keys"])

@@ -12,6 +12,9 @@ otter.ckpt:
   iteration: 130
   wall_s: 259.2
   stale_keys: []
+  added_keys:  # did not exist when it was trained; these values are how it was trained
+    vehicle.actuators: generalized
+    vehicle.propellers.*: any  # act only with vehicle.actuators=propellers (issue 18)
   metrics:
     loss/total: 233062.6445317716
     loss/cross_track: 201839.98305187418
@@ -34,6 +37,9 @@ paper_otter.ckpt:
   iteration: 70
   wall_s: 256.6
   stale_keys: []
+  added_keys:  # did not exist when it was trained; these values are how it was trained
+    vehicle.actuators: generalized
+    vehicle.propellers.*: any  # act only with vehicle.actuators=propellers (issue 18)
   metrics:
     loss/total: 69357.01741192273
     loss/cross_track: 60473.3246610999
@@ -63,6 +69,9 @@ current_otter.ckpt:
   - scenario.min_gap_m
   - sim.engine
   - vehicle.rk4_step_s
+  added_keys:  # did not exist when it was trained; these values are how it was trained
+    vehicle.actuators: generalized
+    vehicle.propellers.*: any  # act only with vehicle.actuators=propellers (issue 18)
 curved_otter.ckpt:
   command: python train.py experiment=curved_training 'optim.phases=[{lr:0.003,iterations:40}]' resume=outputs/beyond_paper/fine_tune_start.ckpt logger.progress=false
   selected: best.ckpt
@@ -83,3 +92,6 @@ curved_otter.ckpt:
   - scenario.min_gap_m
   - sim.engine
   - vehicle.rk4_step_s
+  added_keys:  # did not exist when it was trained; these values are how it was trained
+    vehicle.actuators: generalized
+    vehicle.propellers.*: any  # act only with vehicle.actuators=propellers (issue 18)
