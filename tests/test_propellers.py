@@ -229,7 +229,7 @@ def _engine(engine: str) -> tuple[Tensor, Tensor, float]:
 
 def test_fused_engine_matches_torchdiffeq_with_propellers() -> None:
     """Both engines with propellers: the same solution, loss and finite gradient (the
-    allocation's smooth √ near zero thrust, 2 of the 4 scenarios turn a shaft through zero)."""
+    allocation's smooth √ near zero thrust; a shaft reverses, so the blend is crossed)."""
     x_f, g_f, loss_f = _engine("fused")
     x_t, g_t, loss_t = _engine("torchdiffeq")
     assert bool(torch.isfinite(g_f).all()) and float(g_f.norm()) > 0
