@@ -26,7 +26,7 @@ from safeguard_nn.vehicles.otter.allocation import ThrustAllocation
 from safeguard_nn.vehicles.otter.autopilot import max_yaw_moment
 from safeguard_nn.vehicles.otter.model import Otter, OtterState
 from safeguard_nn.vehicles.otter.parameters import OtterParameters
-from safeguard_nn.vehicles.otter.propellers import Propellers
+from safeguard_nn.vehicles.otter.propellers import PropellerParameters, Propellers
 from safeguard_nn.vehicles.quaternion import quat_from_euler
 
 F64 = torch.float64
@@ -137,12 +137,21 @@ def test_reference_covers_current_and_clipping_cases() -> None:
     assert bool((n > 0).any()) and bool((n < 0).any()), "allocation lacks one thrust sign"
 
 
+def _file_propellers() -> Propellers:
+    """The propellers of the file's own ``parameters`` (so a file of the same model with other
+    values is checked on its own terms; that the defaults are these values is a separate test)."""
+    params = _reference().get("parameters") or {}
+    keys = ("T_n", "k_pos", "k_neg", "n_max", "n_min", "l1", "l2")
+    given = {k: float(params[k]) for k in keys if k in params}
+    return Propellers(params=PropellerParameters(**given))  # absent: the package's defaults
+
+
 def test_nu_dot_matches_pvs_for_every_case() -> None:
     """ν̇ = Otter.nu_dot(x, τ(n_actual), V_c) with τ = (T₁+T₂, 0, 0, 0, 0, −l₁T₁ − l₂T₂) and
     Tᵢ = k(n̄ᵢ) n̄ᵢ|n̄ᵢ| of the clipped shaft speeds n̄ (PVS ``otter.dynamics``)."""
     cases = _cases()
     model = Otter(dtype=F64)
-    prop = Propellers()
+    prop = _file_propellers()
     x = _state(cases)
     tau = prop.force(cases["n_actual"])
     nu_dot = model.nu_dot(x, tau, cases["current"])
@@ -161,7 +170,7 @@ def test_shaft_rate_matches_pvs_for_every_case() -> None:
     """ṅ = (n_c − sat(n, n_min, n_max)) / T_n (PVS ``otter.dynamics``, forward Euler with h=1)."""
     data = _reference()
     cases = _cases()
-    prop = Propellers()
+    prop = _file_propellers()
     n_dot = prop.shaft_rate(cases["n_actual"], cases["n_command"])
     err = (n_dot - cases["n_dot"]).abs()
     beyond = _beyond_limits(cases["n_actual"], data["parameters"])
@@ -174,7 +183,7 @@ def test_pvs_allocation_matches_control_allocation() -> None:
     ``controlAllocation``) for every reference vector, with ``mode="pvs"``."""
     data = _reference()
     alloc = _allocation()
-    allocator = ThrustAllocation(Propellers(), mode="pvs")
+    allocator = ThrustAllocation(_file_propellers(), mode="pvs")
     n_c = allocator.shaft_commands(alloc["tau_X"], alloc["tau_N"])
     assert n_c.dtype == F64
     err = (n_c - alloc["n"]).abs()
