@@ -76,17 +76,14 @@ class ThrustAllocation(nn.Module):
         p = self.propellers
         l1, l2 = p.l1, p.l2
         width = l2 - l1
-        lo, hi = p.min_thrust, p.max_thrust
         x, n = torch.broadcast_tensors(surge_force, yaw_moment)
         if self.mode == "yaw_first":
-            n = torch.clamp(n, -l1 * lo - l2 * hi, -l1 * hi - l2 * lo)
-            x_lo = torch.maximum((width * lo - n) / l2, (width * lo + n) / -l1)
-            x_hi = torch.minimum((width * hi - n) / l2, (width * hi + n) / -l1)
+            n = torch.clamp(n, *p.yaw_moment_limits)
+            x_lo, x_hi = p.surge_force_range(n)
             x = torch.minimum(torch.maximum(x, x_lo), x_hi)
         elif self.mode == "surge_first":
-            x = torch.clamp(x, 2.0 * lo, 2.0 * hi)
-            n_lo = torch.maximum(width * lo - l2 * x, -l1 * x - width * hi)
-            n_hi = torch.minimum(width * hi - l2 * x, -l1 * x - width * lo)
+            x = torch.clamp(x, 2.0 * p.min_thrust, 2.0 * p.max_thrust)
+            n_lo, n_hi = p.yaw_moment_range(x)
             n = torch.minimum(torch.maximum(n, n_lo), n_hi)
         t1 = (n + l2 * x) / width
         t2 = (-l1 * x - n) / width

@@ -157,21 +157,42 @@ class Propellers(nn.Module):
         return 2.0 * self.max_thrust
 
     @property
+    def yaw_moment_limits(self) -> tuple[float, float]:
+        """(N_min, N_max) [N m]: starboard at n_max and port at n_min, and the reverse."""
+        stbd_fwd = -self.l1 * self.min_thrust - self.l2 * self.max_thrust
+        port_fwd = -self.l1 * self.max_thrust - self.l2 * self.min_thrust
+        return stbd_fwd, port_fwd
+
+    @property
     def max_yaw_moment(self) -> float:
         """Largest |yaw moment| [N m]: port at n_max and starboard at n_min (or the reverse)."""
-        port_fwd = -self.l1 * self.max_thrust - self.l2 * self.min_thrust
-        stbd_fwd = -self.l1 * self.min_thrust - self.l2 * self.max_thrust
+        stbd_fwd, port_fwd = self.yaw_moment_limits
         return min(port_fwd, -stbd_fwd)
+
+    # The thrust box: T₁ = (N + l₂X)/(l₂ − l₁) and T₂ = (−l₁X − N)/(l₂ − l₁) inside
+    # [min_thrust, max_thrust], solved for the one demand given the other.
+    def yaw_moment_range(self, surge_force: Tensor) -> tuple[Tensor, Tensor]:
+        """(N_lo, N_hi) (...) [N m] the thrust box leaves with surge force X (...) [N] held
+        (empty, N_lo > N_hi, outside [2 T_min, 2 T_max])."""
+        lo, hi, l1, l2 = self.min_thrust, self.max_thrust, self.l1, self.l2
+        width = l2 - l1
+        n_lo = torch.maximum(width * lo - l2 * surge_force, -l1 * surge_force - width * hi)
+        n_hi = torch.minimum(width * hi - l2 * surge_force, -l1 * surge_force - width * lo)
+        return n_lo, n_hi
+
+    def surge_force_range(self, yaw_moment: Tensor) -> tuple[Tensor, Tensor]:
+        """(X_lo, X_hi) (...) [N] the thrust box leaves with yaw moment N (...) [N m] held."""
+        lo, hi, l1, l2 = self.min_thrust, self.max_thrust, self.l1, self.l2
+        width = l2 - l1
+        x_lo = torch.maximum((width * lo - yaw_moment) / l2, (width * lo + yaw_moment) / -l1)
+        x_hi = torch.minimum((width * hi - yaw_moment) / l2, (width * hi + yaw_moment) / -l1)
+        return x_lo, x_hi
 
     def yaw_moment_at_surge(self, surge_force: float) -> float:
         """Largest |yaw moment| [N m] the thrust limits allow with surge force X held [N]
         (0 outside [2 T_min, 2 T_max]; the surge-first priority's limit)."""
-        lo, hi = self.min_thrust, self.max_thrust
-        width = self.l2 - self.l1
-        # T₁ = (N + l₂X)/(l₂ − l₁) and T₂ = (−l₁X − N)/(l₂ − l₁) inside [lo, hi]
-        upper = min(width * hi - self.l2 * surge_force, -self.l1 * surge_force - width * lo)
-        lower = max(width * lo - self.l2 * surge_force, -self.l1 * surge_force - width * hi)
-        return max(0.0, min(upper, -lower))
+        n_lo, n_hi = self.yaw_moment_range(torch.tensor(surge_force, dtype=torch.float64))
+        return max(0.0, min(float(n_hi), -float(n_lo)))
 
 
 def _limit(bollard_pull_kgf: float, g: float, k: float) -> float:
