@@ -85,12 +85,6 @@ def build_actuators(cfg: RunConfig, otter: Otter) -> Actuators:
         )
     except ValueError as err:
         raise ConfigError(f"vehicle.propellers: {err}") from err
-    if allocation.mode == "pvs":
-        log.warning(
-            "vehicle.propellers.allocation=pvs: Fossen's allocation (forward map for both signs, "
-            "exact square root with an infinite slope at zero thrust): for comparisons with "
-            "the reference, not for training (docs/propellers.md)"
-        )
     return PropellerActuators(propellers, allocation)
 
 
@@ -146,6 +140,12 @@ def otter_setup(
     otter = otter_model(cfg, dtype)
     autopilot = build_autopilot(cfg, otter)
     actuators = build_actuators(cfg, otter)
+    if isinstance(actuators, PropellerActuators) and actuators.allocation.mode == "pvs":
+        log.warning(
+            "vehicle.propellers.allocation=pvs: Fossen's allocation (forward map for both signs, "
+            "exact square root with an infinite slope at zero thrust): for comparisons with "
+            "the reference, not for training (docs/propellers.md)"
+        )
     limit = actuators.max_surge_force
     saturated = sc.surge_force >= limit * (1.0 - 1e-12)
     if bool(saturated.any()):

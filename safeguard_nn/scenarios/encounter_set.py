@@ -106,11 +106,14 @@ def _forces_and_speeds(
         if inside:
             force[inside] = force_for_speed(speed[inside]).to(f64)
             reached = steady_speed(force[inside]).to(f64)
-            # A map that saturates (the propellers' largest surge force) gives its top force
-            # below the top of the range: those encounters run at the speed that force reaches.
-            top = force_for_speed(torch.tensor([hi], dtype=f64)).to(f64)
-            saturated = (force[inside] >= top) & (reached < speed[inside])
-            error = torch.where(saturated, 0.0, (reached - speed[inside]).abs())
+            error = (reached - speed[inside]).abs()
+            saturated = torch.zeros_like(error, dtype=torch.bool)
+            if bool((error > 1e-6).any()):
+                # A map that saturates (the propellers' largest surge force) gives its top force
+                # below the top of the range: those encounters run at the speed it reaches.
+                top = force_for_speed(torch.tensor([hi], dtype=f64)).to(f64)
+                saturated = (force[inside] >= top) & (reached < speed[inside])
+                error = torch.where(saturated, 0.0, error)
             if bool((error > 1e-6).any()):
                 k = inside[int(error.argmax())]
                 raise ConfigError(
