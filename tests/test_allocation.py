@@ -189,13 +189,12 @@ def test_feasible_demands_are_delivered_exactly(mode: str) -> None:
 
 
 # ---------------------------------------------------------------------- infeasible demands
-def test_yaw_first_clamps_yaw_then_surge() -> None:
-    """yaw_first: N* = clamp(N, ±a(T_max − T_min)) and X* the feasible surge closest to X for N*
-    (clamp to [2T_min + |N*|/a, 2T_max − |N*|/a]); thrusts in the box, delivered by the plant."""
+def _check_priority(mode: str, x_d: Tensor, yaw_d: Tensor, x: Tensor, yaw: Tensor) -> None:
+    """The allocation ``mode`` delivers the hand-clamped demands (x_d, yaw_d) of (x, yaw): many
+    demands clamped in each, thrusts in the box and the hand split, and through the plant
+    wherever both thrusts are outside the blend band."""
     p = Propellers()
-    alloc = ThrustAllocation(p, mode="yaw_first")
-    x, yaw = _demands()
-    x_d, yaw_d = _hand_yaw_first(x, yaw)
+    alloc = ThrustAllocation(p, mode=mode)
     assert int((x_d != x).sum()) > 500 and int((yaw_d != yaw).sum()) > 500  # infeasible covered
     t = alloc.thrusts(x, yaw)
     assert _in_box(t)
@@ -204,11 +203,17 @@ def test_yaw_first_clamps_yaw_then_surge() -> None:
     x_t, yaw_t = _hand_force(t)
     assert torch.allclose(yaw_t, yaw_d, rtol=0.0, atol=ATOL)
     assert torch.allclose(x_t, x_d, rtol=0.0, atol=ATOL)
-    # Through the plant wherever both thrusts are outside the blend band.
     exact = (t_hand.abs() >= EPS).all(dim=-1)
     tau = p.force(alloc.shaft_commands(x, yaw))
     assert torch.allclose(tau[exact, 0], x_d[exact], rtol=0.0, atol=ATOL)
     assert torch.allclose(tau[exact, 5], yaw_d[exact], rtol=0.0, atol=ATOL)
+
+
+def test_yaw_first_clamps_yaw_then_surge() -> None:
+    """yaw_first: N* = clamp(N, ±a(T_max − T_min)) and X* the feasible surge closest to X for N*
+    (clamp to [2T_min + |N*|/a, 2T_max − |N*|/a]); thrusts in the box, delivered by the plant."""
+    x, yaw = _demands()
+    _check_priority("yaw_first", *_hand_yaw_first(x, yaw), x, yaw)
 
 
 @pytest.mark.parametrize("sign", [1.0, -1.0])
@@ -231,21 +236,8 @@ def test_surge_first_clamps_surge_then_yaw() -> None:
     """surge_first: X* = clamp(X, 2T_min, 2T_max), N* = clamp(N, ±a min(2T_max − X*, X* − 2T_min));
     thrusts in the box; the limit equals Propellers.yaw_moment_at_surge(X*)."""
     p = Propellers()
-    alloc = ThrustAllocation(p, mode="surge_first")
     x, yaw = _demands()
-    x_d, yaw_d = _hand_surge_first(x, yaw)
-    assert int((x_d != x).sum()) > 500 and int((yaw_d != yaw).sum()) > 500  # infeasible covered
-    t = alloc.thrusts(x, yaw)
-    assert _in_box(t)
-    t_hand = _hand_split(x_d, yaw_d)
-    assert torch.allclose(t, t_hand, rtol=0.0, atol=ATOL)
-    x_t, yaw_t = _hand_force(t)
-    assert torch.allclose(x_t, x_d, rtol=0.0, atol=ATOL)
-    assert torch.allclose(yaw_t, yaw_d, rtol=0.0, atol=ATOL)
-    exact = (t_hand.abs() >= EPS).all(dim=-1)
-    tau = p.force(alloc.shaft_commands(x, yaw))
-    assert torch.allclose(tau[exact, 0], x_d[exact], rtol=0.0, atol=ATOL)
-    assert torch.allclose(tau[exact, 5], yaw_d[exact], rtol=0.0, atol=ATOL)
+    _check_priority("surge_first", *_hand_surge_first(x, yaw), x, yaw)
     limits = _hand_yaw_limit_at_surge(x[:200])
     for xi, li in zip(x[:200].tolist(), limits.tolist(), strict=True):
         assert p.yaw_moment_at_surge(xi) == pytest.approx(li, abs=ATOL), xi

@@ -22,14 +22,13 @@ import torch
 from torch import Tensor, nn
 from torchdiffeq import odeint
 
-from safeguard_nn.config.build import build_loss_weights, build_scenarios, build_setup, uses_fused
-from safeguard_nn.saturation.checkpoint import load_saturation
+from safeguard_nn.config.build import build_scenarios, build_setup, uses_fused
 from safeguard_nn.saturation.laws import TanhSaturation
-from safeguard_nn.scoring.loss import evaluate_loss
 from safeguard_nn.sim._fused.aoti import TensorSlots
 from safeguard_nn.sim._fused.rk4 import FusedRK4, step_indices
 from safeguard_nn.sim.solve import run_setup
 from safeguard_nn.vehicles.trajectory import Trajectory
+from tests.engine_runs import otter_loss_and_gradient
 from tests.hydra_config import compose_config
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -151,18 +150,10 @@ def test_tensor_slots_refuse_tensors_in_containers() -> None:
 @cache
 def _otter(engine: str, horizon: float) -> tuple[Tensor, Tensor, float, Trajectory, Trajectory]:
     overrides = [f"sim.horizon_s={horizon}", f"sim.samples={int(horizon * 10) + 1}"]
-    if engine == "torchdiffeq":
-        overrides += ["sim.compile=false"]
-    cfg = compose_config("train", overrides)
-    sc = build_scenarios(cfg).subset(SCENARIOS)
-    setup = build_setup(cfg, scenarios=sc, saturation=load_saturation(CHECKPOINT))
-    assert (setup.fused is not None) == (engine == "fused")
-    traj, lb = evaluate_loss(setup, build_loss_weights(cfg))
-    lb.total.backward()
-    grad = torch.cat([p.grad.reshape(-1) for p in setup.saturation.parameters()])  # type: ignore[union-attr]
+    setup, traj, grad, loss = otter_loss_and_gradient(engine, overrides, CHECKPOINT, SCENARIOS)
     with torch.no_grad():  # fused: every guidance field from the records, ε included
         plain = run_setup(setup)
-    return traj.x.detach(), grad, float(lb.total.detach()), traj.detach(), plain
+    return traj.x.detach(), grad, loss, traj.detach(), plain
 
 
 def _fields_agree(a: Trajectory, b: Trajectory, tol: float) -> None:

@@ -22,7 +22,6 @@ from torchdiffeq import odeint
 
 from safeguard_nn.config.build import (
     build_actuators,
-    build_loss_weights,
     build_scenarios,
     build_setup,
 )
@@ -30,12 +29,10 @@ from safeguard_nn.config.validate import validate_config
 from safeguard_nn.errors import ConfigError
 from safeguard_nn.evaluation.evaluator import evaluate
 from safeguard_nn.geometry import paths
-from safeguard_nn.saturation.checkpoint import load_saturation
 from safeguard_nn.saturation.laws import TanhSaturation
 from safeguard_nn.scenarios.encounter_set import Encounter, encounter_scenario_set
 from safeguard_nn.scenarios.sets import ScenarioSet
 from safeguard_nn.scoring.avoidability import avoidability
-from safeguard_nn.scoring.loss import evaluate_loss
 from safeguard_nn.sim.solve import run_setup
 from safeguard_nn.training.trainer import train
 from safeguard_nn.vehicles.otter.actuators import Actuators, GeneralizedForces
@@ -43,6 +40,7 @@ from safeguard_nn.vehicles.otter.autopilot import CourseAutopilot
 from safeguard_nn.vehicles.otter.equilibrium import steady_speed, steady_state
 from safeguard_nn.vehicles.otter.model import Otter, OtterState
 from safeguard_nn.vehicles.otter_closed_loop import OtterLoopState
+from tests.engine_runs import otter_loss_and_gradient
 from tests.hydra_config import ROOT, SHRINK, compose_config
 
 F64 = torch.float64
@@ -214,17 +212,9 @@ SCENARIOS = (2, 40, 67, 78)  # (100 N, −4 m), (200 N, 0 m), (275 N, 0 m), (300
 @cache
 def _engine(engine: str) -> tuple[Tensor, Tensor, float]:
     overrides = [PROPELLERS, "logger=none", "sim.horizon_s=20.0", "sim.samples=201"]
-    if engine == "torchdiffeq":
-        overrides += ["sim.compile=false"]
-    cfg = compose_config("train", overrides)
-    sc = build_scenarios(cfg).subset(SCENARIOS)
-    setup = build_setup(cfg, scenarios=sc, saturation=load_saturation(CHECKPOINT))
-    assert (setup.fused is not None) == (engine == "fused")
-    traj, lb = evaluate_loss(setup, build_loss_weights(cfg))
-    lb.total.backward()
-    grad = torch.cat([p.grad.reshape(-1) for p in setup.saturation.parameters()])  # type: ignore[union-attr]
+    _, traj, grad, loss = otter_loss_and_gradient(engine, overrides, CHECKPOINT, SCENARIOS)
     assert traj.x.shape[-1] == OtterLoopState.SIZE + 2
-    return traj.x.detach(), grad, float(lb.total.detach())
+    return traj.x.detach(), grad, loss
 
 
 def test_fused_engine_matches_torchdiffeq_with_propellers() -> None:
