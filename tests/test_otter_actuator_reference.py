@@ -12,11 +12,6 @@ outputs n_c(τ_X, τ_N), i.e. the package's ``pvs`` allocation.
 
 from __future__ import annotations
 
-import functools
-import json
-import math
-import os
-from pathlib import Path
 from typing import Any
 
 import pytest
@@ -24,14 +19,12 @@ import torch
 
 from safeguard_nn.vehicles.otter.allocation import ThrustAllocation
 from safeguard_nn.vehicles.otter.autopilot import max_yaw_moment
-from safeguard_nn.vehicles.otter.model import Otter, OtterState
+from safeguard_nn.vehicles.otter.model import Otter
 from safeguard_nn.vehicles.otter.parameters import OtterParameters
 from safeguard_nn.vehicles.otter.propellers import PropellerParameters, Propellers
-from safeguard_nn.vehicles.quaternion import quat_from_euler
+from tests.pvs_reference import SHARED_REFERENCE, case_tensors, load_reference, state_of
 
 F64 = torch.float64
-REPO_ROOT = Path(__file__).resolve().parents[1]
-SHARED_REFERENCE = REPO_ROOT.parent / "shared" / "reference"
 ENV = "SAFEGUARD_OTTER_ACTUATOR_REFERENCE"
 DEFAULT_FILE = SHARED_REFERENCE / "otter_pvs_actuators.json"
 
@@ -40,23 +33,9 @@ PARAM_RTOL = 1e-12  # [-] relative, resolved parameters
 PARAMETER_KEYS = ("T_n", "k_pos", "k_neg", "n_max", "n_min", "l1", "l2")
 
 
-@functools.cache
-def _read(path: Path) -> dict[str, Any]:
-    """The JSON file at ``path``; a missing file FAILS the calling test."""
-    if not path.is_file():
-        pytest.fail(
-            f"Otter actuator reference file not found: {path} (set ${ENV} or provide the "
-            f"project's shared directory at {SHARED_REFERENCE})",
-            pytrace=False,
-        )
-    with path.open() as fh:
-        data: dict[str, Any] = json.load(fh)
-    return data
-
-
 def _reference() -> dict[str, Any]:
     """The reference data (from ``$ENV`` or the shared default); no cases FAILS the test."""
-    data = _read(Path(os.environ.get(ENV, str(DEFAULT_FILE))))
+    data = load_reference(ENV, DEFAULT_FILE, "Otter actuator reference file")
     if not data.get("cases"):
         pytest.fail("Otter actuator reference file has no cases", pytrace=False)
     for key in ("source", "frame", "notes", "parameters", "current"):
@@ -67,24 +46,8 @@ def _reference() -> dict[str, Any]:
 
 def _cases() -> dict[str, torch.Tensor]:
     """The dynamics cases as float64 tensors (loaded inside each test so a missing file FAILS)."""
-    c = _reference()["cases"]
-
-    def col(key: str) -> torch.Tensor:
-        return torch.tensor([case[key] for case in c], dtype=F64)
-
-    speed = col("current_speed")
-    beta = col("current_direction_deg") * (math.pi / 180.0)
-    # The current flows towards β: its NED velocity is V_c (cos β, sin β).
-    return {
-        "eta": col("eta"),
-        "nu": col("nu"),
-        "n_actual": col("n_actual"),
-        "n_command": col("n_command"),
-        "nu_dot": col("nu_dot"),
-        "n_dot": col("n_dot"),
-        "current": torch.stack((speed * torch.cos(beta), speed * torch.sin(beta)), dim=-1),
-        "has_current": speed > 0,
-    }
+    keys = ("eta", "nu", "n_actual", "n_command", "nu_dot", "n_dot")
+    return case_tensors(_reference()["cases"], keys)
 
 
 def _allocation() -> dict[str, torch.Tensor]:
@@ -97,13 +60,6 @@ def _allocation() -> dict[str, torch.Tensor]:
         "tau_N": torch.tensor([v["tau_N"] for v in a], dtype=F64),
         "n": torch.tensor([v["n"] for v in a], dtype=F64),
     }
-
-
-def _state(cases: dict[str, torch.Tensor]) -> torch.Tensor:
-    """Plant state x (B, 13) from the reference's Euler pose η and body velocity ν."""
-    eta = cases["eta"]
-    q = quat_from_euler(eta[:, 3], eta[:, 4], eta[:, 5])
-    return OtterState.pack(eta[:, 0:3], q, cases["nu"])
 
 
 def _beyond_limits(n: torch.Tensor, params: dict[str, Any]) -> torch.Tensor:
@@ -152,7 +108,7 @@ def test_nu_dot_matches_pvs_for_every_case() -> None:
     cases = _cases()
     model = Otter(dtype=F64)
     prop = _file_propellers()
-    x = _state(cases)
+    x = state_of(cases)
     tau = prop.force(cases["n_actual"])
     nu_dot = model.nu_dot(x, tau, cases["current"])
     err = (nu_dot - cases["nu_dot"]).abs()

@@ -9,11 +9,6 @@ failure, not a skip.
 
 from __future__ import annotations
 
-import functools
-import json
-import math
-import os
-from pathlib import Path
 from typing import Any
 
 import pytest
@@ -23,69 +18,34 @@ from safeguard_nn.vehicles.otter.matrices import otter_matrices
 from safeguard_nn.vehicles.otter.model import Otter, OtterState
 from safeguard_nn.vehicles.otter.parameters import OtterParameters
 from safeguard_nn.vehicles.quaternion import euler_from_quat, quat_from_euler, quat_rate
+from tests.pvs_reference import SHARED_REFERENCE, case_tensors, load_reference, state_of
 
 F64 = torch.float64
-REPO_ROOT = Path(__file__).resolve().parents[1]
-SHARED_REFERENCE = REPO_ROOT.parent / "shared" / "reference"
 
 NU_DOT_ATOL = 1e-9  # [m/s², rad/s²]
 POS_RATE_ATOL = 1e-12  # [m/s]
 
 
-def _load(env: str, default: Path) -> dict[str, Any]:
-    """Load a JSON file from ``$env`` (or ``default``); a missing file FAILS the calling test."""
-    path = Path(os.environ.get(env, str(default)))
-    return _read(path, env)
-
-
-@functools.cache
-def _read(path: Path, env: str) -> dict[str, Any]:
-    if not path.is_file():
-        pytest.fail(
-            f"Otter reference file not found: {path} (set ${env} or provide the project's "
-            f"shared directory at {SHARED_REFERENCE})",
-            pytrace=False,
-        )
-    with path.open() as fh:
-        data: dict[str, Any] = json.load(fh)
-    return data
-
-
 def _reference() -> dict[str, Any]:
-    data = _load("SAFEGUARD_OTTER_REFERENCE", SHARED_REFERENCE / "otter_pvs.json")
+    data = load_reference(
+        "SAFEGUARD_OTTER_REFERENCE", SHARED_REFERENCE / "otter_pvs.json", "Otter reference file"
+    )
     if not data.get("cases"):
         pytest.fail("Otter reference file has no cases", pytrace=False)
     return data
 
 
 def _ref_params() -> dict[str, Any]:
-    return _load("SAFEGUARD_OTTER_PARAMETERS", SHARED_REFERENCE / "otter_parameters.json")
+    return load_reference(
+        "SAFEGUARD_OTTER_PARAMETERS",
+        SHARED_REFERENCE / "otter_parameters.json",
+        "Otter reference file",
+    )
 
 
 def _cases() -> dict[str, torch.Tensor]:
     """Reference cases as float64 tensors (loaded inside each test so a missing file FAILS)."""
-    c = _reference()["cases"]
-
-    def col(key: str) -> torch.Tensor:
-        return torch.tensor([case[key] for case in c], dtype=F64)
-
-    speed = col("current_speed")
-    beta = col("current_direction_deg") * (math.pi / 180.0)
-    return {
-        "eta": col("eta"),
-        "nu": col("nu"),
-        "tau": col("tau"),
-        "nu_dot": col("nu_dot"),
-        "eta_dot": col("eta_dot"),
-        "current": torch.stack((speed * torch.cos(beta), speed * torch.sin(beta)), dim=-1),
-        "has_current": speed > 0,
-    }
-
-
-def _state(cases: dict[str, torch.Tensor]) -> torch.Tensor:
-    eta = cases["eta"]
-    q = quat_from_euler(eta[:, 3], eta[:, 4], eta[:, 5])
-    return OtterState.pack(eta[:, 0:3], q, cases["nu"])
+    return case_tensors(_reference()["cases"], ("eta", "nu", "tau", "nu_dot", "eta_dot"))
 
 
 def _worst(err: torch.Tensor, what: str, atol: float, has_current: torch.Tensor) -> str:
@@ -108,7 +68,7 @@ def test_reference_covers_current_cases() -> None:
 def test_nu_dot_matches_pvs_for_every_case() -> None:
     cases = _cases()
     model = Otter(dtype=F64)
-    x = _state(cases)
+    x = state_of(cases)
     current = torch.where(cases["has_current"][:, None], cases["current"], 0.0)
     nu_dot = model.nu_dot(x, cases["tau"], current)
     err = (nu_dot - cases["nu_dot"]).abs()
@@ -124,7 +84,7 @@ def test_nu_dot_matches_pvs_for_every_case() -> None:
 def test_position_rate_matches_pvs_for_every_case() -> None:
     cases = _cases()
     model = Otter(dtype=F64)
-    x = _state(cases)
+    x = state_of(cases)
     rates = model.rates(x, cases["tau"], cases["current"])
     err = (rates[:, OtterState.POS] - cases["eta_dot"][:, 0:3]).abs()
     msg = _worst(err, "position rate", POS_RATE_ATOL, cases["has_current"])
