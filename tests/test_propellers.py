@@ -138,7 +138,7 @@ def test_paper_forces_above_the_propellers_run_saturated_with_a_warning(
     assert int(above.sum()) == 27
     assert torch.allclose(u[above], torch.tensor(top, dtype=F64), atol=1e-9)
     assert torch.allclose(sc.speed[above], torch.tensor(top, dtype=F64), atol=1e-9)
-    shafts = x0[:, OtterLoopState.ACTUATORS]
+    shafts = x0[:, OtterLoopState.actuators(2)]
     assert shafts.shape == (81, 2)
     assert torch.allclose(shafts[above], torch.tensor(math.sqrt(T_MAX / 0.01108), dtype=F64))
     # below the limit: the same start as with generalised forces, thrust = X/2 per shaft

@@ -561,7 +561,7 @@ def test_trajectory_guidance_in_blocks_equals_one_call() -> None:
         whole = flat(system.guide(xs))
         blocked = flat(guide_in_blocks(system.guide, xs, rows=60))  # blocks of 2 output times
         traj = system.trajectory(torch.arange(9.0, dtype=F64), xs)
-    assert whole.keys() == blocked.keys() and len(whole) == 11
+    assert whole.keys() == blocked.keys() and len(whole) == 13
     for k, t in whole.items():
         assert blocked[k].shape == t.shape, k
         torch.testing.assert_close(blocked[k], t, atol=1e-13, rtol=0, msg=k)

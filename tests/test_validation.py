@@ -17,7 +17,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from safeguard_nn.config.validate import validate_config, validate_scenarios
+from safeguard_nn.config.scenario_checks import validate_scenarios
+from safeguard_nn.config.validate import validate_config
 from safeguard_nn.errors import CheckpointError, ConfigError
 from safeguard_nn.geometry import paths
 from safeguard_nn.saturation.checkpoint import FORMAT, save_checkpoint

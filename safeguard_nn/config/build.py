@@ -15,6 +15,7 @@ import torch
 from torch import Tensor, nn
 
 from safeguard_nn.config.composition import resolve_conf_path
+from safeguard_nn.config.moving import moving_draw, obstacle_motion
 from safeguard_nn.config.otter import (
     build_actuators,
     build_autopilot,
@@ -23,8 +24,8 @@ from safeguard_nn.config.otter import (
     otter_setup,
     speed_maps,
 )
+from safeguard_nn.config.scenario_checks import validate_scenarios
 from safeguard_nn.config.schema import SATURATIONS, VEHICLES, RunConfig
-from safeguard_nn.config.validate import validate_scenarios
 from safeguard_nn.errors import ConfigError
 from safeguard_nn.guidance.law import GuidanceParameters
 from safeguard_nn.saturation.laws import NeuralSaturation, Saturation, TanhSaturation
@@ -36,6 +37,7 @@ from safeguard_nn.scenarios.currents import (
 from safeguard_nn.scenarios.curved import curved_training_set
 from safeguard_nn.scenarios.encounter_set import encounter_scenario_set
 from safeguard_nn.scenarios.files import load_encounters
+from safeguard_nn.scenarios.imazu import ImazuScale, imazu_encounters, load_imazu
 from safeguard_nn.scenarios.mixed import MIX_PIECES, concat_sets, iteration_seed
 from safeguard_nn.scenarios.random import random_encounter_set
 from safeguard_nn.scenarios.sets import ScenarioSet, paper_evaluation_set, paper_training_set
@@ -91,6 +93,7 @@ def build_saturation(cfg: RunConfig) -> Saturation:
                 activations=tuple(str(a) for a in sat.activations),
                 seed=int(sat.seed),
                 a_min_time_s=a_min_time(cfg),
+                inputs=str(sat.inputs),
             ).to(dtype_of(cfg))
     except ValueError as err:
         raise ConfigError(str(err)) from err
@@ -134,7 +137,7 @@ def build_guidance(cfg: RunConfig) -> GuidanceParameters:
             float(g.mu),
             float(g.safety_margin_m),
             float(g.side_tolerance),
-            str(g.side),
+            "nominal" if str(g.side) == "sgn" else str(g.side),
             math.radians(float(g.tracking_error_deg)),
         )
     except ValueError as err:
@@ -170,7 +173,7 @@ def _base_scenarios(cfg: RunConfig) -> ScenarioSet:
         return replace(ev, speed=torch.where(reached < ev.speed - 1e-9, reached, ev.speed))
     if sc.name == "mixed_train":
         return mixed_training_set(cfg, 0)
-    if sc.name in ("file", "random_encounters"):
+    if sc.name in ("file", "random_encounters", "imazu"):
         return _encounter_scenarios(cfg, speed, force)
     raise ConfigError(f"unknown scenario.name {sc.name!r} (validate_config lists the names)")
 
@@ -180,8 +183,19 @@ def _encounter_scenarios(
     steady_speed: Callable[[Tensor], Tensor],
     force_for_speed: Callable[[Tensor], Tensor],
 ) -> ScenarioSet:
-    """``scenario=file`` (an encounter file) or ``scenario=random_encounters``."""
+    """``scenario=file`` (an encounter file), ``scenario=random_encounters`` or
+    ``scenario=imazu`` (the Imazu cases, scaled: docs/imazu.md)."""
     sc, vehicle = cfg.scenario, str(cfg.vehicle.name)
+    if sc.name == "imazu":
+        cases = load_imazu(resolve_conf_path(str(sc.path)))
+        scale = ImazuScale(
+            float(sc.own_speed_mps), float(sc.length_scale), float(sc.target_radius_m)
+        )
+        names = None if sc.cases is None else [str(c) for c in sc.cases]
+        encounters = imazu_encounters(cases, scale, names, str(sc.target_course))  # type: ignore[arg-type]
+        return encounter_scenario_set(
+            encounters, "imazu", steady_speed, force_for_speed, vehicle, source=str(sc.path)
+        )
     if sc.name == "random_encounters":
         return random_encounter_set(
             int(sc.count),
@@ -192,6 +206,7 @@ def _encounter_scenarios(
             vehicle,
             int(sc.max_obstacles),
             float(sc.min_gap_m),
+            moving_draw(cfg),
         )
     if not sc.path:  # validate_config says the same before any work
         raise ConfigError("scenario=file needs scenario.path=FILE (a YAML or JSON encounter file)")
@@ -221,6 +236,7 @@ def mixed_training_set(cfg: RunConfig, iteration: int) -> ScenarioSet:
         vehicle,
         int(sc.max_obstacles),
         float(sc.min_gap_m),
+        moving_draw(cfg),
     )
     name = f"mixed_train_{int(sc.count)}_seed{int(sc.seed)}_it{iteration}"
     return concat_sets([paper, drawn], name, MIX_PIECES, int(sc.max_obstacles))
@@ -231,8 +247,9 @@ def build_setup(
 ) -> SimulationSetup:
     """Closed loop, initial state and solver settings for ``vehicle`` on ``scenario``.
 
-    The scenario set is checked by :func:`safeguard_nn.config.validate.validate_scenarios` (empty
-    set, non-finite numbers, radii and speeds ≤ 0, starts inside obstacles: ConfigError).
+    The scenario set is checked by
+    :func:`safeguard_nn.config.scenario_checks.validate_scenarios` (empty set, non-finite
+    numbers, radii and speeds ≤ 0, starts inside obstacles: ConfigError).
     """
     dtype = dtype_of(cfg)
     sc = (scenarios if scenarios is not None else build_scenarios(cfg)).to(dtype)
@@ -241,11 +258,12 @@ def build_setup(
     validate_scenarios(sc, str(cfg.vehicle.name), guidance.safety_margin_m)
     name = cfg.vehicle.name
     system: nn.Module
+    velocity, side = obstacle_motion(cfg, sc)
     if name == "unicycle":
-        uni = UnicycleClosedLoop(sc.path, sc.speed, sat, sc.obstacles, guidance)
+        uni = UnicycleClosedLoop(sc.path, sc.speed, sat, sc.obstacles, guidance, velocity, side)
         system, x0 = uni, uni.initial_state(sc.start, sc.theta0)
     elif name == "otter":
-        system, x0 = otter_setup(cfg, sc, sat, guidance, dtype)
+        system, x0 = otter_setup(cfg, sc, sat, guidance, dtype, velocity, side)
     else:
         raise ConfigError(f"vehicle.name must be one of {VEHICLES}, got {name!r}")
     step = cfg.sim.step_s

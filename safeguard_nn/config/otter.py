@@ -130,8 +130,11 @@ def otter_setup(
     sat: Saturation,
     guidance: GuidanceParameters,
     dtype: torch.dtype,
+    obstacle_velocity: Tensor | None = None,
+    obstacle_side: Tensor | None = None,
 ) -> tuple[OtterClosedLoop, Tensor]:
-    """The Otter closed loop on ``sc`` and its initial state.
+    """The Otter closed loop on ``sc`` and its initial state (moving obstacles: the velocities
+    and COLREG sides of :func:`safeguard_nn.config.moving.obstacle_motion`).
 
     With propellers, scenarios that ask for the propellers' largest surge force or more (a
     surge force above it, or a speed above the top speed, which :func:`speed_maps` maps to it)
@@ -162,6 +165,16 @@ def otter_setup(
         )
     current = sc.current if bool((sc.current != 0).any()) else None
     loop = OtterClosedLoop(
-        otter, autopilot, sc.path, sc.surge_force, sat, sc.obstacles, guidance, current, actuators
+        otter,
+        autopilot,
+        sc.path,
+        sc.surge_force,
+        sat,
+        sc.obstacles,
+        guidance,
+        current,
+        actuators,
+        obstacle_velocity,
+        obstacle_side,
     )
     return loop, otter_initial_state(loop, sc)

@@ -7,6 +7,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from safeguard_nn.config.build import PAPER_SET_SIZE, mixed_training_set, otter_initial_state
+from safeguard_nn.config.moving import colreg_sides
 from safeguard_nn.config.schema import RunConfig
 from safeguard_nn.scenarios.sets import ScenarioSet
 from safeguard_nn.sim.setup import SimulationSetup, apply_scenarios
@@ -40,7 +41,8 @@ def scenario_schedule(cfg: RunConfig) -> ScenarioSchedule | None:
 
 def redraw(setup: SimulationSetup, sc: ScenarioSet) -> None:
     """Put the scenario set ``sc`` (same shapes) into ``setup`` in place, with its initial state
-    (:func:`~safeguard_nn.sim.setup.apply_scenarios`; the compiled closed loop is reused)."""
+    (:func:`~safeguard_nn.sim.setup.apply_scenarios`; the compiled closed loop is reused), with
+    the COLREG sides of the new draw when the closed loop has them (``guidance.side=colreg``)."""
     system = setup.system
     sc = sc.to(setup.x0.dtype)
     if isinstance(system, OtterClosedLoop):
@@ -49,4 +51,5 @@ def redraw(setup: SimulationSetup, sc: ScenarioSet) -> None:
         x0 = system.initial_state(sc.start, sc.theta0)
     else:
         raise TypeError(f"cannot redraw scenarios of {type(system).__name__}")
-    apply_scenarios(setup, sc, x0)
+    side = colreg_sides(sc) if system.obstacle_side is not None else None
+    apply_scenarios(setup, sc, x0, side)

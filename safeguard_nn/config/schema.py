@@ -119,6 +119,17 @@ class ScenarioConfig:
     current_speed_max: float = 0.0  # random_encounters, mixed_train: max current [m/s] (Otter)
     max_obstacles: int = 2  # random_encounters, mixed_train: 1 .. max obstacles per encounter
     min_gap_m: float = 2.0  # random_encounters, mixed_train: least start-to-boundary distance
+    # random_encounters, mixed_train: share of obstacles that move (constant velocity) and
+    # their speed range [m/s] (docs/moving_obstacles.md); 0: every obstacle static.
+    moving_share: float = 0.0
+    moving_speed_mps: list[float] = field(default_factory=lambda: [0.3, 1.5])
+    # imazu: the cases (null: all), the own ship's speed on the vehicle, the length scale and
+    # the targets' safety radius at full scale (docs/imazu.md)
+    cases: list[str] | None = None
+    own_speed_mps: float = 2.0
+    length_scale: float = 0.01
+    target_radius_m: float = 850.0
+    target_course: str = "waypoints"  # imazu: targets sail their waypoint leg | course_deg
     # Constant currents (Otter): the set is repeated once per entry (one entry: every scenario).
     currents: list[CurrentConfig] = field(default_factory=list)
     # Training: a new random current per scenario and iteration (null: off).
@@ -138,6 +149,9 @@ class SaturationConfig:
     seed: int = 0  # neural: weight initialisation seed
     hidden: list[int] = field(default_factory=lambda: [30, 30, 10])
     activations: list[str] = field(default_factory=lambda: ["swish", "swish", "logcosh"])
+    # neural: paper (B, z_o body, nu1, nu2: 5 inputs) | moving (+ the obstacle's relative
+    # velocity in the frame of z_o: 7 inputs), docs/moving_obstacles.md
+    inputs: str = "paper"
 
 
 @dataclass
@@ -148,7 +162,8 @@ class GuidanceConfig:
     mu: float = 0.5  # μ [1/s]
     safety_margin_m: float = 0.0  # added to obstacle radii for guidance only [m]
     side_tolerance: float = 1e-4  # tie band of the evasion side in kappa, eq. (14) [-]
-    side: str = "nominal"  # evasion side from: nominal (paper, sgn of kappa_bar) | course
+    # evasion side from: nominal (alias sgn; the paper, sgn of kappa_bar) | course | colreg
+    side: str = "nominal"
     tracking_error_deg: float = 0.0  # course-error bound the margin is sized for [deg]
 
 

@@ -6,9 +6,7 @@
 built; it checks every numeric field of the composed config (guidance, saturation,
 sim/solver, scenario, vehicle and its parameters, loss weights, optimiser, logger) and that the
 named files exist.
-:func:`validate_scenarios` checks a built :class:`~safeguard_nn.scenarios.sets.ScenarioSet` (it is
-called by :func:`safeguard_nn.config.build.build_setup`): at least one scenario, finite numbers,
-positive radii and speeds, and no start inside an obstacle (true radius).
+:func:`safeguard_nn.config.scenario_checks.validate_scenarios` checks a built scenario set.
 
 Every problem raises :class:`~safeguard_nn.errors.ConfigError` with a message that names the
 field and the value, e.g. ``guidance.lookahead_m must be > 0, got -1.0``; the command-line entry
@@ -23,8 +21,6 @@ import math
 from collections.abc import Iterator
 from dataclasses import asdict
 from typing import Any
-
-import torch
 
 from safeguard_nn.config.composition import resolve_conf_path
 from safeguard_nn.config.schema import (
@@ -44,8 +40,8 @@ from safeguard_nn.config.schema import (
 from safeguard_nn.errors import CheckpointError, ConfigError
 from safeguard_nn.guidance.law import SIDES
 from safeguard_nn.saturation.checkpoint import resolve_checkpoint
-from safeguard_nn.saturation.laws import NeuralSaturation
-from safeguard_nn.scenarios.sets import ScenarioSet
+from safeguard_nn.saturation.laws import INPUTS, NeuralSaturation
+from safeguard_nn.scenarios.random import MovingDraw
 from safeguard_nn.vehicles.otter.actuators import ACTUATORS
 from safeguard_nn.vehicles.otter.allocation import ALLOCATIONS
 from safeguard_nn.vehicles.otter.parameters import OtterParameters
@@ -62,7 +58,6 @@ __all__ = [
     "propeller_parameters",
     "solver_methods",
     "validate_config",
-    "validate_scenarios",
 ]
 
 DTYPES = ("float64", "float32")
@@ -73,6 +68,7 @@ SCENARIOS = (
     "random_encounters",
     "curved_train",
     "mixed_train",
+    "imazu",
 )
 TURN_RATE_UNITS = ("rad_s", "deg_s")
 OPTIMIZERS = ("adam",)
@@ -148,7 +144,7 @@ def _guidance(g: GuidanceConfig) -> None:
     tol = _non_negative(g.side_tolerance, "guidance.side_tolerance")
     if tol >= 1:
         raise ConfigError(f"guidance.side_tolerance must be < 1, got {g.side_tolerance}")
-    _choice(g.side, "guidance.side", SIDES)
+    _choice(g.side, "guidance.side", (*SIDES, "sgn"))
     if not 0 <= _number(g.tracking_error_deg, "guidance.tracking_error_deg") < 90:
         raise ConfigError(
             f"guidance.tracking_error_deg must be in [0, 90), got {g.tracking_error_deg}"
@@ -157,6 +153,7 @@ def _guidance(g: GuidanceConfig) -> None:
 
 def _saturation(s: SaturationConfig) -> None:
     _choice(s.kind, "saturation.kind", SATURATIONS)
+    _choice(s.inputs, "saturation.inputs", tuple(INPUTS))
     _positive(s.a, "saturation.a")
     _positive(s.a_max, "saturation.a_max")
     if s.a_min_time_s is not None:
@@ -205,6 +202,18 @@ def _scenario(sc: ScenarioConfig, vehicle: str) -> None:
                 f"scenario.max_obstacles must be <= {MIX_OBSTACLES_MAX} for mixed_train, "
                 f"got {sc.max_obstacles}"
             )
+        speeds = [_number(v, "scenario.moving_speed_mps") for v in sc.moving_speed_mps]
+        if len(speeds) != 2:
+            raise ConfigError(f"scenario.moving_speed_mps must be [lo, hi], got {speeds}")
+        MovingDraw(_number(sc.moving_share, "scenario.moving_share"), (speeds[0], speeds[1]))
+    if name == "imazu" and not resolve_conf_path(str(sc.path or "")).is_file():
+        raise ConfigError(f"scenario.path: Imazu case file not found: {sc.path}")
+    if name == "imazu":
+        for key in ("own_speed_mps", "length_scale", "target_radius_m"):
+            _positive(getattr(sc, key), f"scenario.{key}")
+        if sc.cases is not None and not list(sc.cases):
+            raise ConfigError("scenario.cases must name at least one case, or be null (all)")
+        _choice(sc.target_course, "scenario.target_course", ("waypoints", "course"))
     if name == "file":
         if not sc.path:
             raise ConfigError(
@@ -324,77 +333,3 @@ def validate_config(cfg: RunConfig) -> None:
     if isinstance(cfg, EvaluateConfig) and cfg.animate:
         for key in ("animate_max", "animate_stride", "animate_fps", "animate_dpi"):
             _integer(getattr(cfg, key), key, 1)
-
-
-def _first_bad(mask: torch.Tensor) -> int | None:
-    """Index of the first scenario (dim 0) where ``mask`` holds anywhere, else None."""
-    rows = mask.reshape(mask.shape[0], -1).any(dim=1) if mask.dim() > 1 else mask
-    bad = torch.nonzero(rows).flatten()
-    return int(bad[0]) if bad.numel() else None
-
-
-def validate_scenarios(sc: ScenarioSet, vehicle: str, margin: float = 0.0) -> None:
-    """Check a built scenario set before it is simulated.
-
-    Args:
-        sc: the scenario set.
-        vehicle: ``"otter"`` (needs finite positive surge forces) or ``"unicycle"`` (speeds).
-        margin: the guidance margin ``guidance.safety_margin_m``; a start inside an
-            obstacle's guidance radius (but outside its true radius) is logged as a warning.
-
-    Raises:
-        ConfigError: an empty set, a non-finite number, a radius or speed ≤ 0, or a start inside
-            an obstacle (true radius), naming the scenario.
-    """
-    if len(sc) == 0:
-        raise ConfigError(f"scenario set {sc.name!r} is empty: nothing to simulate")
-
-    def where(s: int) -> str:
-        return f"scenario {s} ({sc.labels[s]}) of set {sc.name!r}"
-
-    p = sc.path
-    finite_tables = {
-        "start": sc.start,
-        "heading": sc.heading,
-        "theta0": sc.theta0,
-        "obstacles": sc.obstacles,
-        "current": sc.current,
-        "path.origin": p.origin,
-        "path.heading": p.heading,
-        "path.curvature": p.curvature,
-        "path.start": torch.where(torch.isinf(p.start) & (p.start > 0), 0.0, p.start),
-        "speed" if vehicle == "unicycle" else "surge_force": (
-            sc.speed if vehicle == "unicycle" else sc.surge_force
-        ),
-    }
-    for name, table in finite_tables.items():
-        s = _first_bad(~torch.isfinite(table))
-        if s is not None:
-            raise ConfigError(f"{where(s)}: {name} must be finite, got {table[s].tolist()}")
-    drive = sc.speed if vehicle == "unicycle" else sc.surge_force
-    s = _first_bad(drive <= 0)
-    if s is not None:
-        what = "speed" if vehicle == "unicycle" else "surge_force"
-        raise ConfigError(f"{where(s)}: {what} must be > 0, got {float(drive[s]):g}")
-    radius = sc.obstacles[..., 2]
-    s = _first_bad(radius <= 0)
-    if s is not None:
-        raise ConfigError(f"{where(s)}: obstacle radius must be > 0, got {radius[s].tolist()}")
-    dist = (sc.start.unsqueeze(1) - sc.obstacles[..., :2]).norm(dim=-1)  # (S, K)
-    inside = dist <= radius
-    s = _first_bad(inside)
-    if s is not None:
-        k = int(torch.nonzero(inside[s]).flatten()[0])
-        n, e, r = sc.obstacles[s, k].tolist()
-        raise ConfigError(
-            f"{where(s)}: start {sc.start[s].tolist()} lies inside obstacle {k} "
-            f"(center [{n:g}, {e:g}], radius {r:g})"
-        )
-    s = _first_bad(dist <= radius + margin)
-    if s is not None:
-        log.warning(
-            "%s: the start lies within guidance.safety_margin_m = %g m of an obstacle; the "
-            "safeguard starts outside its safe set there",
-            where(s),
-            margin,
-        )

@@ -36,6 +36,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import torch
 from matplotlib.figure import Figure
+from matplotlib.patches import Circle
 
 from safeguard_nn.common.files import atomic_replace_dir, atomic_write_bytes, atomic_write_text
 from safeguard_nn.config.build import build_loss_weights, build_saturation, build_setup, dtype_of
@@ -103,6 +104,7 @@ def build_variant(cfg: EvaluateConfig) -> tuple[Saturation, str]:
         expect = {
             "hidden": [int(h) for h in cfg.saturation.hidden],
             "activations": [str(a) for a in cfg.saturation.activations],
+            "inputs": str(cfg.saturation.inputs),
         }
         trained = load_saturation(str(ckpt), expect=expect)
         return trained.to(dtype_of(cfg)), f"checkpoint {ckpt}"
@@ -133,7 +135,10 @@ def trajectory_arrays(traj: Trajectory, scenarios: ScenarioSet, vehicle: str) ->
     (S, 2) m; ``surge_force`` (S,) N; ``speed_setpoint`` (S,) m/s; ``current`` (S, 2) m/s NED;
     ``labels`` (S,) str; ``vehicle`` () str; with ``vehicle.actuators=propellers`` also
     ``shaft_speed`` (S, N, 2) rad/s, the actual (n₁, n₂), and ``u`` holds the force and moment
-    the propellers deliver.
+    the propellers deliver. ``obstacle_velocity`` (S, K, 2) m/s: each obstacle's constant
+    velocity (zeros: static), so that the disc at t is ``obstacles`` + t·``obstacle_velocity``;
+    with moving obstacles also ``threshold`` (S, N), the threshold s of κ, and ``infeasible``
+    (S, N) bool, where no course met it (docs/moving_obstacles.md).
     """
     if traj.inputs is not None:
         u = traj.inputs
@@ -157,6 +162,7 @@ def trajectory_arrays(traj: Trajectory, scenarios: ScenarioSet, vehicle: str) ->
         "speed": _sf(traj.speed),
         "u": _sf(u),
         "obstacles": sc.obstacles.numpy(),
+        "obstacle_velocity": sc.obstacle_velocity.numpy(),
         "start": sc.start.numpy(),
         "surge_force": sc.surge_force.numpy(),
         "speed_setpoint": sc.speed.numpy(),
@@ -166,11 +172,16 @@ def trajectory_arrays(traj: Trajectory, scenarios: ScenarioSet, vehicle: str) ->
     }
     if "shaft_speed" in traj.diagnostics:
         arrays["shaft_speed"] = _sf(traj.diagnostics["shaft_speed"])
+    if "threshold" in traj.diagnostics:
+        arrays["threshold"] = _sf(traj.diagnostics["threshold"])
+        infeasible = traj.diagnostics["infeasible"].detach().cpu().numpy()
+        arrays["infeasible"] = np.ascontiguousarray(np.swapaxes(infeasible, 0, 1))
     return arrays
 
 
 def plot_evaluation(arrays: dict[str, Array], title: str) -> Figure:
-    """Trajectories (evasive samples marked) with the obstacles and the reference paths."""
+    """Trajectories (evasive samples marked) with the obstacles and the reference paths; moving
+    obstacles at t = 0 (solid), their centres' tracks (dotted) and their discs at T (dashed)."""
     p = torch.from_numpy(np.swapaxes(arrays["p"], 0, 1))
     nominal = torch.from_numpy(np.swapaxes(arrays["nominal"], 0, 1))
     fig = plot_trajectories(p, torch.from_numpy(arrays["obstacles"]), nominal, title)
@@ -178,6 +189,16 @@ def plot_evaluation(arrays: dict[str, Array], title: str) -> Figure:
     ref = arrays["p_ref"]
     ax.plot(ref[..., 1].T, ref[..., 0].T, "--", color="0.4", lw=0.6)
     ax.plot(arrays["start"][:, 1], arrays["start"][:, 0], "k.", ms=3)
+    w = arrays.get("obstacle_velocity")
+    if w is not None and np.any(w):  # moving obstacles: the centres' tracks and the final discs
+        c0 = arrays["obstacles"][..., :2]
+        c1 = c0 + arrays["t"][-1] * w
+        moving = np.any(w != 0, axis=-1)
+        for (n0, e0), (n1, e1), r in zip(
+            c0[moving], c1[moving], arrays["obstacles"][moving, 2], strict=True
+        ):
+            ax.plot([e0, e1], [n0, n1], ":", color="tab:red", lw=0.8)
+            ax.add_patch(Circle((e1, n1), r, fill=False, ls="--", color="tab:red", lw=0.6))
     return fig
 
 
@@ -270,7 +291,9 @@ def evaluate(cfg: EvaluateConfig, run_dir: str | Path) -> EvaluationResult:
         with torch.no_grad():
             traj = run_setup(setup)
         sc = setup.scenarios
-        warnings = check_trajectory(traj, sc.obstacles, sc.labels, vehicle)
+        warnings = check_trajectory(
+            traj, sc.obstacles, sc.labels, vehicle, obstacle_velocity=sc.velocity_if_moving
+        )
         arrays = trajectory_arrays(traj, setup.scenarios, vehicle)
         rows = scenario_metrics(arrays, weights)
         check_metric_rows(rows)

@@ -12,7 +12,11 @@ checkpoint, or ``tanh`` with ``a`` [m] and ``a_min_time_s`` [s], default 0), ``l
 ``mu``, ``safety_margin_m``, ``side_tolerance``, ``side`` (``nominal`` | ``course``) and
 ``tracking_error_deg`` (default: the checkpoint's ``guidance`` config, else the library
 defaults; the Otter safeguard of a checkpoint trained with ``safeguard=otter`` is exported with
-it, and its speed floor travels in the network's ``saturation`` spec).
+it, and its speed floor travels in the network's ``saturation`` spec), and ``moving``
+(``true`` | ``false``; default ``true`` exactly for a network with ``saturation.inputs=moving``):
+the moving-obstacle law with an eighth input ``obstacle_velocity`` (B, K, 2) [m/s], the discs
+being those at the current time (docs/moving_obstacles.md). ``side=colreg`` exports the
+vehicle's default side: the COLREG classification is made once per encounter, outside the law.
 Next to the model a JSON sidecar ``<out>.json`` records the input/output specification, the
 baked parameters and the checkpoint's SHA-256. Bad arguments or checkpoints print one ``ERROR``
 line and exit with status 2.
@@ -73,6 +77,7 @@ _KEYS = (
     "side",
     "tracking_error_deg",
     "a_min_time_s",
+    "moving",
 )
 
 
@@ -89,6 +94,12 @@ _INPUTS = [
     _io("path", ["B", "P", 5], list(PATH_COLUMNS), "path pieces of constant curvature, NED"),
     _io("obstacles", ["B", "K", 3], ["m", "m", "m"], "discs (north, east, radius), NED, K >= 1"),
 ]
+_MOVING = _io(
+    "obstacle_velocity",
+    ["B", "K", 2],
+    ["m/s", "m/s"],
+    "moving export only: each disc's NED velocity; the discs are those at the current time",
+)
 _OUTPUTS = [
     _io("course", ["B"], "rad", "commanded course over ground, from North towards East, [-pi, pi]"),
     _io("theta_dot", ["B"], "m/s", "path-parameter rate d(theta)/dt, eq. (9)"),
@@ -103,6 +114,7 @@ def spec(
     saturation: dict[str, Any],
     checkpoint: str | None,
     checkpoint_sha256: str | None,
+    moving: bool = False,
 ) -> dict[str, Any]:
     """The JSON sidecar: inputs/outputs (names, shapes, dtype, units, frames), baked parameters."""
     return {
@@ -110,7 +122,8 @@ def spec(
         "model_format": fmt,
         "onnx_opset": ONNX_OPSET if fmt == "onnx" else None,
         "dtype": "float64",
-        "inputs": _INPUTS,
+        "inputs": [*_INPUTS, _MOVING] if moving else _INPUTS,
+        "moving_obstacles": moving,
         "outputs": _OUTPUTS,
         "dynamic_axes": {"B": "batch", "P": "path pieces (>= 1)", "K": "obstacles (>= 1)"},
         "path_columns": list(PATH_COLUMNS),
@@ -149,6 +162,7 @@ def export_guidance(
     fmt: str,
     out: str | os.PathLike[str],
     metadata: dict[str, Any] | None = None,
+    moving: bool = False,
 ) -> Path:
     """Export :class:`GuidanceFunction` (float64) to ``out`` and write ``<out>.json`` beside it.
 
@@ -160,21 +174,29 @@ def export_guidance(
         fmt: ``"onnx"`` (opset 18, dynamic B, P, K) or ``"torchscript"`` (``torch.jit.trace``).
         out: output file.
         metadata: ``saturation``/``checkpoint``/``checkpoint_sha256`` entries for the sidecar.
+        moving: export the moving-obstacle law (eighth input ``obstacle_velocity``); required
+            for a network with ``saturation.inputs=moving``.
     """
     if fmt not in FORMATS:
         raise ExportError(f"format must be one of {', '.join(FORMATS)}, got {fmt!r}")
     meta = metadata or {}
+    if saturation.y_dim > 4 and not moving:
+        raise ExportError(
+            "a network with saturation.inputs=moving sees the obstacles' velocities: export it "
+            "with moving=true (an eighth input obstacle_velocity)"
+        )
     side = spec(
         fmt,
         params,
         meta.get("saturation", {"kind": type(saturation).__name__}),
         meta.get("checkpoint"),
         meta.get("checkpoint_sha256"),
+        moving,
     )
     text = json.dumps(side, indent=2) + "\n"
     sat = copy.deepcopy(saturation).to(torch.float64).eval()
-    model = GuidanceFunction(sat, params).eval()
-    args = example_inputs()
+    model = GuidanceFunction(sat, params, moving).eval()
+    args = example_inputs(moving=moving)
     with torch.no_grad():
         if fmt == "onnx":
             data = onnx_bytes(model, args, {SPEC_FORMAT: text})
@@ -271,7 +293,10 @@ def run(argv: Sequence[str]) -> Path:
     else:
         raise ExportError(f"saturation must be neural or tanh, got {kind!r}")
     out = opts.get("out") or ("guidance.onnx" if fmt == "onnx" else "guidance.pt")
-    return export_guidance(sat, params, fmt, out, meta)
+    flag = opts.get("moving", "true" if sat.y_dim > 4 else "false").lower()
+    if flag not in ("true", "false"):
+        raise ExportError(f"moving must be true or false, got {opts['moving']!r}")
+    return export_guidance(sat, params, fmt, out, meta, flag == "true")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -19,6 +19,9 @@ name                    shape      meaning
 ``path``                (B, P, 5)  piece table, rows (start θ [m], north [m], east [m],
                                    course [rad], curvature [1/m]); see :func:`path_table`
 ``obstacles``           (B, K, 3)  discs (north [m], east [m], radius [m]), K ≥ 1
+``obstacle_velocity``   (B, K, 2)  only with ``moving``: each disc's NED velocity [m/s]; the
+                                   discs are those at the current time (the moving-obstacle
+                                   law, docs/moving_obstacles.md, with its clock at 0)
 ``course`` (out)        (B,)       commanded course χ_d ∈ [−π, π] [rad], North → East
 ``theta_dot`` (out)     (B,)       path-parameter rate θ̇ [m/s], eq. (9)
 ``barrier`` (out)       (B,)       B of the most critical obstacle [m] (> 0: inside)
@@ -45,11 +48,21 @@ __all__ = [
     "GuidanceFunction",
     "atan2",
     "example_inputs",
+    "input_names",
     "path_from_table",
     "path_table",
 ]
 
 INPUT_NAMES = ("position", "heading", "body_velocity", "speed", "theta", "path", "obstacles")
+#: The extra input of a moving-obstacle export (:class:`GuidanceFunction` with ``moving``).
+MOVING_INPUT = "obstacle_velocity"
+
+
+def input_names(moving: bool) -> tuple[str, ...]:
+    """The exported function's inputs: :data:`INPUT_NAMES` (+ :data:`MOVING_INPUT`)."""
+    return (*INPUT_NAMES, MOVING_INPUT) if moving else INPUT_NAMES
+
+
 OUTPUT_NAMES = ("course", "theta_dot", "barrier", "sigma")
 #: columns of one row of the path piece table
 PATH_COLUMNS = ("start_m", "north_m", "east_m", "course_rad", "curvature_per_m")
@@ -119,12 +132,17 @@ class GuidanceFunction(nn.Module):
     Args:
         saturation: σ of the safeguard (its weights are baked into the export).
         params: Δ, μ and the guidance safety margin (baked into the export as constants).
+        moving: take the obstacles' velocities as an eighth input (the moving-obstacle law;
+            a network with ``saturation.inputs=moving`` needs it).
     """
 
-    def __init__(self, saturation: Saturation, params: GuidanceParameters) -> None:
+    def __init__(
+        self, saturation: Saturation, params: GuidanceParameters, moving: bool = False
+    ) -> None:
         super().__init__()
         self.saturation = saturation
         self.params = params
+        self.moving = bool(moving)
 
     def forward(
         self,
@@ -135,12 +153,16 @@ class GuidanceFunction(nn.Module):
         theta: Tensor,
         path: Tensor,
         obstacles: Tensor,
+        obstacle_velocity: Tensor | None = None,
     ) -> tuple[Tensor, Tensor, Tensor, Tensor]:
         """Evaluate the law; argument shapes and units as in the module docstring.
 
         Returns:
             ``(course [rad], theta_dot [m/s], barrier [m], sigma [-])``, each of shape (B,).
         """
+        if self.moving and obstacle_velocity is None:
+            raise ValueError("a moving-obstacle GuidanceFunction needs obstacle_velocity")
+        clock = torch.zeros_like(speed) if self.moving else None
         g = safe_guidance(
             path_from_table(path),
             obstacles,
@@ -151,13 +173,19 @@ class GuidanceFunction(nn.Module):
             speed,
             unit(heading),
             body_velocity,
+            obstacle_velocity if self.moving else None,
+            clock,
         )
         course = atan2(g.course[..., 1], g.course[..., 0])
         return course, g.nominal.theta_dot, g.B, g.sigma
 
 
 def example_inputs(
-    batch: int = 4, pieces: int = 3, obstacles: int = 2, dtype: torch.dtype = torch.float64
+    batch: int = 4,
+    pieces: int = 3,
+    obstacles: int = 2,
+    dtype: torch.dtype = torch.float64,
+    moving: bool = False,
 ) -> tuple[Tensor, ...]:
     """Deterministic example inputs of the given sizes (for tracing; not a test set)."""
     gen = torch.Generator().manual_seed(0)
@@ -169,7 +197,7 @@ def example_inputs(
     table = torch.cat((starts.unsqueeze(-1), 10.0 * rnd(batch, pieces, 4)), dim=-1)
     table[..., 4] *= 0.01
     obs = torch.cat((10.0 * rnd(batch, obstacles, 2), 5.0 + rnd(batch, obstacles, 1).abs()), -1)
-    return (
+    args = (
         10.0 * rnd(batch, 2),
         rnd(batch),
         rnd(batch, 2),
@@ -178,3 +206,4 @@ def example_inputs(
         table,
         obs,
     )
+    return (*args, 0.5 * rnd(batch, obstacles, 2)) if moving else args

@@ -26,7 +26,7 @@ import torch
 from torch import Tensor
 
 from safeguard_nn.errors import OnnxUnavailableError
-from safeguard_nn.export.function import INPUT_NAMES, OUTPUT_NAMES, GuidanceFunction
+from safeguard_nn.export.function import MOVING_INPUT, OUTPUT_NAMES, GuidanceFunction, input_names
 
 __all__ = ["ONNX_OPSET", "OnnxUnavailableError", "onnx_bytes"]
 
@@ -138,9 +138,12 @@ def onnx_bytes(
     from torch.export import Dim
 
     batch, pieces, obstacles = Dim("batch"), Dim("pieces"), Dim("obstacles")
-    shapes: dict[str, Any] = {n: {0: batch} for n in INPUT_NAMES}
+    names = input_names(model.moving)
+    shapes: dict[str, Any] = {n: {0: batch} for n in names}
     shapes["path"] = {0: batch, 1: pieces}
     shapes["obstacles"] = {0: batch, 1: obstacles}
+    if model.moving:
+        shapes[MOVING_INPUT] = {0: batch, 1: obstacles}
     aten = torch.ops.aten
     table: dict[Callable[..., Any], Callable[..., Any]] = {
         aten.searchsorted.Tensor: _searchsorted,
@@ -164,7 +167,7 @@ def onnx_bytes(
                 args,
                 dynamo=True,
                 opset_version=ONNX_OPSET,
-                input_names=list(INPUT_NAMES),
+                input_names=list(names),
                 output_names=list(OUTPUT_NAMES),
                 dynamic_shapes=shapes,
                 custom_translation_table=table,

@@ -22,6 +22,7 @@ __all__ = [
     "boundary_offset",
     "critical_obstacle",
     "in_nominal_set",
+    "moving_threshold",
     "obstacle_direction",
     "safeguard",
 ]
@@ -103,6 +104,7 @@ def safeguard(
     s: Tensor,
     side_tolerance: float = 0.0,
     side_reference: Tensor | None = None,
+    side_override: Tensor | None = None,
 ) -> Tensor:
     """The safeguarding law κ(z, ζ, s), eq. (14).
 
@@ -122,6 +124,9 @@ def safeguard(
             docs/decisions.md for why the default closed loops use δ = 1e-4.
         side_reference: w (..., 2) of the side decision (only its direction matters); None is
             the paper's w = z. Either side satisfies ζᵀκ = s, so Theorem 2 holds for any w.
+        side_override: (...) values in {−1, 0, +1}: where non-zero, the side of Sζ itself
+            (−1 is a turn to starboard: :mod:`safeguard_nn.guidance.colreg`); 0 keeps the
+            decision above. Either side satisfies ζᵀκ = s.
 
     Returns:
         The safeguarded course (..., 2), a unit vector.
@@ -137,10 +142,55 @@ def safeguard(
     s_zeta = S(zeta)
     w = z if side_reference is None else side_reference
     side = sgn(dot(w, s_zeta) + side_tolerance)
+    if side_override is not None:
+        side = torch.where(side_override != 0, side_override.to(side.dtype), side)
     root = safe_sqrt(1.0 - s * s)
     evasive = s.unsqueeze(-1) * zeta + (side * root).unsqueeze(-1) * s_zeta
     keep = dot(z, zeta) >= s
     return torch.where(keep.unsqueeze(-1), z, evasive)
+
+
+def moving_threshold(
+    sigma: Tensor, z_o: Tensor, velocity: Tensor, speed: Tensor, tracking_error_rad: float = 0.0
+) -> tuple[Tensor, Tensor]:
+    """The threshold s of κ for an obstacle moving at ``velocity``, and whether it is feasible.
+
+    With the obstacle's centre moving at w, Ḃ = −z_oᵀ(ṗ − w) (docs/moving_obstacles.md). For a
+    vehicle at speed U whose course χ̂ is within ē of κ, the boundary condition Ḃ ≤ 0 needs
+    z_oᵀχ̂ ≥ q = z_oᵀw / U, which every course within ē of κ meets when
+    z_oᵀκ ≥ s_req(q) = cos(arccos q − ē) = q cos ē + √(1 − q²) sin ē (q ≤ cos ē). So
+
+        s = σ + s_req(q) − sin ē,     q = z_oᵀw / U (clamped to [−1, 1] when ē > 0),
+
+    is σ + q for the unicycle (ē = 0: Ḃ = −U z_oᵀκ + z_oᵀw ≤ −U σ(B), Theorem 2's inequality),
+    exactly σ for a static obstacle (q = 0), and s_req(q) on the boundary, where
+    σ = tanh(c) = sin ē (:func:`boundary_offset`). The threshold is **feasible** where
+    s ≤ 1 and q ≤ cos ē; elsewhere no course meets it and s is clamped to 1, i.e. κ = z_o: the
+    course straight away from the obstacle, the fastest separation (the best effort). Either
+    side of κ satisfies ζᵀκ = s.
+
+    Args:
+        sigma: σ(B, y) (...).
+        z_o: unit direction from the obstacle's centre to the vehicle (..., 2).
+        velocity: the obstacle's velocity w (..., 2) [m/s].
+        speed: the vehicle's speed over ground U (...) [m/s]; floored at 1e-6 m/s.
+        tracking_error_rad: the tracking error ē ∈ [0, π/2) absorbed on the boundary.
+
+    Returns:
+        ``(s, feasible)``: the threshold in [−1, 1] (...) and a bool (...).
+    """
+    q = dot(z_o, velocity) / speed.clamp(min=1e-6)
+    if tracking_error_rad:
+        q = q.clamp(-1.0, 1.0)
+        c, s_e = math.cos(tracking_error_rad), math.sin(tracking_error_rad)
+        lag = q * c + safe_sqrt(1.0 - q * q) * s_e
+        required = torch.where(q <= c, lag, torch.ones_like(q))
+        raw = sigma + (required - s_e)
+        feasible = (q <= c) & (raw <= 1.0)
+    else:
+        raw = sigma + q
+        feasible = raw <= 1.0
+    return raw.clamp(-1.0, 1.0), feasible
 
 
 def in_nominal_set(course: Tensor, z_o: Tensor, s: Tensor) -> Tensor:

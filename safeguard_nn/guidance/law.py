@@ -11,11 +11,13 @@ import torch
 from torch import Tensor
 
 from safeguard_nn.geometry.paths import Path
-from safeguard_nn.geometry.plane import rotate, rotate_T, safe_norm
+from safeguard_nn.geometry.plane import S, dot, rotate, rotate_T, safe_norm, where_chain
 from safeguard_nn.guidance.kappa import (
+    UNROLL_OBSTACLES,
     boundary_offset,
     critical_obstacle,
     in_nominal_set,
+    moving_threshold,
     safeguard,
 )
 from safeguard_nn.guidance.los import NominalGuidance, nominal_guidance
@@ -30,10 +32,11 @@ __all__ = [
     "course_direction",
     "guide_in_blocks",
     "safe_guidance",
+    "select_rows",
 ]
 
-#: Choices of :attr:`GuidanceParameters.side`.
-SIDES = ("nominal", "course")
+#: Choices of :attr:`GuidanceParameters.side` ("sgn" is accepted for "nominal" in configs).
+SIDES = ("nominal", "course", "colreg")
 
 #: Speed over ground [m/s] below which :func:`course_direction` blends to the heading.
 COURSE_BLEND_SPEED = 0.1
@@ -80,7 +83,11 @@ class GuidanceParameters:
             ``"course"`` takes sgn(χ̂ᵀSz_o) from the vehicle's own course over ground χ̂, so
             the side cannot flip while the vehicle is evasive (the commanded course stays on
             the side the vehicle is already turning to; docs/otter_safety.md). For the unicycle,
-            whose course *is* the command, both are the same law.
+            whose course *is* the command, both are the same law. ``"colreg"``: the side
+            COLREG Rules 13–15 and 17 prescribe for a moving obstacle (starboard for head-on
+            and crossing, :mod:`safeguard_nn.guidance.colreg`); where no rule fixes it (static
+            obstacles, overtaking), the ``"course"`` side for a vehicle with a body axis (the
+            Otter) and the ``"nominal"`` one otherwise.
         tracking_error_rad: bound ē [rad] on the course-over-ground tracking error that the
             safeguard absorbs, 0 ≤ ē < π/2: σ = tanh(B / a + atanh(sin ē)), which is sin ē on
             the true boundary (:func:`~safeguard_nn.guidance.kappa.boundary_offset`; 0: the
@@ -131,6 +138,9 @@ class SafeGuidance:
         sigma: σ(B, y) ∈ (−1, 1).
         course: safeguarded course z = κ(κ̄, z_o, σ) (unit vector).
         nominal_active: membership of 𝒩, eq. (19).
+        threshold: the threshold s of κ: σ for static obstacles, σ plus the obstacle-velocity
+            term for a moving one (:func:`~safeguard_nn.guidance.kappa.moving_threshold`).
+        feasible: whether a course meets that threshold (always true for static obstacles).
     """
 
     nominal: NominalGuidance
@@ -139,6 +149,8 @@ class SafeGuidance:
     sigma: Tensor
     course: Tensor
     nominal_active: Tensor
+    threshold: Tensor
+    feasible: Tensor
 
 
 def safe_guidance(
@@ -151,6 +163,9 @@ def safe_guidance(
     v: Tensor,
     body_axis: Tensor | None,
     body_velocity: Tensor,
+    obstacle_velocity: Tensor | None = None,
+    clock: Tensor | None = None,
+    obstacle_side: Tensor | None = None,
 ) -> SafeGuidance:
     """Evaluate the guidance law (15) for a batch of scenarios.
 
@@ -165,6 +180,12 @@ def safe_guidance(
         body_axis: unit vector of the vehicle's body x-axis in NED (..., S, 2) used to express z_o
             in the body frame for y; None uses the nominal course κ̄ (the unicycle's "body").
         body_velocity: (ν₁, ν₂) [m/s], (..., S, 2).
+        obstacle_velocity: (S, K, 2) constant obstacle velocities [m/s] (moving obstacles:
+            the discs of ``obstacles`` are those at t = 0), or None (static).
+        clock: the time t [s] (..., S) at which the discs are taken; needed with
+            ``obstacle_velocity``.
+        obstacle_side: (S, K) side of κ per obstacle for ``params.side == "colreg"`` (−1
+            starboard, 0 none prescribed; :func:`safeguard_nn.guidance.colreg.required_side`).
 
     With ``params.side == "course"`` and a body axis, the evasion side comes from the course
     over ground R(ψ)(ν₁, ν₂) (:func:`course_direction`); without a body axis (the unicycle,
@@ -175,21 +196,60 @@ def safe_guidance(
     nom = nominal_guidance(path, p, theta, v, params.lookahead_m, params.mu)
     if obstacles is None:
         ones = torch.ones_like(theta)
-        return SafeGuidance(nom, -torch.inf * ones, nom.course, -ones, nom.course, ones > 0)
+        free = -torch.inf * ones
+        return SafeGuidance(nom, free, nom.course, -ones, nom.course, ones > 0, -ones, ones > 0)
     if params.safety_margin_m:
         obstacles = torch.cat(
             (obstacles[..., :2], obstacles[..., 2:] + params.safety_margin_m), dim=-1
         )
-    B, z_o, _ = critical_obstacle(p, obstacles)
+    if obstacle_velocity is not None:
+        if clock is None:
+            raise ValueError("moving obstacles need the clock (the time t of each state)")
+        centres = obstacles[..., :2] + clock[..., None, None] * obstacle_velocity
+        obstacles = torch.cat((centres, obstacles[..., 2:].expand_as(centres[..., :1])), -1)
+    B, z_o, idx = critical_obstacle(p, obstacles)
     axis = nom.course if body_axis is None else body_axis
     y = torch.cat((rotate_T(axis, z_o), body_velocity), dim=-1)
+    w = None if obstacle_velocity is None else select_rows(obstacle_velocity, idx)
+    if saturation.y_dim > 4:  # the moving-obstacle network: + w − ṗ in the frame of z_o
+        rel = (0.0 if w is None else w) - rotate(axis, body_velocity)
+        y = torch.cat((y, torch.stack((dot(z_o, rel), dot(S(z_o), rel)), dim=-1)), dim=-1)
     offset = params.sigma_offset
     sigma = saturation(B, y, offset) if offset else saturation(B, y)
     side_ref = None
-    if params.side == "course" and body_axis is not None:
+    if params.side in ("course", "colreg") and body_axis is not None:
         side_ref = course_direction(rotate(body_axis, body_velocity), body_axis)
-    course = safeguard(nom.course, z_o, sigma, params.side_tolerance, side_ref)
-    return SafeGuidance(nom, B, z_o, sigma, course, in_nominal_set(nom.course, z_o, sigma))
+    rule = None
+    if params.side == "colreg" and obstacle_side is not None:
+        rule = select_rows(obstacle_side.unsqueeze(-1), idx).squeeze(-1)
+    if w is None:
+        threshold, feasible = sigma, torch.ones_like(sigma, dtype=torch.bool)
+    else:
+        threshold, feasible = moving_threshold(sigma, z_o, w, v, params.tracking_error_rad)
+    course = safeguard(nom.course, z_o, threshold, params.side_tolerance, side_ref, rule)
+    nominal = in_nominal_set(nom.course, z_o, threshold)
+    return SafeGuidance(nom, B, z_o, sigma, course, nominal, threshold, feasible)
+
+
+def select_rows(rows: Tensor, index: Tensor) -> Tensor:
+    """Row ``index`` of each scenario's table: rows (S, K, m), index (..., S) → (..., S, m).
+
+    A ``torch.where`` chain over the K rows where
+    :func:`~safeguard_nn.geometry.plane.where_chain` allows it (no indirect indexing, so a
+    compiled right-hand side stays vectorisable, as in
+    :func:`~safeguard_nn.guidance.kappa.critical_obstacle`), else ``gather`` (exports keep K
+    free).
+    """
+    k, m = rows.shape[-2], rows.shape[-1]
+    if k == 1:
+        return rows[..., 0, :].expand(*index.shape, m)
+    if where_chain(k, UNROLL_OBSTACLES):
+        out = rows[..., 0, :].expand(*index.shape, m)
+        for j in range(1, k):
+            out = torch.where((index == j).unsqueeze(-1), rows[..., j, :], out)
+        return out
+    table = rows.expand(*index.shape, k, m)
+    return torch.gather(table, -2, index[..., None, None].expand(*index.shape, 1, m)).squeeze(-2)
 
 
 def guide_in_blocks(

@@ -21,7 +21,7 @@ from torch import Tensor
 
 from safeguard_nn.guidance.law import SafeGuidance
 
-__all__ = ["GuidanceRecord", "from_guidance", "pack", "unpack"]
+__all__ = ["GuidanceRecord", "from_guidance", "moving_extra", "moving_fields", "pack", "unpack"]
 
 #: Columns of the packed guidance before the closed loop's extra columns.
 WIDTH = 12
@@ -57,9 +57,23 @@ def pack(g: SafeGuidance, extra: Sequence[Tensor] = ()) -> Tensor:
     return torch.cat(columns, dim=-1)
 
 
-def from_guidance(g: SafeGuidance) -> GuidanceRecord:
+def moving_extra(g: SafeGuidance) -> tuple[Tensor, Tensor]:
+    """The two extra columns of a closed loop with moving obstacles: the threshold s of κ and
+    whether it is feasible (1.0 / 0.0); :func:`moving_fields` reads them back."""
+    return g.threshold, g.feasible.to(g.threshold.dtype)
+
+
+def moving_fields(r: GuidanceRecord, first: int) -> dict[str, Tensor]:
+    """``threshold`` and ``infeasible`` (bool) of a record whose extra columns ``first`` and
+    ``first + 1`` are :func:`moving_extra`; {} when the record has no such columns."""
+    if r.extra.shape[-1] < first + 2:
+        return {}
+    return {"threshold": r.extra[..., first], "infeasible": r.extra[..., first + 1] < 0.5}
+
+
+def from_guidance(g: SafeGuidance, extra: Sequence[Tensor] = ()) -> GuidanceRecord:
     """The guidance fields of :func:`pack` taken from ``g`` directly (no copies, gradients
-    kept; no extra columns)."""
+    kept), with ``extra`` columns (...) as the record's extra."""
     return GuidanceRecord(
         course=g.course,
         nominal_course=g.nominal.course,
@@ -69,7 +83,9 @@ def from_guidance(g: SafeGuidance) -> GuidanceRecord:
         eps=g.nominal.eps,
         theta_dot=g.nominal.theta_dot,
         z_o=g.z_o,
-        extra=g.sigma.new_zeros((*g.sigma.shape, 0)),
+        extra=(
+            torch.stack(tuple(extra), dim=-1) if extra else g.sigma.new_zeros((*g.sigma.shape, 0))
+        ),
     )
 
 

@@ -81,14 +81,18 @@ def plot_sigma_surface(
     """σ over B and the angle of z_obs in the body frame (Fig. 4 layout), at fixed (ν₁, ν₂).
 
     ``offset``: the safeguard's c = atanh(sin ē) (``safeguard=otter``: σ = tanh(B/a + c)).
+    A moving-obstacle network (``saturation.inputs=moving``) is shown for a static obstacle:
+    its relative-velocity inputs are −(ν₁, ν₂) in the frame (z_o, S z_o).
     """
     dtype = torch.float64
     b = torch.linspace(*b_range, n, dtype=dtype)
     ang = torch.linspace(-math.pi, math.pi, n, dtype=dtype)
     bb, aa = torch.meshgrid(b, ang, indexing="ij")
-    y = torch.stack(
-        (torch.cos(aa), torch.sin(aa), torch.full_like(aa, nu1), torch.full_like(aa, nu2)), -1
-    )
+    c, s = torch.cos(aa), torch.sin(aa)
+    y = torch.stack((c, s, torch.full_like(aa, nu1), torch.full_like(aa, nu2)), -1)
+    if saturation.y_dim > 4:  # w − ṗ = −ν (static obstacle) along z_o and S z_o
+        rel = torch.stack((-(c * nu1 + s * nu2), -(-s * nu1 + c * nu2)), -1)
+        y = torch.cat((y, rel), -1)
     with torch.no_grad():
         sig = saturation.to(dtype)(bb, y, offset).cpu().numpy()
     fig = plt.figure(figsize=(7, 5))

@@ -15,6 +15,14 @@ otter.ckpt:
   added_keys:  # did not exist when it was trained; these values are how it was trained
     vehicle.actuators: generalized
     vehicle.propellers.*: any  # act only with vehicle.actuators=propellers (issue 18)
+    scenario.moving_share: 0.0  # static obstacles (issue 19)
+    scenario.moving_speed_mps: [0.3, 1.5]  # acts only with moving_share > 0
+    scenario.cases: null  # scenario=imazu only (this and the next four)
+    scenario.own_speed_mps: 2.0
+    scenario.length_scale: 0.01
+    scenario.target_radius_m: 850.0
+    scenario.target_course: waypoints
+    saturation.inputs: paper  # the paper's 5 inputs
   metrics:
     loss/total: 233062.6445317716
     loss/cross_track: 201839.98305187418
@@ -40,6 +48,14 @@ paper_otter.ckpt:
   added_keys:  # did not exist when it was trained; these values are how it was trained
     vehicle.actuators: generalized
     vehicle.propellers.*: any  # act only with vehicle.actuators=propellers (issue 18)
+    scenario.moving_share: 0.0  # static obstacles (issue 19)
+    scenario.moving_speed_mps: [0.3, 1.5]  # acts only with moving_share > 0
+    scenario.cases: null  # scenario=imazu only (this and the next four)
+    scenario.own_speed_mps: 2.0
+    scenario.length_scale: 0.01
+    scenario.target_radius_m: 850.0
+    scenario.target_course: waypoints
+    saturation.inputs: paper  # the paper's 5 inputs
   metrics:
     loss/total: 69357.01741192273
     loss/cross_track: 60473.3246610999
@@ -72,6 +88,14 @@ current_otter.ckpt:
   added_keys:  # did not exist when it was trained; these values are how it was trained
     vehicle.actuators: generalized
     vehicle.propellers.*: any  # act only with vehicle.actuators=propellers (issue 18)
+    scenario.moving_share: 0.0  # static obstacles (issue 19)
+    scenario.moving_speed_mps: [0.3, 1.5]  # acts only with moving_share > 0
+    scenario.cases: null  # scenario=imazu only (this and the next four)
+    scenario.own_speed_mps: 2.0
+    scenario.length_scale: 0.01
+    scenario.target_radius_m: 850.0
+    scenario.target_course: waypoints
+    saturation.inputs: paper  # the paper's 5 inputs
 curved_otter.ckpt:
   command: python train.py experiment=curved_training 'optim.phases=[{lr:0.003,iterations:40}]' resume=outputs/beyond_paper/fine_tune_start.ckpt logger.progress=false
   selected: best.ckpt
@@ -95,3 +119,11 @@ curved_otter.ckpt:
   added_keys:  # did not exist when it was trained; these values are how it was trained
     vehicle.actuators: generalized
     vehicle.propellers.*: any  # act only with vehicle.actuators=propellers (issue 18)
+    scenario.moving_share: 0.0  # static obstacles (issue 19)
+    scenario.moving_speed_mps: [0.3, 1.5]  # acts only with moving_share > 0
+    scenario.cases: null  # scenario=imazu only (this and the next four)
+    scenario.own_speed_mps: 2.0
+    scenario.length_scale: 0.01
+    scenario.target_radius_m: 850.0
+    scenario.target_course: waypoints
+    saturation.inputs: paper  # the paper's 5 inputs

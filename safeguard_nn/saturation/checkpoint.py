@@ -29,7 +29,7 @@ import torch
 
 from safeguard_nn.common.files import atomic_open
 from safeguard_nn.errors import CheckpointError
-from safeguard_nn.saturation.laws import NeuralSaturation
+from safeguard_nn.saturation.laws import INPUTS, NeuralSaturation
 
 __all__ = [
     "FORMAT",
@@ -128,6 +128,7 @@ def saturation_spec(sat: NeuralSaturation) -> dict[str, Any]:
         "a_min_time_s": sat.a_min_time_s,
         "hidden": list(sat.hidden),
         "activations": list(sat.activations),
+        "inputs": sat.inputs,
     }
 
 
@@ -143,6 +144,7 @@ def load_saturation(
     """
     state = load_checkpoint(path)
     spec = state["saturation"]
+    inputs = str(spec.get("inputs", "paper"))  # older checkpoints: the paper's 5 inputs
     if expect is not None:
         for key in ("hidden", "activations"):
             if key in expect and list(expect[key]) != list(spec[key]):
@@ -150,11 +152,19 @@ def load_saturation(
                     f"checkpoint {path} has saturation.{key}={list(spec[key])}, but the config "
                     f"asks for saturation.{key}={list(expect[key])}"
                 )
+        if "inputs" in expect and str(expect["inputs"]) != inputs:
+            raise CheckpointError(
+                f"checkpoint {path} is a network with saturation.inputs={inputs} "
+                f"({1 + INPUTS.get(inputs, 0)} inputs), but the config asks for "
+                f"saturation.inputs={expect['inputs']}: set saturation.inputs={inputs} "
+                "(docs/moving_obstacles.md)"
+            )
     sat = NeuralSaturation(
         a_max=float(spec["a_max"]),
         hidden=tuple(spec["hidden"]),
         activations=tuple(spec["activations"]),
         a_min_time_s=float(spec.get("a_min_time_s", 0.0)),  # older checkpoints: the paper's 0
+        inputs=inputs,
     ).to(torch.float64)
     try:
         sat.load_state_dict(state["model"])

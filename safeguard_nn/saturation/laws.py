@@ -45,10 +45,16 @@ class LogCosh(nn.Module):
         return log_cosh(x)
 
 
+#: Input specs of :class:`NeuralSaturation`: the paper's y = (z_o in the body frame (2), ν₁, ν₂),
+#: and ``moving``: y plus the critical obstacle's velocity relative to the vehicle, w − ṗ,
+#: in the frame (z_o, S z_o) (2 more; :func:`~safeguard_nn.guidance.law.safe_guidance`).
+INPUTS = {"paper": 4, "moving": 6}
+
+
 class Saturation(nn.Module):
     """Interface of a saturation function: ``forward(B, y) -> σ``."""
 
-    #: number of components of the extra input y
+    #: number of components of the extra input y (:data:`INPUTS`)
     y_dim: int = 4
 
     def forward(self, B: Tensor, y: Tensor | None = None, offset: float = 0.0) -> Tensor:
@@ -124,6 +130,8 @@ class NeuralSaturation(Saturation):
         activations: activation names per hidden layer ("swish" or "logcosh").
         seed: if given, the weights are initialised from ``torch.Generator().manual_seed(seed)``
             (PyTorch's default ``nn.Linear`` initialisation), independent of the global RNG.
+        inputs: ``"paper"`` (x = B and y ∈ ℝ⁴, 5 inputs) or ``"moving"`` (y also holds the
+            critical obstacle's relative velocity in the frame of z_o: 7 inputs).
     """
 
     def __init__(
@@ -133,8 +141,13 @@ class NeuralSaturation(Saturation):
         activations: Sequence[str] = ("swish", "swish", "logcosh"),
         seed: int | None = None,
         a_min_time_s: float = 0.0,
+        inputs: str = "paper",
     ) -> None:
         super().__init__()
+        if inputs not in INPUTS:
+            raise ValueError(f"saturation.inputs must be one of {sorted(INPUTS)}, got {inputs!r}")
+        self.inputs = inputs
+        self.y_dim = INPUTS[inputs]
         if not math.isfinite(a_max) or a_max <= 0:
             raise ValueError(f"saturation.a_max must be positive and finite, got {a_max}")
         if not (math.isfinite(a_min_time_s) and a_min_time_s >= 0.0):
@@ -193,5 +206,5 @@ class NeuralSaturation(Saturation):
     def extra_repr(self) -> str:
         return (
             f"a_max={self.a_max:g}, a_min_time_s={self.a_min_time_s:g}, hidden={self.hidden}, "
-            f"activations={self.activations}"
+            f"activations={self.activations}, inputs={self.inputs}"
         )

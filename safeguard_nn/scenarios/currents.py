@@ -96,6 +96,7 @@ def with_currents(sc: ScenarioSet, currents: Sequence[tuple[float, float]]) -> S
         path=concat([sc.path] * n),
         theta0=sc.theta0.repeat(n),
         obstacles=sc.obstacles.repeat(n, 1, 1),
+        obstacle_velocity=sc.obstacle_velocity.repeat(n, 1, 1),
         surge_force=sc.surge_force.repeat(n),
         speed=sc.speed.repeat(n),
         current=vec.repeat_interleave(s, dim=0),

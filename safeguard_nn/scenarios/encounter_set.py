@@ -51,6 +51,8 @@ class Encounter:
         speed: steady surge speed (Otter) / speed over ground (unicycle) [m/s].
         current: ocean-current velocity (north, east) [m/s] (Otter only).
         label: human-readable label.
+        obstacle_velocity: one constant NED velocity (v_north, v_east) [m/s] per obstacle (the
+            disc's centre at time t is centre + t·velocity); empty: every obstacle is static.
     """
 
     start: tuple[float, float]
@@ -61,6 +63,18 @@ class Encounter:
     speed: float | None = None
     current: tuple[float, float] = (0.0, 0.0)
     label: str = ""
+    obstacle_velocity: tuple[tuple[float, float], ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.obstacle_velocity and len(self.obstacle_velocity) != len(self.obstacles):
+            raise ConfigError(
+                f"{len(self.obstacle_velocity)} obstacle velocities for "
+                f"{len(self.obstacles)} obstacles"
+            )
+
+    def velocities(self) -> list[tuple[float, float]]:
+        """One velocity per obstacle [m/s] (zeros where none is given)."""
+        return list(self.obstacle_velocity) or [(0.0, 0.0)] * len(self.obstacles)
 
 
 def _check_range(
@@ -192,6 +206,10 @@ def _assemble(
         [list(e.obstacles) + [e.obstacles[-1]] * (k - len(e.obstacles)) for e in encounters],
         dtype=f64,
     )
+    velocity = torch.tensor(
+        [e.velocities() + [e.velocities()[-1]] * (k - len(e.obstacles)) for e in encounters],
+        dtype=f64,
+    )
     force, speed = _forces_and_speeds(encounters, steady_speed, force_for_speed, vehicle)
     return ScenarioSet(
         name=name,
@@ -204,4 +222,5 @@ def _assemble(
         speed=speed,
         current=current,
         labels=tuple(e.label or f"encounter {i}" for i, e in enumerate(encounters)),
+        obstacle_velocity=velocity,
     )

@@ -8,7 +8,8 @@ The schema is documented in ``docs/encounters.md``; an example is ``conf/encount
         heading_deg: 0.0              # optional; default: the path's direction at the start
         surge_force: 200.0            # Otter, N; or `speed` in m/s (either vehicle)
         path: {type: line, origin: [1.0, -8.0], heading_deg: 0.0}
-        obstacles: [...]              # optional, replaces the default
+        obstacles: [...]              # optional, replaces the default; each obstacle may
+                                      # move: {center, radius, velocity: [v_n, v_e]} (m/s)
         current: {speed: 0.3, direction_deg: 90.0}   # optional, Otter only
 
 Every problem raises :class:`~safeguard_nn.config.build.ConfigError` with a message that starts with
@@ -49,7 +50,7 @@ ENCOUNTER_KEYS = {
     "obstacles": False,
     "current": False,
 }
-OBSTACLE_KEYS = {"center": True, "radius": True}
+OBSTACLE_KEYS = {"center": True, "radius": True, "velocity": False}
 CURRENT_KEYS = {"speed": True, "direction_deg": True}
 PATH_KEYS = {
     "line": {"type": True, "origin": True, "heading_deg": True},
@@ -166,16 +167,26 @@ def _point(src: _Source, value: Any, field: str) -> tuple[float, float]:
     return _number(src, value[0], f"{field}[0]"), _number(src, value[1], f"{field}[1]")
 
 
-def _obstacles(src: _Source, value: Any, field: str) -> list[tuple[float, float, float]]:
+_Obstacles = tuple[list[tuple[float, float, float]], list[tuple[float, float]]]
+
+
+def _obstacles(src: _Source, value: Any, field: str) -> _Obstacles:
+    """The discs (north, east, radius) at t = 0 and their velocities (v_north, v_east) [m/s]."""
     if not isinstance(value, list) or not value:
         raise src.error(field, f"must be a non-empty list of {{center, radius}}, got {value!r}")
-    out = []
+    out, velocity = [], []
     for i, item in enumerate(value):
         f = f"{field}[{i}]"
         _fields(src, item, f, OBSTACLE_KEYS)
         n, e = _point(src, item["center"], f"{f}.center")
         out.append((n, e, _positive(src, item["radius"], f"{f}.radius")))
-    return out
+        w = item.get("velocity", [0.0, 0.0])
+        if not isinstance(w, list) or len(w) != 2:
+            raise src.error(f"{f}.velocity", f"must be [v_north, v_east] in m/s, got {w!r}")
+        velocity.append(
+            (_number(src, w[0], f"{f}.velocity[0]"), _number(src, w[1], f"{f}.velocity[1]"))
+        )
+    return out, velocity
 
 
 def _path(src: _Source, value: Any, field: str) -> Path:
@@ -208,9 +219,7 @@ def _path(src: _Source, value: Any, field: str) -> Path:
     return paths.waypoints([list(p) for p in pts])
 
 
-def _encounter(
-    src: _Source, value: Any, i: int, default_obstacles: list[tuple[float, float, float]] | None
-) -> Encounter:
+def _encounter(src: _Source, value: Any, i: int, default_obstacles: _Obstacles | None) -> Encounter:
     f = f"encounters[{i}]"
     _fields(src, value, f, ENCOUNTER_KEYS)
     start = _point(src, value["start"], f"{f}.start")
@@ -228,9 +237,9 @@ def _encounter(
     speed = _positive(src, value["speed"], f"{f}.speed") if has_speed else None
     path = _path(src, value["path"], f"{f}.path")
     if "obstacles" in value:
-        obstacles = _obstacles(src, value["obstacles"], f"{f}.obstacles")
+        obstacles, velocity = _obstacles(src, value["obstacles"], f"{f}.obstacles")
     elif default_obstacles is not None:
-        obstacles = default_obstacles
+        obstacles, velocity = default_obstacles
     else:
         raise src.error(f, "has no obstacles: give `obstacles` here or at the top of the file")
     for k, (n, e, r) in enumerate(obstacles):
@@ -248,7 +257,8 @@ def _encounter(
         direction = math.radians(_number(src, cur["direction_deg"], f"{f}.current.direction_deg"))
         current = (cspeed * math.cos(direction), cspeed * math.sin(direction))
     label = f"{FilePath(src.name).stem}[{i}]"
-    return Encounter(start, path, tuple(obstacles), heading, force, speed, current, label)
+    moving = tuple(velocity) if any(w != (0.0, 0.0) for w in velocity) else ()
+    return Encounter(start, path, tuple(obstacles), heading, force, speed, current, label, moving)
 
 
 def parse_encounters(
@@ -294,8 +304,8 @@ def _warn_overlaps(encounters: Sequence[Encounter]) -> None:
             for b in range(a + 1, len(obs)):
                 if math.dist(obs[a][:2], obs[b][:2]) <= obs[a][2] + obs[b][2]:
                     log.warning(
-                        "encounters[%d]: obstacles %d and %d overlap; Theorem 2 assumes disjoint "
-                        "obstacles (merge them into one disc)",
+                        "encounters[%d]: obstacles %d and %d overlap at t = 0; Theorem 2 assumes "
+                        "disjoint obstacles (merge them into one disc)",
                         i,
                         a,
                         b,

@@ -42,18 +42,24 @@ def iteration_seed(seed: int, iteration: int) -> int:
 
 
 def _pad_obstacles(obstacles: Tensor, k: int) -> Tensor:
-    """Pad (S, K, 3) to (S, k, 3) by repeating each scenario's last obstacle (changes nothing)."""
+    """Pad (S, K, c) to (S, k, c) by repeating each scenario's last obstacle (changes nothing;
+    c = 3 for the discs, 2 for their velocities)."""
     have = obstacles.shape[1]
     if have > k:
         raise ValueError(f"a scenario has {have} obstacles, more than the {k} of the mix")
-    return torch.cat((obstacles, obstacles[:, -1:, :].expand(-1, k - have, 3)), 1)
+    return torch.cat((obstacles, obstacles[:, -1:, :].expand(-1, k - have, -1)), 1)
 
 
 def pad_set(sc: ScenarioSet, pieces: int, obstacles: int) -> ScenarioSet:
     """``sc`` with its path tables padded to ``pieces`` and its obstacles to ``obstacles``."""
     _check_pieces(sc.path, pieces)
     path = paths.concat([sc.path], pieces)
-    return replace(sc, path=path, obstacles=_pad_obstacles(sc.obstacles, obstacles))
+    return replace(
+        sc,
+        path=path,
+        obstacles=_pad_obstacles(sc.obstacles, obstacles),
+        obstacle_velocity=_pad_obstacles(sc.obstacle_velocity, obstacles),
+    )
 
 
 def _check_pieces(p: Path, pieces: int) -> None:
@@ -83,6 +89,9 @@ def concat_sets(
         path=path,
         theta0=cat("theta0"),
         obstacles=torch.cat([_pad_obstacles(s.obstacles, obstacles) for s in padded], 0),
+        obstacle_velocity=torch.cat(
+            [_pad_obstacles(s.obstacle_velocity, obstacles) for s in padded], 0
+        ),
         surge_force=cat("surge_force"),
         speed=cat("speed"),
         current=cat("current"),

@@ -18,6 +18,13 @@ encounter, with U(a, b) uniform:
 - **current** (Otter only, if ``current_speed_max > 0``): speed U(0, current_speed_max) m/s
   flowing towards U(−180°, 180°).
 
+- **moving obstacles** (``moving_share`` > 0): each obstacle moves with probability
+  ``moving_share``, at a speed U(``moving_speed_mps``) towards U(−180°, 180°). Its disc above
+  is where it *meets* the vehicle: the centre at t = 0 is that point minus t_m·w, with
+  t_m = θ_o / speed the time the vehicle needs to reach θ_o, so the encounter happens (head-on,
+  crossing or overtaking, whatever the draw). With ``moving_share`` = 0 no extra number is
+  drawn: the static sets are those of earlier versions.
+
 Draws whose start is closer than ``min_gap_m`` (default 2 m) to an obstacle, or whose obstacles
 are closer than 2 m to each other, are rejected and redrawn (the redraws come from the same
 generator). The defaults are ``scenario=random_encounters`` (the safety report's set, which
@@ -30,6 +37,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import torch
 from torch import Tensor
@@ -40,7 +48,7 @@ from safeguard_nn.geometry.paths import Path
 from safeguard_nn.scenarios.encounter_set import Encounter, encounter_scenario_set
 from safeguard_nn.scenarios.sets import ScenarioSet
 
-__all__ = ["MIN_GAP_M", "random_encounter_set", "random_encounters"]
+__all__ = ["MIN_GAP_M", "MovingDraw", "random_encounter_set", "random_encounters"]
 
 #: Minimum clearance of the start from every obstacle and between two obstacles [m].
 MIN_GAP_M = 2.0
@@ -89,11 +97,34 @@ def _frame(path: Path, theta: float) -> tuple[Tensor, Tensor]:
     return p[0], torch.stack((-t[0, 1], t[0, 0]))
 
 
+@dataclass(frozen=True)
+class MovingDraw:
+    """Share of moving obstacles and their speed range (module docstring)."""
+
+    share: float = 0.0
+    speed_mps: tuple[float, float] = (0.3, 1.5)
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.share) and 0.0 <= self.share <= 1.0):
+            raise ConfigError(f"scenario.moving_share must be in [0, 1], got {self.share}")
+        lo, hi = self.speed_mps
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 <= lo <= hi):
+            raise ConfigError(
+                f"scenario.moving_speed_mps must be [lo, hi] with 0 <= lo <= hi, got {[lo, hi]}"
+            )
+
+
 def _draw_encounter(
-    d: _Draw, current_speed_max: float, label: str, max_obstacles: int, min_gap_m: float
+    d: _Draw,
+    current_speed_max: float,
+    label: str,
+    max_obstacles: int,
+    min_gap_m: float,
+    moving: MovingDraw,
 ) -> Encounter | None:
     path = _random_path(d)
     obstacles: list[tuple[float, float, float]] = []
+    meeting: list[tuple[float, float, float]] = []  # (θ_o, speed, direction) of movers
     theta = d.uniform(25.0, 50.0)
     for j in range(d.integer(1, max_obstacles)):
         if j:
@@ -102,6 +133,10 @@ def _draw_encounter(
         point, normal = _frame(path, theta)
         c = point + d.uniform(-0.5, 0.5) * r * normal
         obstacles.append((float(c[0]), float(c[1]), r))
+        if moving.share > 0:
+            moves = d.uniform(0.0, 1.0) < moving.share
+            u, chi = d.uniform(*moving.speed_mps), d.uniform(-math.pi, math.pi)
+            meeting.append((theta, u, chi) if moves else (theta, 0.0, 0.0))
     p0, n0 = _frame(path, 0.0)
     start_t = p0 + d.uniform(-5.0, 5.0) * n0
     start = (float(start_t[0]), float(start_t[1]))
@@ -113,13 +148,20 @@ def _draw_encounter(
     if current_speed_max > 0:
         cs, cd = d.uniform(0.0, current_speed_max), d.uniform(-math.pi, math.pi)
         current = (cs * math.cos(cd), cs * math.sin(cd))
+    velocity: tuple[tuple[float, float], ...] = ()
+    if meeting:
+        velocity = tuple((u * math.cos(chi), u * math.sin(chi)) for _, u, chi in meeting)
+        obstacles = [
+            (n - th / speed * w[0], e - th / speed * w[1], r)
+            for (n, e, r), (th, _, _), w in zip(obstacles, meeting, velocity, strict=True)
+        ]
     if any(math.dist(start, o[:2]) - o[2] < min_gap_m for o in obstacles):
         return None
     for i, (n1, e1, r1) in enumerate(obstacles):
         for n2, e2, r2 in obstacles[i + 1 :]:
             if math.dist((n1, e1), (n2, e2)) - r1 - r2 < MIN_GAP_M:
                 return None
-    return Encounter(start, path, tuple(obstacles), heading, None, speed, current, label)
+    return Encounter(start, path, tuple(obstacles), heading, None, speed, current, label, velocity)
 
 
 def random_encounters(
@@ -128,6 +170,7 @@ def random_encounters(
     current_speed_max: float = 0.0,
     max_obstacles: int = 2,
     min_gap_m: float = MIN_GAP_M,
+    moving: MovingDraw | None = None,
 ) -> list[Encounter]:
     """``count`` random encounters drawn as described in the module docstring.
 
@@ -148,7 +191,12 @@ def random_encounters(
     for i in range(int(count)):
         for _ in range(_MAX_TRIES):
             enc = _draw_encounter(
-                d, current_speed_max, f"random[{i}]", int(max_obstacles), float(min_gap_m)
+                d,
+                current_speed_max,
+                f"random[{i}]",
+                int(max_obstacles),
+                float(min_gap_m),
+                moving if moving is not None else MovingDraw(),
             )
             if enc is not None:
                 out.append(enc)
@@ -167,6 +215,7 @@ def random_encounter_set(
     vehicle: str = "otter",
     max_obstacles: int = 2,
     min_gap_m: float = MIN_GAP_M,
+    moving: MovingDraw | None = None,
 ) -> ScenarioSet:
     """The :class:`ScenarioSet` of :func:`random_encounters` (forces from the Otter's steady
     state, see :func:`~safeguard_nn.scenarios.encounter_set.encounter_scenario_set`).
@@ -179,7 +228,8 @@ def random_encounter_set(
             f"scenario.current_speed_max={current_speed_max:g} needs vehicle=otter "
             f"(the unicycle has no current), got vehicle.name={vehicle!r}"
         )
-    encounters = random_encounters(count, seed, current_speed_max, max_obstacles, min_gap_m)
-    return encounter_scenario_set(
-        encounters, f"random_encounters_{count}_seed{seed}", steady_speed, force_for_speed, vehicle
-    )
+    encounters = random_encounters(count, seed, current_speed_max, max_obstacles, min_gap_m, moving)
+    name = f"random_encounters_{count}_seed{seed}"
+    if moving is not None and moving.share > 0:
+        name += f"_moving{moving.share:g}"
+    return encounter_scenario_set(encounters, name, steady_speed, force_for_speed, vehicle)

@@ -20,6 +20,7 @@ import torch
 from torch import Tensor
 
 from safeguard_nn.geometry import paths
+from safeguard_nn.geometry.obstacles import clearance
 from safeguard_nn.geometry.paths import Path
 
 __all__ = [
@@ -54,6 +55,9 @@ class ScenarioSet:
         speed: (S,) speed over ground for the unicycle [m/s].
         current: (S, 2) constant ocean-current velocity in NED [m/s] (Otter only).
         labels: one human-readable label per scenario.
+        obstacle_velocity: (S, K, 2) constant NED velocity of each obstacle [m/s]: obstacle k's
+            centre at time t is ``obstacles[:, k, :2] + t·obstacle_velocity[:, k]`` (the rows of
+            ``obstacles`` are the discs at t = 0). None (the default) is stored as zeros.
     """
 
     name: str
@@ -66,6 +70,34 @@ class ScenarioSet:
     speed: Tensor
     current: Tensor
     labels: tuple[str, ...]
+    obstacle_velocity: Tensor = None  # type: ignore[assignment]  # None: static, filled below
+
+    def __post_init__(self) -> None:
+        if self.obstacle_velocity is None:
+            zeros = torch.zeros(*self.obstacles.shape[:-1], 2, dtype=self.obstacles.dtype)
+            object.__setattr__(self, "obstacle_velocity", zeros)
+        elif tuple(self.obstacle_velocity.shape) != (*self.obstacles.shape[:-1], 2):
+            raise ValueError(
+                f"obstacle_velocity has shape {tuple(self.obstacle_velocity.shape)}, expected "
+                f"{(*self.obstacles.shape[:-1], 2)}"
+            )
+
+    @property
+    def moving(self) -> bool:
+        """Whether any obstacle of the set moves (a non-zero velocity)."""
+        return bool((self.obstacle_velocity != 0).any())
+
+    @property
+    def velocity_if_moving(self) -> Tensor | None:
+        """``obstacle_velocity`` when an obstacle moves, else None (static discs)."""
+        return self.obstacle_velocity if self.moving else None
+
+    def clearance(self, p: Tensor, t: Tensor) -> Tensor:
+        """Clearance (N, S) [m] of positions p (N, S, 2) at times t (N,) [s] to this set's
+        obstacles (moving ones at their positions at t; true radii):
+        :func:`safeguard_nn.geometry.obstacles.clearance`."""
+        w = self.velocity_if_moving
+        return clearance(p, self.obstacles.to(p.dtype), None if w is None else w.to(p.dtype), t)
 
     def __len__(self) -> int:
         return int(self.start.shape[0])
@@ -82,6 +114,7 @@ class ScenarioSet:
             path=Path(p.start[i], p.origin[i], p.heading[i], p.curvature[i]),
             theta0=self.theta0[i],
             obstacles=self.obstacles[i],
+            obstacle_velocity=self.obstacle_velocity[i],
             surge_force=self.surge_force[i],
             speed=self.speed[i],
             current=self.current[i],
@@ -97,6 +130,7 @@ class ScenarioSet:
             path=self.path.to(dtype),
             theta0=self.theta0.to(dtype),
             obstacles=self.obstacles.to(dtype),
+            obstacle_velocity=self.obstacle_velocity.to(dtype),
             surge_force=self.surge_force.to(dtype),
             speed=self.speed.to(dtype),
             current=self.current.to(dtype),

@@ -18,7 +18,9 @@ The family is tried in that order, each stage only on the encounters still undec
 proves avoidability; its absence means *no manoeuvre of the family* avoids, which is exact for
 the extreme cases (the fastest turn to either side enters a large obstacle straight ahead:
 tests/test_avoidability.py) and otherwise a conservative verdict: metrics and the safety report
-list those encounters as unavoidable, never drop them. docs/otter_safety.md.
+list those encounters as unavoidable, never drop them. docs/otter_safety.md. Moving obstacles
+(``obstacle_velocity``) are checked at their positions at each time (docs/moving_obstacles.md);
+the family has no braking and no waiting, so against a fast pursuer it is conservative too.
 """
 
 from __future__ import annotations
@@ -102,12 +104,20 @@ class _Manoeuvre(nn.Module):
         return torch.cat((xo_dot, act_dot, integral_dot.unsqueeze(-1)), dim=-1)
 
 
-def _run(system: nn.Module, x0: Tensor, duration: float, step_s: float) -> Tensor:
-    """States (N, M, 14 + n_a) on the step grid of [0, duration] (at least the two ends)."""
+def _run(system: nn.Module, x0: Tensor, duration: float, step_s: float) -> tuple[Tensor, Tensor]:
+    """Times (N,) and states (N, M, 14 + n_a) on the step grid of [0, duration] (at least the
+    two ends)."""
     n = max(1, math.ceil(duration / step_s - 1e-9))
     t = torch.linspace(0.0, n * step_s, n + 1, dtype=x0.dtype)
     with torch.no_grad():
-        return odeint(system, x0, t, method="rk4", options={"step_size": step_s})
+        return t, odeint(system, x0, t, method="rk4", options={"step_size": step_s})
+
+
+def _clearance(t: Tensor, xs: Tensor, obstacles: Tensor, velocity: Tensor | None, m: int) -> Tensor:
+    """Minimum over time of the clearance (M·S,) of states xs (N, M·S, n) at times t (N,) [s]
+    to the obstacles tiled m times (moving ones at their positions at t)."""
+    w = None if velocity is None else _tile(velocity, m)
+    return clearance(xs[..., OtterState.NE], _tile(obstacles, m), w, t).min(dim=0).values
 
 
 def _tile(x: Tensor, m: int) -> Tensor:
@@ -169,8 +179,9 @@ def avoidability(
     loop = _Manoeuvre(
         plant, autopilot, _tile(sc.surge_force, m), None if cur is None else _tile(cur, m), side
     )
-    xs = _run(loop, _tile(x0, m), horizon_s, step_s)
-    c = clearance(xs[..., OtterState.NE], _tile(sc.obstacles, m)).min(dim=0).values
+    moving = sc.velocity_if_moving
+    ts, xs = _run(loop, _tile(x0, m), horizon_s, step_s)
+    c = _clearance(ts, xs, sc.obstacles, moving, m)
     offer(torch.arange(s), c.view(m, s), [f"loiter {names[v]}" for v in sides])
 
     # stage 2: turn for T1, then hold the course reached
@@ -182,7 +193,9 @@ def avoidability(
         sub_x0, sub_u1 = x0[idx], sc.surge_force[idx]
         sub_cur = None if cur is None else cur[idx]
         sub_obs = sc.obstacles[idx]
+        sub_w = None if moving is None else moving[idx]
         labels: list[str] = []
+        t_hold = 0.0
         if t1 > 0:
             side = torch.tensor(sides, dtype=x0.dtype).repeat_interleave(n)
             turn = _Manoeuvre(
@@ -192,9 +205,9 @@ def avoidability(
                 None if sub_cur is None else _tile(sub_cur, m),
                 side,
             )
-            xs1 = _run(turn, _tile(sub_x0, m), t1, step_s)
-            c1 = clearance(xs1[..., OtterState.NE], _tile(sub_obs, m)).min(dim=0).values
-            start = xs1[-1]
+            ts1, xs1 = _run(turn, _tile(sub_x0, m), t1, step_s)
+            c1 = _clearance(ts1, xs1, sub_obs, sub_w, m)
+            start, t_hold = xs1[-1], float(ts1[-1])
             labels = [f"turn {names[v]} {t1:g} s, hold" for v in sides]
             reps = m
         else:
@@ -213,7 +226,7 @@ def avoidability(
             None if sub_cur is None else _tile(sub_cur, reps),
             hold=hold,
         )
-        xs2 = _run(keep, start, horizon_s - t1, step_s)
-        c2 = clearance(xs2[..., OtterState.NE], _tile(sub_obs, reps)).min(dim=0).values
+        ts2, xs2 = _run(keep, start, horizon_s - t_hold, step_s)
+        c2 = _clearance(ts2 + t_hold, xs2, sub_obs, sub_w, reps)
         offer(idx, torch.minimum(c1, c2).view(reps, n), labels)
     return Avoidability(~entered(best), best, tuple(witness))

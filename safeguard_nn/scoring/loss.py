@@ -83,14 +83,17 @@ class LossBreakdown:
 
 
 def closed_loop_loss(
-    traj: Trajectory, weights: LossWeights, obstacles: Tensor | None = None
+    traj: Trajectory,
+    weights: LossWeights,
+    obstacles: Tensor | None = None,
+    obstacle_velocity: Tensor | None = None,
 ) -> LossBreakdown:
     """Evaluate (25)–(28) on a batch of trajectories (samples k = 1 … N−1, as in eq. 25).
 
     Where the vehicle is outside the nominal set 𝒩 (eq. 19) it pays c₁ε₂² and, if
     |ω| ≥ c₃, c₂(|ω| − c₃)²; inside 𝒩 it pays nothing. With ``obstacles`` (S, K, 3) (true
     radii) and ``weights.c_entry > 0`` every sample inside an obstacle also pays
-    c_entry·depth².
+    c_entry·depth²; ``obstacle_velocity`` (S, K, 2) moves the discs (centre + t·velocity).
     """
     evasive = ~traj.nominal[1:]
     eps2 = traj.eps[1:, :, 1]
@@ -104,7 +107,9 @@ def closed_loop_loss(
     turn = l2.sum(dim=0)
     entry = torch.zeros_like(cross)
     if obstacles is not None and weights.c_entry > 0:
-        depth = torch.clamp(-clearance(traj.p[1:], obstacles.to(traj.p.dtype)), min=0.0)
+        w = None if obstacle_velocity is None else obstacle_velocity.to(traj.p.dtype)
+        c = clearance(traj.p[1:], obstacles.to(traj.p.dtype), w, traj.t[1:])
+        depth = torch.clamp(-c, min=0.0)
         entry = weights.c_entry * (depth * depth).sum(dim=0)
     per = cross + turn + entry
     n = max(evasive.numel(), 1)
@@ -129,4 +134,5 @@ def evaluate_loss(setup: SimulationSetup, weights: LossWeights) -> tuple[Traject
     own on those fields use :func:`run_setup`.
     """
     traj = run_setup(setup, constant_guidance=True)
-    return traj, closed_loop_loss(traj, weights, setup.scenarios.obstacles)
+    sc = setup.scenarios
+    return traj, closed_loop_loss(traj, weights, sc.obstacles, sc.velocity_if_moving)

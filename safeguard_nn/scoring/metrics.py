@@ -6,8 +6,9 @@ stores in ``trajectories.npz`` (shapes (S, N, ...), float64), so that anyone can
 
 Definitions (t_k, k = 0 … N−1, evenly spaced by Δt = (t_{N−1} − t_0)/(N − 1)):
 
-- ``min_clearance_m``: min over k and obstacles of |p_k − p_o| − r with the *true* radius r
-  (no guidance margin); negative = inside an obstacle. ``entered``: below
+- ``min_clearance_m``: min over k and obstacles of |p_k − p_o(t_k)| − r with the *true* radius
+  r (no guidance margin) and the obstacle's centre at t_k, p_o(t_k) = ``obstacles`` +
+  t_k·``obstacle_velocity`` (moving obstacles); negative = inside an obstacle. ``entered``: below
   −``ENTRY_TOLERANCE_M`` (1 µm, :func:`safeguard_nn.geometry.obstacles.entered`).
 - ``max_barrier_m``: max over k of B (the barrier of the most critical obstacle with the
   guidance radius r + margin); > 0 means the guidance's safe set was left.
@@ -21,6 +22,9 @@ Definitions (t_k, k = 0 … N−1, evenly spaced by Δt = (t_{N−1} − t_0)/(N
 - ``max_abs_turn_rate_deg_s``: max over k of |ω| in °/s (Otter: yaw rate r; unicycle: the
   course rate by central differences).
 - ``path_length_m``: Σ_k |p_{k+1} − p_k|, the length of the sampled polyline.
+- ``infeasible_time_s`` (moving obstacles only): (samples where no course met κ's threshold)
+  × Δt — where the existence condition of docs/moving_obstacles.md failed and the law took
+  the course of fastest separation; ``no_solution``: whether that happened at all.
 - ``loss``: the loss (25)–(27) per scenario (``total``, ``cross_track``, ``turn_rate``,
   ``entry``) by :func:`safeguard_nn.scoring.loss.closed_loop_loss` (samples k ≥ 1, as in eq. 25).
 """
@@ -74,10 +78,18 @@ def sample_spacing_s(t: Array) -> float:
     return float((t[-1] - t[0]) / (t.shape[0] - 1)) if t.shape[0] > 1 else 0.0
 
 
-def min_clearance_m(p: Array, obstacles: Array) -> Array:
-    """min over time and obstacles of |p − p_o| − r [m], (S,); p (S, N, 2), obstacles (S, K, 3)."""
+def min_clearance_m(
+    p: Array, obstacles: Array, velocity: Array | None = None, t: Array | None = None
+) -> Array:
+    """min over time and obstacles of |p − p_o(t)| − r [m], (S,); p (S, N, 2), obstacles
+    (S, K, 3) at t = 0, velocity (S, K, 2) [m/s] (None: static) at the output times t (N,)."""
     pt = torch.from_numpy(np.ascontiguousarray(p.transpose(1, 0, 2)))
-    c = clearance(pt, torch.from_numpy(obstacles).to(pt.dtype))
+    obs = torch.from_numpy(obstacles).to(pt.dtype)
+    if velocity is None or not np.any(velocity):
+        return clearance(pt, obs).min(dim=0).values.numpy()
+    assert t is not None
+    w = torch.from_numpy(np.asarray(velocity)).to(pt.dtype)
+    c = clearance(pt, obs, w, torch.from_numpy(np.asarray(t)).to(pt.dtype))
     return c.min(dim=0).values.numpy()
 
 
@@ -145,7 +157,13 @@ def loss_parts(arrays: Mapping[str, Array], weights: LossWeights) -> dict[str, A
         turn_rate=omega,
         speed=zeros,
     )
-    lb = closed_loop_loss(traj, weights, torch.from_numpy(np.asarray(arrays["obstacles"])))
+    w = arrays.get("obstacle_velocity")
+    lb = closed_loop_loss(
+        traj,
+        weights,
+        torch.from_numpy(np.asarray(arrays["obstacles"])),
+        None if w is None or not np.any(w) else torch.from_numpy(np.asarray(w)),
+    )
     return {
         "total": lb.per_scenario.numpy(),
         "cross_track": lb.cross_track.numpy(),
@@ -168,7 +186,7 @@ def scenario_metrics(arrays: Mapping[str, Array], weights: LossWeights) -> list[
         weights: the loss weights of (25)–(27).
     """
     t, p, nominal, eps = arrays["t"], arrays["p"], arrays["nominal"].astype(bool), arrays["eps"]
-    clear = min_clearance_m(p, arrays["obstacles"])
+    clear = min_clearance_m(p, arrays["obstacles"], arrays.get("obstacle_velocity"), t)
     columns = {
         "min_clearance_m": clear,
         "max_barrier_m": arrays["B"].max(axis=1),
@@ -187,6 +205,10 @@ def scenario_metrics(arrays: Mapping[str, Array], weights: LossWeights) -> list[
             "entered": bool(entered(clear[s : s + 1])[0]),
         }
         row.update({k: _value(v[s]) for k, v in columns.items()})
+        if "infeasible" in arrays:
+            bad = np.asarray(arrays["infeasible"][s], dtype=bool)
+            row["no_solution"] = bool(bad.any())
+            row["infeasible_time_s"] = float(bad.sum() * sample_spacing_s(t))
         row["loss"] = {k: _value(loss[k][s]) for k in LOSS_PARTS}
         rows.append(row)
     return rows
@@ -220,6 +242,7 @@ def summarize(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         "entered_count": sum(bool(r["entered"]) for r in rows),
         "evasive_count": sum((r["evasive_time_s"] or 0.0) > 0 for r in rows),
         "returned_count": sum(r["return_time_s"] is not None for r in rows),
+        "no_solution_count": sum(bool(r.get("no_solution", False)) for r in rows),
         "loss_sum": {
             k: (
                 None

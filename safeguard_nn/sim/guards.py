@@ -32,7 +32,7 @@ import torch
 from torch import Tensor
 
 from safeguard_nn.errors import SimulationError
-from safeguard_nn.geometry.obstacles import clearance, entered
+from safeguard_nn.geometry.obstacles import discs_at, entered
 from safeguard_nn.vehicles.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
@@ -151,6 +151,7 @@ def check_trajectory(
     vehicle: str = "otter",
     *,
     seen: set[str] | None = None,
+    obstacle_velocity: Tensor | None = None,
 ) -> list[GuardFinding]:
     """Run every guard on a simulated trajectory (time-first tensors (N, S, ...)).
 
@@ -161,6 +162,8 @@ def check_trajectory(
         vehicle: ``"otter"`` (the quaternion is checked) or ``"unicycle"``.
         seen: warning kinds already logged at WARNING level in this run; a kind in it is
             logged at DEBUG level (training passes one set for all iterations). Updated.
+        obstacle_velocity: (S, K, 2) velocities of moving obstacles [m/s] (the discs of
+            ``obstacles`` at t = 0), or None.
 
     Returns:
         The warnings (entered obstacles, low speeds), each also logged as one line per kind.
@@ -186,7 +189,8 @@ def check_trajectory(
         )
     findings: list[GuardFinding] = []
     if obstacles is not None and obstacles.numel():
-        obs = obstacles.to(traj.p.dtype)
+        w = None if obstacle_velocity is None else obstacle_velocity.to(traj.p.dtype)
+        obs = discs_at(obstacles.to(traj.p.dtype), w, t)  # (N, S, K, 3) when moving
         dist = (traj.p.unsqueeze(-2) - obs[..., :2]).norm(dim=-1)  # (N, S, K)
         radius = obs[..., 2].expand_as(dist)
         ratio = (dist / radius).min(dim=-1).values
@@ -198,7 +202,7 @@ def check_trajectory(
             labels,
             "); the safeguard direction is undefined there",
         )
-        depth = -clearance(traj.p, obs)  # (N, S): how far inside the nearest obstacle [m]
+        depth = -(dist - radius).min(dim=-1).values  # (N, S): depth inside the nearest [m]
         findings += [
             GuardFinding("entered", s, _label(labels, s), when, v)
             for s, when, v in _samples(t, entered(-depth), depth)

@@ -87,10 +87,14 @@ def apply_current(setup: SimulationSetup, current: Tensor) -> None:
     setup.scenarios = replace(setup.scenarios, current=old.clone())
 
 
-def apply_scenarios(setup: SimulationSetup, sc: ScenarioSet, x0: Tensor) -> None:
+def apply_scenarios(
+    setup: SimulationSetup, sc: ScenarioSet, x0: Tensor, obstacle_side: Tensor | None = None
+) -> None:
     """Put a scenario set of the same shapes into ``setup`` in place, with its initial state x0.
 
-    Copies the path tables, obstacles, surge forces (Otter) or speeds (unicycle) and currents
+    Copies the path tables, obstacles (and their velocities, and the COLREG sides
+    ``obstacle_side`` (S, K) of the new set where the closed loop has them), surge forces (Otter)
+    or speeds (unicycle) and currents
     into the tensors the closed loop already holds, and x0 into ``setup.x0``: tensor identities,
     shapes and dtypes stay, so neither ``torch.compile`` nor the fused engine re-traces (the
     training mix, :func:`safeguard_nn.config.schedule.redraw`).
@@ -109,6 +113,15 @@ def apply_scenarios(setup: SimulationSetup, sc: ScenarioSet, x0: Tensor) -> None
         ("obstacles", _tensor(system, "obstacles"), sc.obstacles),
         ("x0", setup.x0, x0),
     ]
+    if isinstance(getattr(system, "obstacle_velocity", None), Tensor):
+        velocity = _tensor(system, "obstacle_velocity")
+        pairs.append(("obstacle_velocity", velocity, sc.obstacle_velocity))
+        if isinstance(getattr(system, "obstacle_side", None), Tensor):
+            if obstacle_side is None:
+                raise ValueError("the closed loop has COLREG sides: pass those of the new set")
+            pairs.append(("obstacle_side", _tensor(system, "obstacle_side"), obstacle_side))
+    elif sc.moving:
+        raise ValueError("the set has moving obstacles, the closed loop was built without")
     if hasattr(system, "surge_force"):
         pairs.append(("surge_force", _tensor(system, "surge_force"), sc.surge_force))
     if isinstance(getattr(system, "speed", None), Tensor):

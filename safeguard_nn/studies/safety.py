@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 from safeguard_nn.config.build import build_loss_weights, build_setup
 from safeguard_nn.config.replace import replace_paths
 from safeguard_nn.config.schema import RunConfig
-from safeguard_nn.geometry.obstacles import clearance, entered
+from safeguard_nn.geometry.obstacles import entered
 from safeguard_nn.geometry.plane import angle, ssa
 from safeguard_nn.saturation.laws import Saturation
 from safeguard_nn.scenarios.sets import ScenarioSet
@@ -82,6 +82,8 @@ class ClearanceResult:
             always 0 for the unicycle.
         loss: the total loss (25)–(28) of each scenario on the report's sample grid
             (``loss`` group of the config, true radii for the entry term).
+        no_solution: (moving obstacles) whether, at some sample, no course met κ's threshold
+            (the existence condition failed, docs/moving_obstacles.md); None for static sets.
     """
 
     min_clearance_m: FloatArray
@@ -90,6 +92,7 @@ class ClearanceResult:
     wall_s: float = 0.0
     course_error_rad: FloatArray | None = None
     loss: FloatArray | None = None
+    no_solution: NDArray[np.bool_] | None = None
 
     @property
     def entries(self) -> int:
@@ -151,6 +154,7 @@ def simulate_clearance(
     passed = np.empty(n, dtype=bool)
     course_error = np.zeros(n)
     loss = np.zeros(n)
+    no_solution: NDArray[np.bool_] | None = None
     weights = build_loss_weights(cfg)
     beyond = obstacle_progress(scenarios).numpy()
     for lo in range(0, n, max(1, int(chunk))):
@@ -159,18 +163,24 @@ def simulate_clearance(
         setup = build_setup(cfg, scenarios=sub, saturation=saturation)
         with torch.no_grad():
             traj = run_setup(setup)
-        c = clearance(traj.p.detach().to(torch.float64), sub.obstacles.to(torch.float64))
+        c = sub.clearance(traj.p.detach().to(torch.float64), traj.t.detach().to(torch.float64))
         err = ssa(traj.course.detach() - angle(traj.course_cmd.detach())).abs()
         near = torch.where(c < near_m, err.to(torch.float64), 0.0)
         course_error[idx] = near.amax(dim=0).numpy()
-        per = closed_loop_loss(traj, weights, sub.obstacles.to(traj.p.dtype)).per_scenario
+        w = sub.velocity_if_moving
+        per = closed_loop_loss(traj, weights, sub.obstacles.to(traj.p.dtype), w).per_scenario
         loss[idx] = per.detach().to(torch.float64).numpy()
         k = c.argmin(dim=0)
         clear[idx] = c.min(dim=0).values.numpy()
         when[idx] = traj.t.detach().to(torch.float64).numpy()[k.numpy()]
         passed[idx] = traj.theta[-1].detach().to(torch.float64).numpy() >= beyond[idx]
+        if "infeasible" in traj.diagnostics:
+            if no_solution is None:
+                no_solution = np.zeros(n, dtype=bool)
+            no_solution[idx] = traj.diagnostics["infeasible"].any(dim=0).numpy()
         log.debug("chunk %d-%d: min clearance %.3g m", lo, idx[-1], float(clear[idx].min()))
-    return ClearanceResult(clear, when, passed, time.perf_counter() - t0, course_error, loss)
+    wall = time.perf_counter() - t0
+    return ClearanceResult(clear, when, passed, wall, course_error, loss, no_solution)
 
 
 def histogram(

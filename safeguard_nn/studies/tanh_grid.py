@@ -22,7 +22,7 @@ import torch
 from safeguard_nn.config.build import build_loss_weights, build_setup, tanh_saturation
 from safeguard_nn.config.composition import CONF_DIR, compose, to_typed
 from safeguard_nn.config.schema import RunConfig
-from safeguard_nn.geometry.obstacles import entered, min_clearance
+from safeguard_nn.geometry.obstacles import entered
 from safeguard_nn.saturation.checkpoint import load_saturation
 from safeguard_nn.saturation.laws import Saturation
 from safeguard_nn.scoring.loss import evaluate_loss
@@ -37,7 +37,7 @@ def score(cfg: RunConfig, saturation: Saturation) -> dict[str, float]:
     setup = build_setup(cfg, saturation=saturation.to(torch.float64))
     with torch.no_grad():
         traj, lb = evaluate_loss(setup, build_loss_weights(cfg))
-    clear = min_clearance(traj.p, setup.scenarios.obstacles)
+    clear = setup.scenarios.clearance(traj.p, traj.t).min(dim=0).values
     return {
         "loss_total": float(lb.total),
         "loss_cross_track": float(lb.cross_track.sum()),

@@ -25,7 +25,7 @@ from safeguard_nn.config.schedule import redraw, scenario_schedule
 from safeguard_nn.config.schema import TrainConfig
 from safeguard_nn.config.validate import validate_config
 from safeguard_nn.errors import CheckpointError, ConfigError, SimulationError, TrainingError
-from safeguard_nn.geometry.obstacles import entered, min_clearance
+from safeguard_nn.geometry.obstacles import entered
 from safeguard_nn.saturation.checkpoint import (
     FORMAT,
     load_checkpoint,
@@ -182,7 +182,16 @@ def train(cfg: TrainConfig, run_dir: str | Path) -> TrainResult:
                 redraw(setup, schedule.draw(it))
             guard_args = (setup.scenarios.obstacles, setup.scenarios.labels, str(cfg.vehicle.name))
             traj, lb = evaluate_loss(setup, weights)
-            _guard(it, run_dir, check_trajectory, traj, *guard_args, seen=seen)
+            moving = setup.scenarios.velocity_if_moving
+            _guard(
+                it,
+                run_dir,
+                check_trajectory,
+                traj,
+                *guard_args,
+                seen=seen,
+                obstacle_velocity=moving,
+            )
             if not bool(torch.isfinite(lb.total)):
                 raise TrainingError(
                     f"non-finite loss at iteration {it}: {_locate_nonfinite(traj)}; "
@@ -201,7 +210,7 @@ def train(cfg: TrainConfig, run_dir: str | Path) -> TrainResult:
             evaluated = {k: v.detach().clone() for k, v in sat.state_dict().items()}
             stepped = True
             optimizer.step()
-            clear = min_clearance(traj.p.detach(), setup.scenarios.obstacles)
+            clear = setup.scenarios.clearance(traj.p.detach(), traj.t).min(dim=0).values
             metrics = {
                 "loss/total": float(lb.total.detach()),
                 "loss/cross_track": float(lb.cross_track.detach().sum()),

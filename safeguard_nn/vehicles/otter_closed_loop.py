@@ -3,9 +3,12 @@
 ONE torchdiffeq ODE function over the state
 
     x = (Otter state (13): north, east, down [m], q (4), ν (6) | θ [m] | autopilot integral
-         | actuator states: none, or the shaft speeds n₁, n₂ [rad/s] with propellers)
+         | actuator states: none, or the shaft speeds n₁, n₂ [rad/s] with propellers
+         | with moving obstacles: the clock t [s], ṫ = 1)
 
-batched over S scenarios (shape (..., S, 15 + n_a)); slice names in :class:`OtterLoopState`.
+batched over S scenarios (shape (..., S, 15 + n_a [+ 1])); slice names in
+:class:`OtterLoopState`. The clock keeps the closed loop autonomous (as the fused engine needs)
+while the obstacles move.
 The commanded (u₁, u₆) reach the hull through the actuators
 (:mod:`safeguard_nn.vehicles.otter.actuators`): directly, or through the allocation and the
 propellers, whose *delivered* (X, N) the trajectory records as its inputs.
@@ -44,7 +47,16 @@ class OtterLoopState:
     THETA = OtterState.SIZE
     INTEGRAL = OtterState.SIZE + 1
     SIZE = OtterState.SIZE + 2  #: without actuator states (generalised forces)
-    ACTUATORS = slice(OtterState.SIZE + 2, None)  #: actuator states (shaft speeds), may be empty
+
+    @staticmethod
+    def actuators(n_states: int) -> slice:
+        """The actuator states of a loop with ``n_states`` of them (before any clock)."""
+        return slice(OtterLoopState.SIZE, OtterLoopState.SIZE + n_states)
+
+    @staticmethod
+    def clock(n_states: int) -> int:
+        """Index of the clock (moving obstacles only): after ``n_states`` actuator states."""
+        return OtterLoopState.SIZE + n_states
 
 
 class OtterClosedLoop(nn.Module):
@@ -60,6 +72,9 @@ class OtterClosedLoop(nn.Module):
         guidance: Δ, μ and the guidance margin.
         current: constant ocean current, NED velocity [m/s], (S, 2), or None.
         actuators: how (u₁, u₆) reach the hull; default generalised forces (the paper's).
+        obstacle_velocity: (S, K, 2) constant obstacle velocities [m/s] (the obstacles are
+            then the discs at t = 0, and the state carries the clock), or None (static).
+        obstacle_side: (S, K) side of κ per obstacle for ``guidance.side=colreg``.
     """
 
     def __init__(
@@ -73,6 +88,8 @@ class OtterClosedLoop(nn.Module):
         guidance: GuidanceParameters | None = None,
         current: Tensor | None = None,
         actuators: Actuators | None = None,
+        obstacle_velocity: Tensor | None = None,
+        obstacle_side: Tensor | None = None,
     ) -> None:
         super().__init__()
         self.otter = otter
@@ -85,6 +102,15 @@ class OtterClosedLoop(nn.Module):
         self.register_buffer("surge_force", torch.as_tensor(surge_force).clone())
         self.current = current
         self.actuators = actuators if actuators is not None else GeneralizedForces()
+        self.obstacle_velocity = obstacle_velocity
+        self.obstacle_side = obstacle_side
+        self._act = OtterLoopState.actuators(self.actuators.n_states)
+        self._clock = OtterLoopState.clock(self.actuators.n_states)
+
+    @property
+    def moving(self) -> bool:
+        """Whether the obstacles move (the state then carries the clock)."""
+        return self.obstacle_velocity is not None
 
     def _parts(self, x: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
         xo = x[..., OtterLoopState.OTTER]
@@ -100,8 +126,23 @@ class OtterClosedLoop(nn.Module):
         p = xo[..., OtterState.NE]
         v = safe_norm(vel_ned)
         obs = None if self.obstacles is None else self.obstacles.to(x.dtype)
+        w, clock = None, None
+        if self.obstacle_velocity is not None:
+            w, clock = self.obstacle_velocity.to(x.dtype), x[..., self._clock]
+        side = None if self.obstacle_side is None else self.obstacle_side.to(x.dtype)
         return safe_guidance(
-            self.path, obs, self.saturation, self.params, p, theta, v, heading, nu[..., 0:2]
+            self.path,
+            obs,
+            self.saturation,
+            self.params,
+            p,
+            theta,
+            v,
+            heading,
+            nu[..., 0:2],
+            w,
+            clock,
+            side,
         )
 
     def _inputs(self, x: Tensor, g: SafeGuidance) -> tuple[Tensor, Tensor, Tensor, Tensor]:
@@ -112,7 +153,7 @@ class OtterClosedLoop(nn.Module):
             g.course, xo, x[..., OtterLoopState.INTEGRAL], current
         )
         u1 = self.surge_force.to(x.dtype).expand_as(u6)
-        tau, act_dot = self.actuators.force(x[..., OtterLoopState.ACTUATORS], u1, u6)
+        tau, act_dot = self.actuators.force(x[..., self._act], u1, u6)
         return tau, torch.stack((tau[..., 0], tau[..., 5]), dim=-1), integral_dot, act_dot
 
     def _evaluate(self, x: Tensor) -> tuple[Tensor, SafeGuidance, Tensor]:
@@ -124,7 +165,19 @@ class OtterClosedLoop(nn.Module):
         parts = [xo_dot, g.nominal.theta_dot.unsqueeze(-1), integral_dot.unsqueeze(-1)]
         if self.actuators.n_states:
             parts.append(act_dot)
+        if self.moving:
+            parts.append(torch.ones_like(integral_dot).unsqueeze(-1))
         return torch.cat(parts, dim=-1), g, delivered
+
+    def _extra(self, g: SafeGuidance, delivered: Tensor) -> list[Tensor]:
+        """The record's extra columns: u₆, u₁ (actuator states), threshold and feasible
+        (moving obstacles)."""
+        extra = [delivered[..., 1]]
+        if self.actuators.n_states:
+            extra.append(delivered[..., 0])
+        if self.moving:
+            extra.extend(record.moving_extra(g))
+        return extra
 
     def forward(self, t: Tensor, x: Tensor) -> Tensor:
         """Right-hand side dx/dt at time t [s] (the closed loop is autonomous)."""
@@ -133,16 +186,15 @@ class OtterClosedLoop(nn.Module):
     def forward_with_record(self, t: Tensor, x: Tensor) -> tuple[Tensor, Tensor]:
         """dx/dt and the guidance record (..., S, 13 + n) of this evaluation
         (:mod:`safeguard_nn.guidance.record`; extra column: the delivered u₆ [N·m]; with actuator
-        states a second one, the delivered u₁ [N])."""
+        states a second one, the delivered u₁ [N]; with moving obstacles two more, the threshold
+        of κ and whether it is feasible)."""
         dx, g, delivered = self._evaluate(x)
-        extra = [delivered[..., 1]]
-        if self.actuators.n_states:
-            extra.append(delivered[..., 0])
-        return dx, record.pack(g, extra)
+        return dx, record.pack(g, self._extra(g, delivered))
 
     def initial_state(self, x_otter: Tensor, theta0: Tensor | None = None) -> Tensor:
         """x₀ from Otter states (S, 13); θ₀ defaults to the closest point of the path; the
-        actuators start in the steady state of each surge force (N = 0)."""
+        actuators start in the steady state of each surge force (N = 0); the clock (moving
+        obstacles) at t = 0."""
         p0 = x_otter[..., OtterState.NE]
         th = self.path.project(p0.detach()) if theta0 is None else theta0
         zero = torch.zeros_like(th)
@@ -150,6 +202,8 @@ class OtterClosedLoop(nn.Module):
         if self.actuators.n_states:
             force = self.surge_force.to(x_otter.dtype).expand_as(th)
             parts.append(self.actuators.initial_state(force).to(x_otter.dtype))
+        if self.moving:
+            parts.append(zero.unsqueeze(-1).to(x_otter.dtype))
         return torch.cat(parts, -1)
 
     def trajectory(
@@ -179,7 +233,7 @@ class OtterClosedLoop(nn.Module):
             g = guide_in_blocks(self.guide, xs)
             delivered = self._inputs(xs, g)[1]
             u1, u6 = delivered[..., 0], delivered[..., 1]
-            r = record.from_guidance(g)
+            r = record.from_guidance(g, self._extra(g, delivered))
             eps = r.eps
         else:
             r = record.unpack(rec)
@@ -190,7 +244,8 @@ class OtterClosedLoop(nn.Module):
             u1 = self.surge_force.to(xs.dtype).expand_as(theta)
         diagnostics = {"theta_dot": r.theta_dot, "z_o": r.z_o, "nu": nu}
         if self.actuators.n_states:
-            diagnostics["shaft_speed"] = xs[..., OtterLoopState.ACTUATORS]
+            diagnostics["shaft_speed"] = xs[..., self._act]
+        diagnostics.update(record.moving_fields(r, 1 + (self.actuators.n_states > 0)))
         return Trajectory(
             t=t,
             x=xs,

@@ -25,16 +25,22 @@ __all__ = ["UnicycleClosedLoop", "UnicycleState"]
 
 
 class UnicycleState:
-    """Named slices of the unicycle state x = (p_north [m], p_east [m], θ), shape (..., S, 3)."""
+    """Named slices of the unicycle state x = (p_north [m], p_east [m], θ [, t]), shape
+    (..., S, 3), or (..., S, 4) with moving obstacles: the clock t [s] (ṫ = 1), which keeps the
+    closed loop autonomous (the fused engine needs that) while the obstacles move."""
 
     P = slice(0, 2)
     THETA = 2
     SIZE = 3
+    CLOCK = 3  #: only with moving obstacles
 
     @staticmethod
-    def pack(p: Tensor, theta: Tensor) -> Tensor:
-        """Build x from p (..., 2) and θ (...)."""
-        return torch.cat((p, theta.unsqueeze(-1)), dim=-1)
+    def pack(p: Tensor, theta: Tensor, clock: Tensor | None = None) -> Tensor:
+        """Build x from p (..., 2), θ (...) and, with moving obstacles, the clock t (...)."""
+        parts = [p, theta.unsqueeze(-1)]
+        if clock is not None:
+            parts.append(clock.unsqueeze(-1))
+        return torch.cat(parts, dim=-1)
 
 
 class UnicycleClosedLoop(nn.Module):
@@ -50,6 +56,9 @@ class UnicycleClosedLoop(nn.Module):
         saturation: σ; defaults to ``TanhSaturation(3.0)``.
         obstacles: (S, K, 3) rows (north, east, radius) [m], or None (no safeguard).
         guidance: Δ, μ and the guidance margin.
+        obstacle_velocity: (S, K, 2) constant obstacle velocities [m/s] (the obstacles are
+            then the discs at t = 0, and the state carries the clock), or None (static).
+        obstacle_side: (S, K) side of κ per obstacle for ``guidance.side=colreg``.
     """
 
     #: Inductor options of the fused engine's compiled stage from ``aoti.PARALLEL_MIN_ROWS``
@@ -69,6 +78,8 @@ class UnicycleClosedLoop(nn.Module):
         saturation: Saturation | None = None,
         obstacles: Tensor | None = None,
         guidance: GuidanceParameters | None = None,
+        obstacle_velocity: Tensor | None = None,
+        obstacle_side: Tensor | None = None,
     ) -> None:
         super().__init__()
         self.path = path
@@ -78,14 +89,27 @@ class UnicycleClosedLoop(nn.Module):
         self.speed: Tensor
         self.register_buffer("speed", v)
         self.obstacles = obstacles
+        self.obstacle_velocity = obstacle_velocity
+        self.obstacle_side = obstacle_side
+
+    @property
+    def moving(self) -> bool:
+        """Whether the obstacles move (the state then carries the clock)."""
+        return self.obstacle_velocity is not None
 
     def guide(self, x: Tensor) -> SafeGuidance:
-        """Evaluate the guidance law at states x (..., S, 3)."""
+        """Evaluate the guidance law at states x (..., S, 3) (4 with the clock)."""
         p, theta = x[..., UnicycleState.P], x[..., UnicycleState.THETA]
         v = self.speed.to(x.dtype).expand_as(theta)
         vel = torch.stack((v, torch.zeros_like(v)), dim=-1)
         obs = None if self.obstacles is None else self.obstacles.to(x.dtype)
-        return safe_guidance(self.path, obs, self.saturation, self.params, p, theta, v, None, vel)
+        w, clock = None, None
+        if self.obstacle_velocity is not None:
+            w, clock = self.obstacle_velocity.to(x.dtype), x[..., UnicycleState.CLOCK]
+        side = None if self.obstacle_side is None else self.obstacle_side.to(x.dtype)
+        return safe_guidance(
+            self.path, obs, self.saturation, self.params, p, theta, v, None, vel, w, clock, side
+        )
 
     def forward(self, t: Tensor, x: Tensor) -> Tensor:
         """Right-hand side dx/dt of (17) at time t [s] (unused: the system is autonomous)."""
@@ -93,19 +117,22 @@ class UnicycleClosedLoop(nn.Module):
 
     def forward_with_record(self, t: Tensor, x: Tensor) -> tuple[Tensor, Tensor]:
         """dx/dt and the guidance record (..., S, 12) of this evaluation
-        (:mod:`safeguard_nn.guidance.record`)."""
+        (:mod:`safeguard_nn.guidance.record`; with moving obstacles two extra columns, the
+        threshold s of κ and whether it is feasible)."""
         g = self.guide(x)
-        return self._rates(x, g), record.pack(g)
+        return self._rates(x, g), record.pack(g, record.moving_extra(g) if self.moving else ())
 
     def _rates(self, x: Tensor, g: SafeGuidance) -> Tensor:
         v = self.speed.to(x.dtype)
-        return UnicycleState.pack(v.unsqueeze(-1) * g.course, g.nominal.theta_dot)
+        clock = torch.ones_like(g.nominal.theta_dot) if self.moving else None
+        return UnicycleState.pack(v.unsqueeze(-1) * g.course, g.nominal.theta_dot, clock)
 
     def initial_state(self, p0: Tensor, theta0: Tensor | None = None) -> Tensor:
-        """x₀ from start positions p0 (S, 2); θ₀ defaults to the closest point of the path."""
+        """x₀ from start positions p0 (S, 2); θ₀ defaults to the closest point of the path;
+        the clock (moving obstacles) starts at t = 0."""
         p0 = p0.to(self.path.start.dtype)
         th = self.path.project(p0) if theta0 is None else theta0.to(p0.dtype)
-        return UnicycleState.pack(p0, th)
+        return UnicycleState.pack(p0, th, torch.zeros_like(th) if self.moving else None)
 
     def trajectory(
         self, t: Tensor, xs: Tensor, rec: Tensor | None = None, constant_guidance: bool = False
@@ -123,7 +150,8 @@ class UnicycleClosedLoop(nn.Module):
                 rate) are outputs of the guidance law.
         """
         if rec is None or (torch.is_grad_enabled() and xs.requires_grad):
-            r = record.from_guidance(guide_in_blocks(self.guide, xs))
+            g = guide_in_blocks(self.guide, xs)
+            r = record.from_guidance(g, record.moving_extra(g) if self.moving else ())
         else:
             r = record.unpack(rec)
         course = angle(r.course)
@@ -143,5 +171,5 @@ class UnicycleClosedLoop(nn.Module):
             heading=course,
             turn_rate=central_rate(t, course),
             speed=v,
-            diagnostics={"theta_dot": r.theta_dot, "z_o": r.z_o},
+            diagnostics={"theta_dot": r.theta_dot, "z_o": r.z_o, **record.moving_fields(r, 0)},
         )
