@@ -1,0 +1,395 @@
+"""The Imazu benchmark study: the guidance variants on the 22 scaled Imazu encounters.
+
+``python -m safeguard_nn.studies.imazu --vehicle otter --out docs/imazu`` (docs/imazu.md)
+simulates, on the selected cases (``scenario=imazu``, :mod:`safeguard_nn.scenarios.imazu`; one
+horizon for all: the largest scaled ``t_end_s``, 50 s; one output sample per rk4 step), the
+variants of :func:`variant_list` (the paper's law, the Otter safeguard, the COLREG side, the
+best safe tanh(B/a), the learned network with moving inputs) and one reference per case with
+the targets removed. Per case and variant (:func:`case_rows`): collision, CPA per target,
+minimum clearance, extra path and time against the reference, max |ε₂|, no solution, and the
+COLREG situation, rule and compliance of each target; totals per variant (:func:`totals`) and
+the hypotheses of the guarantee per case (:mod:`safeguard_nn.scoring.existence`).
+:mod:`safeguard_nn.studies.imazu_render` writes ``report.json``, ``report.md`` and
+``imazu.png``. ``--quick``: imazu01, imazu02 and imazu05, bisection tolerance 1 m.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from safeguard_nn.common.summary import files_summary
+from safeguard_nn.config.build import a_min_time, build_scenarios, build_setup
+from safeguard_nn.config.composition import compose, to_typed
+from safeguard_nn.config.schema import EvaluateConfig
+from safeguard_nn.evaluation.evaluator import build_variant, trajectory_arrays
+from safeguard_nn.geometry.obstacles import ENTRY_TOLERANCE_M, entered
+from safeguard_nn.guidance.colreg import RULES, SITUATIONS, classify, compliance
+from safeguard_nn.scenarios.imazu import (
+    IMAZU_FILE,
+    ImazuScale,
+    imazu_horizon_s,
+    load_imazu,
+    scaled_t_end_s,
+    select_cases,
+)
+from safeguard_nn.scenarios.sets import ScenarioSet
+from safeguard_nn.scoring.existence import disjoint_discs, slower_obstacles
+from safeguard_nn.sim.solve import run_setup
+from safeguard_nn.studies.imazu_render import machine, save_study
+
+log = logging.getLogger(__name__)
+
+__all__ = ["QUICK_CASES", "ImazuResult", "ImazuSettings", "Variant", "case_rows", "imazu_study"]
+__all__ += ["search_tanh", "totals", "variant_list", "without_targets"]
+
+Arrays = dict[str, np.ndarray]
+#: ``--quick``: head-on, crossing (give way) and the first multi-ship case.
+QUICK_CASES = ("imazu01", "imazu02", "imazu05")
+#: The learned network with moving inputs, used for the Otter when the file exists.
+MOVING_CHECKPOINT = "pretrained/moving_otter.ckpt"
+#: Distance [m] of the reference run's one static disc (radius 1 m) behind the start.
+FAR_M = 1e6
+
+
+@dataclass(frozen=True)
+class ImazuSettings:
+    """What the study runs. ``cases`` None: all 22; ``checkpoint_moving`` None: the vehicle's
+    default (:data:`MOVING_CHECKPOINT` for the Otter, none for the unicycle); ``step_s`` None:
+    the vehicle's rk4 step (Otter 0.1 s, unicycle 0.02 s); ``a_bracket_m`` / ``a_tol_m``: the
+    search of the best safe tanh [m]; ``overrides``: extra Hydra overrides for every run."""
+
+    vehicle: str = "otter"
+    cases: tuple[str, ...] | None = None
+    checkpoint_moving: str | None = None
+    a_bracket_m: tuple[float, float] = (0.5, 64.0)
+    a_tol_m: float = 0.05
+    step_s: float | None = None
+    compile: bool = True
+    overrides: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Variant:
+    """A row of the study: ``key`` (short id), ``label``, Hydra overrides of
+    ``conf/evaluate.yaml`` on top of the study's base overrides."""
+
+    key: str
+    label: str
+    overrides: tuple[str, ...]
+
+
+@dataclass
+class ImazuResult:
+    """The study: ``payload`` (``report.json``), each simulated variant's arrays
+    (:func:`~safeguard_nn.evaluation.evaluator.trajectory_arrays`), the reference runs', the
+    scenario set."""
+
+    payload: dict[str, Any]
+    arrays: dict[str, Arrays]
+    reference: Arrays
+    scenarios: ScenarioSet
+
+
+def variant_list(vehicle: str, checkpoint_moving: str | None) -> list[Variant]:
+    """The variants (module docstring; the tanh row's ``saturation.a`` is added by the search)."""
+    if vehicle == "otter":
+        paper = ("safeguard=paper", "checkpoint=pretrained/paper_otter.ckpt")
+        default: tuple[str, ...] = ("checkpoint=pretrained/otter.ckpt",)
+        rows = [Variant("paper", "paper law", paper), Variant("otter", "Otter safeguard", default)]
+    else:
+        default = ("saturation=tanh", "saturation.a=3.0", "checkpoint=null")
+        rows = [Variant("paper", "paper law", default)]
+    rows.append(Variant("colreg", "COLREG side", (*default, "guidance.side=colreg")))
+    rows.append(Variant("tanh", "best safe tanh", ("saturation=tanh", "checkpoint=null")))
+    if checkpoint_moving:
+        learned = (f"checkpoint={checkpoint_moving}", "saturation.inputs=moving")
+        rows.append(Variant("learned", "learned (moving)", learned))
+    return rows
+
+
+def without_targets(sc: ScenarioSet) -> ScenarioSet:
+    """``sc`` with its targets replaced by one static disc (radius 1 m) :data:`FAR_M` behind
+    each start: the reference run (the safeguard never acts, the law is the static one)."""
+    back = sc.start - FAR_M * torch.stack((torch.cos(sc.heading), torch.sin(sc.heading)), -1)
+    obs = torch.cat((back, torch.ones_like(back[:, :1])), -1).unsqueeze(1)
+    zero = torch.zeros_like(obs[..., :2])
+    return replace(sc, name=f"{sc.name}_no_targets", obstacles=obs, obstacle_velocity=zero)
+
+
+def simulate(cfg: EvaluateConfig, sc: ScenarioSet) -> Arrays:
+    """The configured variant on ``sc``: the arrays of ``trajectories.npz`` (scenario-first)."""
+    sat, _ = build_variant(cfg)
+    setup = build_setup(cfg, scenarios=sc, saturation=sat)
+    with torch.no_grad():
+        traj = run_setup(setup)
+    return trajectory_arrays(traj, setup.scenarios, str(cfg.vehicle.name))
+
+
+def _lengths(p: np.ndarray) -> np.ndarray:
+    """Cumulative polyline length (S, N) [m] of positions (S, N, 2), 0 at the first sample."""
+    seg = np.linalg.norm(np.diff(p, axis=1), axis=-1)
+    return np.concatenate((np.zeros_like(seg[:, :1]), np.cumsum(seg, axis=1)), axis=1)
+
+
+def _interp(x: float, xs: np.ndarray, ys: np.ndarray) -> float:
+    """ys at x by linear interpolation in increasing xs, extrapolated linearly past the end."""
+    if x <= xs[-1]:
+        return float(np.interp(x, xs, ys))
+    slope = (ys[-1] - ys[-2]) / max(xs[-1] - xs[-2], 1e-300)
+    return float(ys[-1] + (x - xs[-1]) * slope)
+
+
+def _colreg(complied: np.ndarray, situation: np.ndarray) -> list[dict[str, Any]]:
+    return [
+        {"situation": SITUATIONS[int(c)], "rule": RULES[int(c)], "complied": float(ok)}
+        for c, ok in zip(situation, complied, strict=True)
+    ]
+
+
+def case_rows(
+    arr: Arrays, ref: Arrays, targets: Sequence[int], situation: np.ndarray
+) -> list[dict[str, Any]]:
+    """Per case s the figures of one variant (docs/imazu.md defines each); ``targets[s]`` is
+    the number of real targets (the rows after it are padding), ``situation`` (S, K) codes."""
+    t, p, obs, w = arr["t"], arr["p"], arr["obstacles"], arr["obstacle_velocity"]
+    centre = obs[:, None, :, :2] + t[None, :, None, None] * w[:, None]  # (S, N, K, 2)
+    dist = np.linalg.norm(p[:, :, None] - centre, axis=-1)  # (S, N, K)
+    pt, ct = torch.from_numpy(p.swapaxes(0, 1)), torch.from_numpy(arr["course"].T)
+    ts, ws = torch.from_numpy(t), torch.from_numpy(w)
+    ok = compliance(ts, pt, ct, torch.from_numpy(obs), ws, torch.from_numpy(situation)).numpy()
+    length, ref_length = _lengths(p), _lengths(ref["p"])
+    along, ref_along = (a["theta"] + a["eps"][..., 0] for a in (arr, ref))  # θ + ε₁
+    rows = []
+    for s, k in enumerate(targets):
+        d = dist[s, :, :k]
+        clearance = float((d - obs[s, :k, 2]).min())
+        t_ref = _interp(float(along[s, -1]), np.maximum.accumulate(ref_along[s]), t)
+        colreg = _colreg(ok[s, :k], situation[s, :k])
+        applicable = [c["complied"] for c in colreg if not math.isnan(c["complied"])]
+        rows.append(
+            {
+                "collision": bool(entered(np.array(clearance))),
+                "min_clearance_m": clearance,
+                "cpa_m": d.min(axis=0).tolist(),
+                "cpa_time_s": t[d.argmin(axis=0)].tolist(),
+                "path_m": float(length[s, -1]),
+                "extra_path_m": float(length[s, -1] - _interp(t_ref, t, ref_length[s])),
+                "extra_path_horizon_m": float(length[s, -1] - ref_length[s, -1]),
+                "extra_time_s": float(t[-1] - t_ref),
+                "max_cross_track_m": float(np.abs(arr["eps"][s, :, 1]).max()),
+                "no_solution": bool(arr["infeasible"][s].any()) if "infeasible" in arr else False,
+                "colreg": colreg,
+                "colreg_complied": bool(all(c == 1.0 for c in applicable)) if applicable else None,
+            }
+        )
+    return rows
+
+
+def totals(rows: Sequence[dict[str, Any]], hypotheses: Sequence[bool]) -> dict[str, Any]:
+    """Totals of one variant over the cases; ``hypotheses[s]``: both hold on case s."""
+    comp = [c["complied"] for r in rows for c in r["colreg"] if not math.isnan(c["complied"])]
+    hit = [r["collision"] for r in rows]
+    return {
+        "cases": len(rows),
+        "collisions": sum(hit),
+        "collisions_hypotheses_hold": sum(a and b for a, b in zip(hit, hypotheses, strict=True)),
+        "min_cpa_m": min(min(r["cpa_m"]) for r in rows),
+        "min_clearance_m": min(r["min_clearance_m"] for r in rows),
+        "mean_extra_path_m": float(np.mean([r["extra_path_m"] for r in rows])),
+        "mean_extra_time_s": float(np.mean([r["extra_time_s"] for r in rows])),
+        "mean_max_cross_track_m": float(np.mean([r["max_cross_track_m"] for r in rows])),
+        "colreg_applicable": len(comp),
+        "colreg_complied": int(sum(comp)),
+        "colreg_rate": float(np.mean(comp)) if comp else None,
+        "no_solution": sum(r["no_solution"] for r in rows),
+    }
+
+
+def search_tanh(
+    run: Callable[[float], tuple[int, float]], lo: float, hi: float, tol: float
+) -> dict[str, Any]:
+    """Smallest a in [lo, hi] with no collision, ``run(a) = (collisions, min clearance)``.
+
+    ``hi`` first: if it collides, the doubling grid lo, 2lo, ... , hi is evaluated and the a
+    with the fewest collisions (then the largest clearance) is taken (``collision_free``
+    False). Otherwise lo, and if lo collides the bracket [lo, hi] is halved until it is
+    narrower than ``tol``; the answer is its safe upper end (assumes "safe" monotone in a)."""
+    seen: dict[float, tuple[int, float]] = {}
+
+    def probe(a: float) -> int:
+        if a not in seen:
+            seen[a] = run(a)
+            log.info("tanh a=%.4g m: %d collisions, min clearance %.3g m", a, *seen[a])
+        return seen[a][0]
+
+    def out(a: float, free: bool) -> dict[str, Any]:
+        history = [{"a_m": k, "collisions": c, "min_clearance_m": m} for k, (c, m) in seen.items()]
+        return {"a_m": a, "collision_free": free, "history": history}
+
+    if probe(hi) > 0:
+        grid = [lo * 2.0**k for k in range(64) if lo * 2.0**k < hi]
+        for a in grid:
+            probe(a)
+        return out(min(seen, key=lambda a: (seen[a][0], -seen[a][1], a)), False)
+    if probe(lo) == 0:
+        return out(lo, True)
+    while hi - lo >= tol:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if probe(mid) == 0 else (mid, hi)
+    return out(hi, True)
+
+
+@dataclass(frozen=True)
+class _Context:
+    """What every run of a study shares: base overrides, set, reference, targets, situations."""
+
+    base: tuple[str, ...]
+    sc: ScenarioSet
+    reference: Arrays
+    targets: tuple[int, ...]
+    situation: np.ndarray
+
+    def config(self, extra: Sequence[str]) -> EvaluateConfig:
+        return to_typed(compose("evaluate", [*self.base, *extra]), EvaluateConfig)
+
+    def rows(self, overrides: Sequence[str]) -> tuple[Arrays, list[dict[str, Any]]]:
+        arr = simulate(self.config(overrides), self.sc)
+        return arr, case_rows(arr, self.reference, self.targets, self.situation)
+
+
+def _best_tanh(ctx: _Context, s: ImazuSettings, v: Variant) -> dict[str, Any]:
+    """:func:`search_tanh` of the ``tanh`` variant ``v``, with the safeguard's speed floor."""
+
+    def run(a: float) -> tuple[int, float]:
+        r = ctx.rows((*v.overrides, f"saturation.a={a}"))[1]
+        return sum(x["collision"] for x in r), min(x["min_clearance_m"] for x in r)
+
+    search = search_tanh(run, *s.a_bracket_m, s.a_tol_m)
+    floor = a_min_time(ctx.config(v.overrides)) * float(ctx.sc.speed.min())
+    return {**search, "floor_m": floor, "bracket_m": list(s.a_bracket_m), "tol_m": s.a_tol_m}
+
+
+def _setup(s: ImazuSettings) -> tuple[list[str], dict[str, Any]]:
+    """Base overrides of every run and the scaling / horizon / cases meta."""
+    base = [f"vehicle={s.vehicle}", "scenario=imazu", f"scenario.path={IMAZU_FILE}"]
+    probe = to_typed(compose("evaluate", [*base, *s.overrides]), EvaluateConfig)
+    sc = probe.scenario
+    scale = ImazuScale(float(sc.own_speed_mps), float(sc.length_scale), float(sc.target_radius_m))
+    cases = select_cases(load_imazu(IMAZU_FILE), None if s.cases is None else list(s.cases))
+    horizon = imazu_horizon_s(cases, scale)
+    step = float(s.step_s if s.step_s is not None else probe.vehicle.rk4_step_s)
+    samples = round(horizon / step) + 1
+    base += [f"scenario.cases=[{','.join(c.name for c in cases)}]", f"sim.horizon_s={horizon}"]
+    base += [f"sim.step_s={step}", f"sim.samples={samples}", f"sim.compile={s.compile}".lower()]
+    base += ["logger.tensorboard=false", "logger.progress=false", *s.overrides]
+    own = cases[0].own_ship.speed_mps
+    info = [
+        {"name": c.name, "type": c.type, "targets": len(c.target_ships)}
+        | {"t_end_s": scaled_t_end_s(c, scale)}
+        for c in cases
+    ]
+    scaling = asdict(scale) | {"radius_m": scale.radius_m, "speed_scale": scale.speed_scale(own)}
+    scaling |= {"time_scale": scale.time_scale(own), "target_course": str(sc.target_course)}
+    meta = {"vehicle": s.vehicle, "cases": info, "horizon_s": horizon, "step_s": step}
+    meta |= {"samples": samples, "scaling": scaling, "base_overrides": base}
+    meta["collision"] = f"min over samples of |p - c_k(t)| - r_k < -{ENTRY_TOLERANCE_M:g} m"
+    return base, meta
+
+
+def imazu_study(s: ImazuSettings) -> ImazuResult:
+    """Run the study (module docstring); nothing is written (:func:`save_study` does)."""
+    t0 = time.perf_counter()
+    base, meta = _setup(s)
+    ckpt = s.checkpoint_moving or (MOVING_CHECKPOINT if s.vehicle == "otter" else None)
+    notes = []
+    if not ckpt or not Path(ckpt).is_file():
+        why = f"{ckpt} does not exist" if ckpt else "no --checkpoint-moving given"
+        notes.append(f"learned (moving): skipped, {why}")
+        ckpt = None
+    variants = variant_list(s.vehicle, ckpt)
+    default = "otter" if s.vehicle == "otter" else "paper"
+    cfg = to_typed(
+        compose("evaluate", [*base, *next(v for v in variants if v.key == default).overrides]),
+        EvaluateConfig,
+    )
+    sc = build_scenarios(cfg).to(torch.float64)
+    situation = classify(sc.start, sc.heading, sc.speed, sc.obstacles, sc.obstacle_velocity)
+    factor = math.cos(math.radians(float(cfg.guidance.tracking_error_deg)))
+    slower = slower_obstacles(sc, factor).tolist()
+    disjoint = disjoint_discs(sc, float(meta["horizon_s"])).tolist()
+    log.info("reference runs (targets removed) on %d cases", len(sc))
+    reference = simulate(cfg, without_targets(sc))
+    targets = tuple(c["targets"] for c in meta["cases"])
+    ctx = _Context(tuple(base), sc, reference, targets, situation.numpy())
+    arrays, rows, described, search = {}, {}, [], {}
+    for v in variants:
+        overrides = v.overrides
+        if v.key == "tanh":
+            search = _best_tanh(ctx, s, v)
+            overrides = (*overrides, f"saturation.a={search['a_m']}")
+        log.info("%s: %s", v.label, " ".join(overrides))
+        arrays[v.key], rows[v.key] = ctx.rows(overrides)
+        described.append({"key": v.key, "label": v.label, "overrides": list(overrides)})
+    ref_length = _lengths(reference["p"])[:, -1]
+    ref_eps = np.abs(reference["eps"][..., 1]).max(axis=1)
+    cases = [
+        info
+        | {"slower": bool(slower[i]), "disjoint": bool(disjoint[i])}
+        | {"reference": {"path_m": float(ref_length[i]), "max_cross_track_m": float(ref_eps[i])}}
+        | {"rows": {k: r[i] for k, r in rows.items()}}
+        for i, info in enumerate(meta.pop("cases"))
+    ]
+    hold = [c["slower"] and c["disjoint"] for c in cases]
+    meta |= {"default_variant": default, "slower_factor": factor, "notes": notes}
+    meta |= {"machine": machine(), "wall_s": time.perf_counter() - t0}
+    payload = {"meta": meta, "variants": described, "best_safe_tanh": search, "cases": cases}
+    payload["totals"] = {k: totals(r, hold) for k, r in rows.items()}
+    return ImazuResult(payload, arrays, reference, sc)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command line: see the module docstring and docs/imazu.md."""
+    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    ap.add_argument("--vehicle", choices=("otter", "unicycle"), default="otter")
+    ap.add_argument("--out", default="outputs/imazu", help="output folder")
+    ap.add_argument("--checkpoint-moving", help=f"moving-input network ({MOVING_CHECKPOINT})")
+    ap.add_argument("--cases", nargs="+", help="Imazu case names (default: all 22)")
+    ap.add_argument("--quick", action="store_true", help=f"{', '.join(QUICK_CASES)}, a tol 1 m")
+    ap.add_argument("--step", type=float, help="rk4 step [s] (default: the vehicle's)")
+    ap.add_argument("--no-compile", action="store_true", help="sim.compile=false")
+    ap.add_argument("--threads", type=int, default=1, help="torch threads")
+    ap.add_argument("overrides", nargs="*", help="Hydra overrides of conf/evaluate.yaml")
+    args = ap.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
+    torch.set_num_threads(max(1, args.threads))
+    s = ImazuSettings(
+        vehicle=args.vehicle,
+        cases=tuple(args.cases) if args.cases else (QUICK_CASES if args.quick else None),
+        checkpoint_moving=args.checkpoint_moving,
+        a_tol_m=1.0 if args.quick else 0.05,
+        step_s=args.step,
+        compile=not args.no_compile,
+        overrides=tuple(args.overrides),
+    )
+    result = imazu_study(s)
+    given = sys.argv[1:] if argv is None else list(argv)
+    result.payload["meta"]["command"] = ["python", "-m", "safeguard_nn.studies.imazu", *given]
+    files = save_study(result, args.out)
+    md = files["report.md"].absolute()
+    sys.stdout.write(files_summary(list(files.values()), f"{md} (the tables) and imazu.png"))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
