@@ -25,6 +25,11 @@ Definitions (t_k, k = 0 … N−1, evenly spaced by Δt = (t_{N−1} − t_0)/(N
 - ``infeasible_time_s`` (moving obstacles only): (samples where no course met κ's threshold)
   × Δt — where the existence condition of docs/moving_obstacles.md failed and the law took
   the course of fastest separation; ``no_solution``: whether that happened at all.
+- ``colreg`` (moving obstacles only): per distinct obstacle ``{obstacle, situation, rule,
+  complied}``: the COLREG situation at t = 0 from the start, the initial heading and the speed
+  setpoint (:func:`safeguard_nn.guidance.colreg.classify`, the classification
+  ``guidance.side=colreg`` steers by), the rule applied and whether the trajectory complied
+  (:func:`~safeguard_nn.guidance.colreg.compliance`; null where no rule applies).
 - ``loss``: the loss (25)–(27) per scenario (``total``, ``cross_track``, ``turn_rate``,
   ``entry``) by :func:`safeguard_nn.scoring.loss.closed_loop_loss` (samples k ≥ 1, as in eq. 25).
 """
@@ -40,6 +45,7 @@ import torch
 from numpy.typing import NDArray
 
 from safeguard_nn.geometry.obstacles import clearance, entered
+from safeguard_nn.guidance.colreg import RULES, SITUATIONS, classify, compliance
 from safeguard_nn.scoring.loss import LossWeights, closed_loop_loss
 from safeguard_nn.vehicles.trajectory import Trajectory
 
@@ -172,6 +178,43 @@ def loss_parts(arrays: Mapping[str, Array], weights: LossWeights) -> dict[str, A
     }
 
 
+def colreg_rows(arrays: Mapping[str, Array]) -> list[list[dict[str, Any]]] | None:
+    """Per scenario, per distinct obstacle: COLREG situation, rule and compliance (module
+    docstring); None for a set without moving obstacles."""
+    w = arrays.get("obstacle_velocity")
+    if w is None or not np.any(w):
+        return None
+
+    def f64(name: str) -> torch.Tensor:
+        return torch.from_numpy(np.ascontiguousarray(np.asarray(arrays[name], dtype=np.float64)))
+
+    obs, vel = f64("obstacles"), torch.from_numpy(np.asarray(w, dtype=np.float64))
+    heading0 = f64("heading")[:, 0]
+    situation = classify(f64("start"), heading0, f64("speed_setpoint"), obs, vel)
+    p = f64("p").transpose(0, 1).contiguous()
+    course = f64("course").transpose(0, 1).contiguous()
+    complied = compliance(f64("t"), p, course, obs, vel, situation)
+    out = []
+    for s in range(obs.shape[0]):
+        rows, seen = [], []
+        for k in range(obs.shape[1]):
+            key = (*obs[s, k].tolist(), *vel[s, k].tolist())
+            if key in seen:  # the padding repeats an obstacle
+                continue
+            seen.append(key)
+            code, c = int(situation[s, k]), float(complied[s, k])
+            rows.append(
+                {
+                    "obstacle": k,
+                    "situation": SITUATIONS[code],
+                    "rule": RULES[code],
+                    "complied": None if math.isnan(c) else bool(c > 0.5),
+                }
+            )
+        out.append(rows)
+    return out
+
+
 def _value(x: float) -> float | None:
     """JSON-safe float: NaN/inf (diverged runs, undefined return times) become ``None``."""
     return float(x) if math.isfinite(float(x)) else None
@@ -197,6 +240,7 @@ def scenario_metrics(arrays: Mapping[str, Array], weights: LossWeights) -> list[
         "path_length_m": path_length_m(p),
     }
     loss = loss_parts(arrays, weights)
+    rules = colreg_rows(arrays)
     rows = []
     for s, label in enumerate(arrays["labels"].tolist()):
         row: dict[str, Any] = {
@@ -209,6 +253,8 @@ def scenario_metrics(arrays: Mapping[str, Array], weights: LossWeights) -> list[
             bad = np.asarray(arrays["infeasible"][s], dtype=bool)
             row["no_solution"] = bool(bad.any())
             row["infeasible_time_s"] = float(bad.sum() * sample_spacing_s(t))
+        if rules is not None:
+            row["colreg"] = rules[s]
         row["loss"] = {k: _value(loss[k][s]) for k in LOSS_PARTS}
         rows.append(row)
     return rows
@@ -227,6 +273,11 @@ def _stats(values: Sequence[float | None]) -> dict[str, float | int | None]:
     }
 
 
+def _complied(rows: Sequence[Mapping[str, Any]], value: bool) -> int:
+    """Obstacle encounters (over all scenarios) whose COLREG compliance is ``value``."""
+    return sum(c["complied"] is value for r in rows for c in r.get("colreg", ()))
+
+
 def summarize(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     """Aggregate :func:`scenario_metrics` rows.
 
@@ -243,6 +294,8 @@ def summarize(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         "evasive_count": sum((r["evasive_time_s"] or 0.0) > 0 for r in rows),
         "returned_count": sum(r["return_time_s"] is not None for r in rows),
         "no_solution_count": sum(bool(r.get("no_solution", False)) for r in rows),
+        "colreg_complied": _complied(rows, True),
+        "colreg_not_complied": _complied(rows, False),
         "loss_sum": {
             k: (
                 None

@@ -17,7 +17,9 @@
    U(``--otter-speeds``) = U(0.3, 1.5) m/s and currents up to 0.5 m/s; the avoidability
    oracle's verdict against the moving discs, then one row per variant of
    :data:`MOVING_VARIANTS`: entries among the avoidable and the unavoidable encounters, worst
-   clearance, total loss, no-solution count, entries where (M1′) |w| < U cos ē and (M2) hold.
+   clearance, total loss, no-solution count, entries where (M1′) |w| < U cos ē and (M2) hold;
+   the best safe tanh(B/a) is bisected on the avoidable encounters
+   (:func:`~safeguard_nn.studies.safety_otter.best_safe_tanh`) and rerun on all of them.
 
 Every simulation goes through :func:`safeguard_nn.config.build.build_setup` on
 ``conf/evaluate.yaml`` with one output sample per integrator step.
@@ -43,13 +45,13 @@ import torch
 from numpy.typing import NDArray
 
 from safeguard_nn.common.files import atomic_write_text
-from safeguard_nn.config.build import build_scenarios
+from safeguard_nn.config.build import build_scenarios, tanh_saturation
 from safeguard_nn.saturation.checkpoint import load_saturation
 from safeguard_nn.saturation.laws import NeuralSaturation
 from safeguard_nn.scenarios.sets import ScenarioSet
 from safeguard_nn.scoring.existence import disjoint_discs, slower_obstacles
 from safeguard_nn.studies.safety import ClearanceResult, count_entries, simulate_clearance
-from safeguard_nn.studies.safety_otter import OtterVariant, avoidability_section
+from safeguard_nn.studies.safety_otter import OtterVariant, avoidability_section, best_safe_tanh
 from safeguard_nn.studies.safety_report import ReportSettings, report_config
 
 log = logging.getLogger(__name__)
@@ -71,6 +73,7 @@ MOVING_VARIANTS = (
         ("saturation.inputs=moving",),
         "pretrained/moving_otter.ckpt",
     ),
+    OtterVariant("Otter safeguard, best safe tanh", (), None),
 )
 
 
@@ -206,15 +209,23 @@ def otter_part(s: MovingSettings) -> dict[str, Any]:
     h = _hypotheses(sc, s.otter_horizon_s, factor)
     rows = []
     for v in s.variants:
-        if v.checkpoint is None or not Path(v.checkpoint).is_file():
+        if v.checkpoint is not None and not Path(v.checkpoint).is_file():
             log.warning("otter: %s skipped (no %s)", v.label, v.checkpoint)
             rows.append({"variant": v.label, "skipped": f"no {v.checkpoint}"})
             continue
         rs = s.report(s.otter_speeds_mps, v.overrides)
         cfg = report_config("otter", s.otter_count, rs, s.otter_step_s, s.otter_horizon_s)
         log.info("otter: %s", v.label)
-        r = simulate_clearance(cfg, sc, load_saturation(v.checkpoint), s.otter_chunk)
+        a_m, search = None, None
+        if v.checkpoint is None:  # tanh(B/a) at its best safe a on the avoidable encounters
+            a_m, _, search = best_safe_tanh(cfg, sc, avoidable, s.otter_chunk)
+            r = simulate_clearance(cfg, sc, tanh_saturation(cfg, a_m), s.otter_chunk)
+        else:
+            r = simulate_clearance(cfg, sc, load_saturation(v.checkpoint), s.otter_chunk)
         row = split_row(r, avoidable, v.label, "avoidable")
+        if v.checkpoint is None:
+            row["a_m"] = a_m
+            row["a_search"] = search
         row["entries where M1' and M2 hold"] = count_entries(r.min_clearance_m[h["both"]])
         if r.course_error_rad is not None:
             row["max course error within 1 m [deg]"] = float(np.degrees(r.course_error_rad.max()))
@@ -249,9 +260,11 @@ def moving_study(s: MovingSettings) -> dict[str, Any]:
 
 
 def _table(rows: Sequence[dict[str, Any]]) -> list[str]:
-    keys = [k for k in rows[0] if k not in ("wall_s",)] if rows else []
-    for r in rows:
-        keys += [k for k in r if k not in keys and k != "wall_s"]
+    keys: list[str] = []
+    for r in rows:  # scalar columns only (the tanh search's history stays in report.json)
+        keys += [
+            k for k, v in r.items() if k not in keys and k != "wall_s" and not isinstance(v, dict)
+        ]
     lines = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
     for r in rows:
         cells = []
@@ -308,7 +321,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--out", default="docs/moving")
     p.add_argument("--quick", action="store_true", help="small sets (QUICK)")
-    p.add_argument("--parts", nargs="+", choices=("unicycle", "otter"))
+    p.add_argument(
+        "--parts",
+        nargs="+",
+        choices=("unicycle", "otter"),
+        help="run these parts only; the other part's section of an existing report is kept",
+    )
     p.add_argument("--unicycle-count", type=int)
     p.add_argument("--otter-count", type=int)
     p.add_argument("--fresh-seeds", type=int, nargs="+")
@@ -331,6 +349,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     payload = moving_study(s)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
+    old = out / "report.json"
+    if a.parts and old.is_file():  # one part rerun: keep the other part's section
+        kept = json.loads(old.read_text(encoding="utf-8"))
+        for part in ("unicycle", "otter"):
+            if part not in payload and part in kept:
+                payload[part] = kept[part]
+                payload["meta"][f"{part}_from"] = kept.get("meta", {})
     atomic_write_text(out / "report.json", json.dumps(_finite(payload), indent=1) + "\n")
     atomic_write_text(out / "report.md", markdown(payload))
     log.info("wrote %s", out)
