@@ -4,7 +4,8 @@
 ``trajectories.npz`` (:func:`safeguard_nn.evaluation.evaluator.trajectory_arrays`), one subplot in
 the North-up, East-right convention of :mod:`safeguard_nn.plotting.plots`:
 
-- the reference path (dashed grey), the obstacles with their true radius (grey discs) and, if
+- the reference path (dashed grey), the obstacles with their true radius (grey discs, moving
+  with their velocity) and, if
   ``safety_margin_m > 0``, the guidance radius r + margin (dashed circle);
 - the vessel's hull outline (length × beam, bow pointed), rotated by the heading ψ, with a
   heading line; filled red while the safeguard is active (outside the nominal set 𝒩), grey else;
@@ -35,7 +36,7 @@ import numpy as np
 from matplotlib import animation
 from matplotlib.axes import Axes
 from matplotlib.lines import Line2D
-from matplotlib.patches import Polygon
+from matplotlib.patches import Circle, Polygon
 from matplotlib.quiver import Quiver
 from matplotlib.text import Text
 
@@ -97,14 +98,28 @@ def _view(arrays: dict[str, Array], s: int, window_m: float) -> tuple[Array, Arr
     ``window_m`` of an obstacle."""
     p = arrays["p"][s]
     obs = arrays["obstacles"][s]
+    centres = _centres(arrays, s)  # (N, K, 2): the discs at every sample
     pts = [p[:1], obs[:, :2] - obs[:, 2:], obs[:, :2] + obs[:, 2:]]
     if len(obs):
-        dist = np.linalg.norm(p[:, None, :] - obs[None, :, :2], axis=-1) - obs[None, :, 2]
-        pts.append(p[(dist <= window_m).any(axis=1)])
+        dist = np.linalg.norm(p[:, None, :] - centres, axis=-1) - obs[None, :, 2]
+        near = (dist <= window_m).any(axis=1)
+        pts.append(p[near])
+        pts.append((centres[near] - obs[None, :, 2:]).reshape(-1, 2))
+        pts.append((centres[near] + obs[None, :, 2:]).reshape(-1, 2))
     else:
         pts.append(p)
     allp = np.concatenate(pts, axis=0)
     return allp.min(axis=0) - 3.0, allp.max(axis=0) + 3.0
+
+
+def _centres(arrays: dict[str, Array], s: int) -> Array:
+    """Obstacle centres (N, K, 2) of scenario s at every sample: ``obstacles`` + t·velocity
+    (moving obstacles, docs/moving_obstacles.md), else the static centres."""
+    obs = arrays["obstacles"][s][:, :2]
+    w = arrays.get("obstacle_velocity")
+    if w is None:
+        return np.broadcast_to(obs, (len(arrays["p"][s]), *obs.shape))
+    return obs[None] + np.asarray(arrays["t"])[:, None, None] * w[s][None]
 
 
 class _Panel:
@@ -128,12 +143,16 @@ class _Panel:
         self.length_m, self.beam_m = length_m, beam_m
         ref = arrays["p_ref"][s]
         ax.plot(ref[:, 1], ref[:, 0], "--", color="0.45", lw=0.8)
+        self.centres = _centres(arrays, s)
+        self.discs: list[tuple[Circle, Circle | None]] = []
         for n, e, r in arrays["obstacles"][s]:
-            ax.add_patch(plt.Circle((e, n), r, color="0.6", alpha=0.6))
+            disc = Circle((e, n), r, color="0.6", alpha=0.6)
+            ax.add_patch(disc)
+            ring = None
             if safety_margin_m > 0:
-                ax.add_patch(
-                    plt.Circle((e, n), r + safety_margin_m, fill=False, ls="--", color="0.35")
-                )
+                ring = Circle((e, n), r + safety_margin_m, fill=False, ls="--", color="0.35")
+                ax.add_patch(ring)
+            self.discs.append((disc, ring))
         lo, hi = _view(arrays, s, window_m)
         mid, half = 0.5 * (lo + hi), 0.5 * float(np.max(hi - lo))  # a square view
         ax.set_xlim(mid[1] - half, mid[1] + half)
@@ -171,6 +190,10 @@ class _Panel:
         self.trail_active.set_data(
             np.where(shown, p[:, 1], np.nan), np.where(shown, p[:, 0], np.nan)
         )
+        for (disc, ring), (cn, ce) in zip(self.discs, self.centres[k], strict=True):
+            disc.set_center((float(ce), float(cn)))  # moving obstacles follow their track
+            if ring is not None:
+                ring.set_center((float(ce), float(cn)))
         n, e = (float(v) for v in self.p[k])
         psi = float(self.heading[k])
         self.hull.set_xy(hull_outline(n, e, psi, self.length_m, self.beam_m))

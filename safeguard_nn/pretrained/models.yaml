@@ -127,3 +127,24 @@ curved_otter.ckpt:
     scenario.target_radius_m: 850.0
     scenario.target_course: waypoints
     saturation.inputs: paper  # the paper's 5 inputs
+moving_otter.ckpt:
+  command: python train.py experiment=moving_training seed=0 torch_threads=1 logger.progress=false
+  selected: last.ckpt
+  overrides:
+  - experiment=moving_training
+  - seed=0
+  - torch_threads=1
+  - logger.progress=false
+  commit: 7225fe0  # the working tree of 09:38, committed as 7225fe0 (issue 19)
+  seed: 0
+  iteration: 130
+  wall_s: 1642.0
+  stale_keys: []
+  metrics:
+    loss/total: 1141486.5984877073
+    loss/cross_track: 890160.4882793222
+    loss/turn_rate: 220387.43604584475
+    loss/entry: 30938.67416254047
+    loss/fixed_part: 225503.20019325122
+    safety/min_clearance_m: -0.39540312263014243
+    safety/entered: 2.0

@@ -183,7 +183,7 @@ def unicycle_part(s: MovingSettings) -> dict[str, Any]:
         log.info("unicycle: %s on %d moving encounters", label, len(sc))
         r = simulate_clearance(ncfg, sc, sat, s.unicycle_chunk)
         row = split_row(r, h["both"], label)
-        row["entries where only M1 fails"] = count_entries(r.min_clearance_m[~h["slower"]])
+        row["entries where M1 fails"] = count_entries(r.min_clearance_m[~h["slower"]])
         row["entries where M2 fails"] = count_entries(r.min_clearance_m[~h["disjoint"]])
         rows.append(row)
         log.info("unicycle %s: %s", label, row)

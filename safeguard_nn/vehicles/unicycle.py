@@ -141,7 +141,7 @@ class UnicycleClosedLoop(nn.Module):
 
         Args:
             t: output times [s], (N,).
-            xs: solver output (N, S, 3): positions [m] and θ.
+            xs: solver output (N, S, 3): positions [m] and θ (N, S, 4 with the clock).
             rec: the guidance records (N, S, 12) of the solver's own evaluations at xs
                 (:meth:`forward_with_record`), used instead of evaluating the guidance again
                 when no gradient is recorded.
