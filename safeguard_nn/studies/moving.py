@@ -278,7 +278,12 @@ def _table(rows: Sequence[dict[str, Any]]) -> list[str]:
 def markdown(payload: dict[str, Any]) -> str:
     """The report as Markdown."""
     out = ["# Moving obstacles: measured safety", "", f"Machine: {payload['meta']['machine']}; "]
-    out[-1] += f"wall time {payload['meta']['wall_s']:.0f} s."
+    out[-1] += f"wall time {payload['meta']['wall_s']:.0f} s"
+    for part in ("unicycle", "otter"):  # a part kept from an earlier run (--parts)
+        earlier = payload["meta"].get(f"{part}_from", {}).get("wall_s")
+        if earlier is not None:
+            out[-1] += f" (the {part} part: an earlier run, {earlier:.0f} s)"
+    out[-1] += "."
     if "unicycle" in payload:
         u = payload["unicycle"]
         out += ["", "## Unicycle (Theorem 2 with moving obstacles)", ""]
