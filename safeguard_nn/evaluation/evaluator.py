@@ -132,7 +132,9 @@ def trajectory_arrays(traj: Trajectory, scenarios: ScenarioSet, vehicle: str) ->
     (along-track, cross-track); ``turn_rate`` (S, N) rad/s; ``speed`` (S, N) m/s; ``u``
     (S, N, 2) the inputs — Otter: (u₁ N, u₆ N·m); unicycle: (speed over ground m/s, course rate
     rad/s); ``obstacles`` (S, K, 3) (north, east, radius) m with the true radius; ``start``
-    (S, 2) m; ``surge_force`` (S,) N; ``speed_setpoint`` (S,) m/s; ``current`` (S, 2) m/s NED;
+    (S, 2) m; ``start_heading`` (S,) rad, the scenario's initial heading (the unicycle's
+    ``heading`` at t = 0 is already the safeguarded course); ``surge_force`` (S,) N;
+    ``speed_setpoint`` (S,) m/s; ``current`` (S, 2) m/s NED;
     ``labels`` (S,) str; ``vehicle`` () str; with ``vehicle.actuators=propellers`` also
     ``shaft_speed`` (S, N, 2) rad/s, the actual (n₁, n₂), and ``u`` holds the force and moment
     the propellers deliver. ``obstacle_velocity`` (S, K, 2) m/s: each obstacle's constant
@@ -164,6 +166,7 @@ def trajectory_arrays(traj: Trajectory, scenarios: ScenarioSet, vehicle: str) ->
         "obstacles": sc.obstacles.numpy(),
         "obstacle_velocity": sc.obstacle_velocity.numpy(),
         "start": sc.start.numpy(),
+        "start_heading": sc.heading.numpy(),
         "surge_force": sc.surge_force.numpy(),
         "speed_setpoint": sc.speed.numpy(),
         "current": sc.current.numpy(),

@@ -165,8 +165,11 @@ def moving_threshold(
     is σ + q for the unicycle (ē = 0: Ḃ = −U z_oᵀκ + z_oᵀw ≤ −U σ(B), Theorem 2's inequality),
     exactly σ for a static obstacle (q = 0), and s_req(q) on the boundary, where
     σ = tanh(c) = sin ē (:func:`boundary_offset`). The threshold is **feasible** where
-    s ≤ 1 and q ≤ cos ē; elsewhere no course meets it and s is clamped to 1, i.e. κ = z_o: the
-    course straight away from the obstacle, the fastest separation (the best effort). Either
+    s ≤ 1 and q ≤ cos ē. Where s > 1 no course meets it and s is clamped to 1, i.e. κ = z_o:
+    the course straight away from the obstacle, the fastest separation (the best effort). For
+    ē > 0 and q > cos ē no course keeps Ḃ ≤ 0 on the boundary despite a tracking error ē:
+    s_req is then 1, so that s = 1 (κ = z_o) on the boundary and s = σ + 1 − sin ē < 1 away from
+    it, where the threshold does not bind; such states are flagged infeasible too. Either
     side of κ satisfies ζᵀκ = s.
 
     Args:

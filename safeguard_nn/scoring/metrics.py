@@ -24,12 +24,13 @@ Definitions (t_k, k = 0 … N−1, evenly spaced by Δt = (t_{N−1} − t_0)/(N
 - ``path_length_m``: Σ_k |p_{k+1} − p_k|, the length of the sampled polyline.
 - ``infeasible_time_s`` (moving obstacles only): (samples where no course met κ's threshold)
   × Δt — where the existence condition of docs/moving_obstacles.md failed and the law took
-  the course of fastest separation; ``no_solution``: whether that happened at all.
+  the best effort (docs/moving_obstacles.md); ``no_solution``: whether that happened at all.
 - ``colreg`` (moving obstacles only): per distinct obstacle ``{obstacle, situation, rule,
-  complied}``: the COLREG situation at t = 0 from the start, the initial heading and the speed
-  setpoint (:func:`safeguard_nn.guidance.colreg.classify`, the classification
-  ``guidance.side=colreg`` steers by), the rule applied and whether the trajectory complied
-  (:func:`~safeguard_nn.guidance.colreg.compliance`; null where no rule applies).
+  complied}``: the COLREG situation at t = 0 from the start, the scenario's initial heading
+  (``start_heading``) and the speed setpoint (:func:`safeguard_nn.guidance.colreg.classify`,
+  the classification ``guidance.side=colreg`` steers by), the rule applied and whether the
+  trajectory complied (:func:`~safeguard_nn.guidance.colreg.compliance`; null where no rule
+  applies).
 - ``loss``: the loss (25)–(27) per scenario (``total``, ``cross_track``, ``turn_rate``,
   ``entry``) by :func:`safeguard_nn.scoring.loss.closed_loop_loss` (samples k ≥ 1, as in eq. 25).
 """
@@ -93,7 +94,8 @@ def min_clearance_m(
     obs = torch.from_numpy(obstacles).to(pt.dtype)
     if velocity is None or not np.any(velocity):
         return clearance(pt, obs).min(dim=0).values.numpy()
-    assert t is not None
+    if t is None:
+        raise ValueError("the clearance to moving obstacles needs the output times t")
     w = torch.from_numpy(np.asarray(velocity)).to(pt.dtype)
     c = clearance(pt, obs, w, torch.from_numpy(np.asarray(t)).to(pt.dtype))
     return c.min(dim=0).values.numpy()
@@ -189,7 +191,9 @@ def colreg_rows(arrays: Mapping[str, Array]) -> list[list[dict[str, Any]]] | Non
         return torch.from_numpy(np.ascontiguousarray(np.asarray(arrays[name], dtype=np.float64)))
 
     obs, vel = f64("obstacles"), torch.from_numpy(np.asarray(w, dtype=np.float64))
-    heading0 = f64("heading")[:, 0]
+    # the scenario's heading (what guidance.side=colreg classifies with), not the first
+    # sample's: the unicycle's course at t = 0 is already the safeguarded one
+    heading0 = f64("start_heading") if "start_heading" in arrays else f64("heading")[:, 0]
     situation = classify(f64("start"), heading0, f64("speed_setpoint"), obs, vel)
     p = f64("p").transpose(0, 1).contiguous()
     course = f64("course").transpose(0, 1).contiguous()

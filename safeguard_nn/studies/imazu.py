@@ -7,8 +7,9 @@ variants of :func:`variant_list` (the paper's law, the Otter safeguard, the COLR
 best safe tanh(B/a), the learned network with moving inputs) and one reference per case with
 the targets removed. Per case and variant (:func:`case_rows`): collision, CPA per target,
 minimum clearance, extra path and time against the reference, max |ε₂|, no solution, and the
-COLREG situation, rule and compliance of each target; totals per variant (:func:`totals`) and
-the hypotheses of the guarantee per case (:mod:`safeguard_nn.scoring.existence`).
+COLREG situation, rule and compliance of each target; totals per variant (:func:`totals`),
+the hypotheses of the guarantee per case (:mod:`safeguard_nn.scoring.existence`) and, for the
+Otter, the avoidability oracle's verdict per case (:mod:`safeguard_nn.scoring.avoidability`).
 :mod:`safeguard_nn.studies.imazu_render` writes ``report.json``, ``report.md`` and
 ``imazu.png``. ``--quick``: imazu01, imazu02 and imazu05, bisection tolerance 1 m.
 """
@@ -46,12 +47,13 @@ from safeguard_nn.scenarios.imazu import (
 from safeguard_nn.scenarios.sets import ScenarioSet
 from safeguard_nn.scoring.existence import disjoint_discs, slower_obstacles
 from safeguard_nn.sim.solve import run_setup
-from safeguard_nn.studies.imazu_render import machine, save_study
+from safeguard_nn.studies.imazu_render import machine, save_study, totals
+from safeguard_nn.studies.safety_otter import avoidability_section
 
 log = logging.getLogger(__name__)
 
 __all__ = ["QUICK_CASES", "ImazuResult", "ImazuSettings", "Variant", "case_rows", "imazu_study"]
-__all__ += ["search_tanh", "totals", "variant_list", "without_targets"]
+__all__ += ["search_tanh", "variant_list", "without_targets"]
 
 Arrays = dict[str, np.ndarray]
 #: ``--quick``: head-on, crossing (give way) and the first multi-ship case.
@@ -196,26 +198,6 @@ def case_rows(
     return rows
 
 
-def totals(rows: Sequence[dict[str, Any]], hypotheses: Sequence[bool]) -> dict[str, Any]:
-    """Totals of one variant over the cases; ``hypotheses[s]``: both hold on case s."""
-    comp = [c["complied"] for r in rows for c in r["colreg"] if not math.isnan(c["complied"])]
-    hit = [r["collision"] for r in rows]
-    return {
-        "cases": len(rows),
-        "collisions": sum(hit),
-        "collisions_hypotheses_hold": sum(a and b for a, b in zip(hit, hypotheses, strict=True)),
-        "min_cpa_m": min(min(r["cpa_m"]) for r in rows),
-        "min_clearance_m": min(r["min_clearance_m"] for r in rows),
-        "mean_extra_path_m": float(np.mean([r["extra_path_m"] for r in rows])),
-        "mean_extra_time_s": float(np.mean([r["extra_time_s"] for r in rows])),
-        "mean_max_cross_track_m": float(np.mean([r["max_cross_track_m"] for r in rows])),
-        "colreg_applicable": len(comp),
-        "colreg_complied": int(sum(comp)),
-        "colreg_rate": float(np.mean(comp)) if comp else None,
-        "no_solution": sum(r["no_solution"] for r in rows),
-    }
-
-
 def search_tanh(
     run: Callable[[float], tuple[int, float]], lo: float, hi: float, tol: float
 ) -> dict[str, Any]:
@@ -328,6 +310,9 @@ def imazu_study(s: ImazuSettings) -> ImazuResult:
     factor = math.cos(math.radians(float(cfg.guidance.tracking_error_deg)))
     slower = slower_obstacles(sc, factor).tolist()
     disjoint = disjoint_discs(sc, float(meta["horizon_s"])).tolist()
+    avoidable: list[bool] | None = None  # the oracle is the Otter's (docs/otter_safety.md)
+    if s.vehicle == "otter":  # the oracle against the moving discs (scoring.avoidability)
+        avoidable = avoidability_section(cfg, sc, float(meta["step_s"]))[1].avoidable.tolist()
     log.info("reference runs (targets removed) on %d cases", len(sc))
     reference = simulate(cfg, without_targets(sc))
     targets = tuple(c["targets"] for c in meta["cases"])
@@ -346,6 +331,7 @@ def imazu_study(s: ImazuSettings) -> ImazuResult:
     cases = [
         info
         | {"slower": bool(slower[i]), "disjoint": bool(disjoint[i])}
+        | {"avoidable": None if avoidable is None else bool(avoidable[i])}
         | {"reference": {"path_m": float(ref_length[i]), "max_cross_track_m": float(ref_eps[i])}}
         | {"rows": {k: r[i] for k, r in rows.items()}}
         for i, info in enumerate(meta.pop("cases"))
@@ -354,7 +340,7 @@ def imazu_study(s: ImazuSettings) -> ImazuResult:
     meta |= {"default_variant": default, "slower_factor": factor, "notes": notes}
     meta |= {"machine": machine(), "wall_s": time.perf_counter() - t0}
     payload = {"meta": meta, "variants": described, "best_safe_tanh": search, "cases": cases}
-    payload["totals"] = {k: totals(r, hold) for k, r in rows.items()}
+    payload["totals"] = {k: totals(r, hold, avoidable) for k, r in rows.items()}
     return ImazuResult(payload, arrays, reference, sc)
 
 

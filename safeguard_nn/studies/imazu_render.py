@@ -14,6 +14,7 @@ import math
 import os
 import platform
 import subprocess
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -38,6 +39,7 @@ class StudyResult(Protocol):
 
 
 __all__ = ["FILES", "StudyResult", "figure_imazu", "machine", "markdown_report", "save_study"]
+__all__ += ["totals"]
 
 FILES = ("report.json", "report.md", "imazu.png")
 #: Each variant's colour in the figure.
@@ -58,7 +60,8 @@ SHORT = {
     "OVERTAKEN": "overtaken",
 }
 TOTAL_COLUMNS = (
-    *("variant", "collisions", "collisions where the hypotheses hold", "min CPA [m]"),
+    *("variant", "collisions", "collisions in avoidable cases"),
+    *("collisions where the hypotheses hold", "min CPA [m]"),
     *("min clearance [m]", "mean extra path [m]", "mean extra time [s]"),
     *("mean max abs cross-track [m]", "COLREG complied", "no solution"),
 )
@@ -176,6 +179,7 @@ def markdown_report(p: dict[str, Any]) -> str:
             (
                 v["label"],
                 f"{t['collisions']}/{t['cases']}",
+                fmt(t.get("collisions_avoidable"), "d"),
                 str(t["collisions_hypotheses_hold"]),
                 fmt(t["min_cpa_m"], ".2f"),
                 fmt(t["min_clearance_m"], ".3f"),
@@ -186,22 +190,24 @@ def markdown_report(p: dict[str, Any]) -> str:
                 str(t["no_solution"]),
             )
         )
-    out += table_lines(TOTAL_COLUMNS, "lrrrrrrrrr", rows)
+    out += table_lines(TOTAL_COLUMNS, "lrrrrrrrrrr", rows)
     out += [
         "",
         "## Per case: collision · min CPA [m] · COLREG targets complied / applicable\n",
         "CPA: closest distance own ship ↔ target centre (a collision is CPA < the disc "
         f"radius {sc['radius_m']:g} m).\n",
     ]
-    header = ("case", "type", "slower", "disjoint", "situations", *(v["label"] for v in variants))
+    header = ("case", "type", "avoidable", "slower", "disjoint", "situations")
+    header += tuple(v["label"] for v in variants)
     default = m["default_variant"]
     case_rows = []
     for c in p["cases"]:
         sit = ", ".join(SHORT[x["situation"]] for x in c["rows"][default]["colreg"])
-        flags = (_yes(c["slower"]), _yes(c["disjoint"]), sit)
+        oracle = "–" if c.get("avoidable") is None else _yes(c["avoidable"])
+        flags = (oracle, _yes(c["slower"]), _yes(c["disjoint"]), sit)
         cells = [_cell(c["rows"][v["key"]]) for v in variants]
         case_rows.append((c["name"], c["type"], *flags, *cells))
-    out += table_lines(header, "lllll" + "r" * len(variants), case_rows)
+    out += table_lines(header, "llllll" + "r" * len(variants), case_rows)
     out += ["", "## Per case: extra time [s] · extra path [m] · max abs cross-track [m]\n"]
     detail = []
     for c in p["cases"]:
@@ -333,3 +339,30 @@ def save_study(result: StudyResult, out_dir: str | Path) -> dict[str, Path]:
     text = json.dumps(payload, indent=1, allow_nan=False) + "\n"
     atomic_write_text(files["report.json"], text)
     return files
+
+
+def totals(
+    rows: Sequence[dict[str, Any]], hypotheses: Sequence[bool], avoidable: Sequence[bool] | None
+) -> dict[str, Any]:
+    """Totals of one variant over the cases; ``hypotheses[s]``: both hold on case s;
+    ``avoidable[s]``: the oracle found a manoeuvre avoiding every target of case s (None: no
+    oracle, the unicycle)."""
+    comp = [c["complied"] for r in rows for c in r["colreg"] if not math.isnan(c["complied"])]
+    hit = [r["collision"] for r in rows]
+    return {
+        "cases": len(rows),
+        "collisions": sum(hit),
+        "collisions_avoidable": (
+            None if avoidable is None else sum(a and b for a, b in zip(hit, avoidable, strict=True))
+        ),
+        "collisions_hypotheses_hold": sum(a and b for a, b in zip(hit, hypotheses, strict=True)),
+        "min_cpa_m": min(min(r["cpa_m"]) for r in rows),
+        "min_clearance_m": min(r["min_clearance_m"] for r in rows),
+        "mean_extra_path_m": float(np.mean([r["extra_path_m"] for r in rows])),
+        "mean_extra_time_s": float(np.mean([r["extra_time_s"] for r in rows])),
+        "mean_max_cross_track_m": float(np.mean([r["max_cross_track_m"] for r in rows])),
+        "colreg_applicable": len(comp),
+        "colreg_complied": int(sum(comp)),
+        "colreg_rate": float(np.mean(comp)) if comp else None,
+        "no_solution": sum(r["no_solution"] for r in rows),
+    }

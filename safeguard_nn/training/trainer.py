@@ -134,7 +134,8 @@ def train(cfg: TrainConfig, run_dir: str | Path) -> TrainResult:
         state = load_checkpoint(str(cfg.resume))
         if "optimizer" not in state:
             raise CheckpointError(f"{cfg.resume} has no optimizer state: not a training checkpoint")
-        if state["saturation"] != saturation_spec(sat):
+        stored = {"inputs": "paper", **state["saturation"]}  # before issue 19: the paper's inputs
+        if stored != saturation_spec(sat):
             raise CheckpointError(
                 f"checkpoint {cfg.resume} holds saturation {state['saturation']}, "
                 f"but the config asks for {saturation_spec(sat)}"
