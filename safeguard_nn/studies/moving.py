@@ -45,6 +45,7 @@ import torch
 from numpy.typing import NDArray
 
 from safeguard_nn.common.files import atomic_write_text
+from safeguard_nn.common.tables import fmt, table_lines
 from safeguard_nn.config.build import build_scenarios, tanh_saturation
 from safeguard_nn.saturation.checkpoint import load_saturation
 from safeguard_nn.saturation.laws import NeuralSaturation
@@ -265,14 +266,11 @@ def _table(rows: Sequence[dict[str, Any]]) -> list[str]:
         keys += [
             k for k, v in r.items() if k not in keys and k != "wall_s" and not isinstance(v, dict)
         ]
-    lines = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
-    for r in rows:
-        cells = []
-        for k in keys:
-            v = r.get(k, "")
-            cells.append(f"{v:.4g}" if isinstance(v, float) else str(v))
-        lines.append("| " + " | ".join(cells) + " |")
-    return lines
+    cells = [
+        [fmt(v, ".4g") if isinstance(v, float) else str(v) for v in (r.get(k, "") for k in keys)]
+        for r in rows
+    ]
+    return table_lines(keys, "l" * len(keys), cells)
 
 
 def markdown(payload: dict[str, Any]) -> str:
