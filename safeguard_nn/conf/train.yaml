@@ -15,6 +15,7 @@ defaults:
 
 seed: 0
 torch_threads: null  # intra-op threads per job (null: torch's default; docs/sweeps.md)
+device: cpu  # cpu | cuda | cuda:N | auto: where the closed loop runs (docs/scaling.md)
 resume: null
 
 hydra:

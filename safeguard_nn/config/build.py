@@ -14,6 +14,7 @@ from pathlib import PurePath
 import torch
 from torch import Tensor, nn
 
+from safeguard_nn.common.device import resolve_device
 from safeguard_nn.config.composition import resolve_conf_path
 from safeguard_nn.config.moving import moving_draw, obstacle_motion
 from safeguard_nn.config.otter import (
@@ -61,6 +62,7 @@ __all__ = [
     "build_scenarios",
     "build_setup",
     "configure_currents",
+    "device_of",
     "dtype_of",
     "mixed_training_set",
     "otter_initial_state",
@@ -73,6 +75,14 @@ __all__ = [
 def dtype_of(cfg: RunConfig) -> torch.dtype:
     """The simulation dtype of ``sim.dtype``."""
     return torch.float64 if str(cfg.sim.dtype) == "float64" else torch.float32
+
+
+def device_of(cfg: RunConfig) -> torch.device:
+    """The simulation device of ``device`` (``auto``: CUDA if available, else the CPU)."""
+    try:
+        return resolve_device(str(cfg.device))
+    except ValueError as err:
+        raise ConfigError(str(err)) from err
 
 
 def time_grid(cfg: RunConfig) -> Tensor:
@@ -247,6 +257,11 @@ def build_setup(
 ) -> SimulationSetup:
     """Closed loop, initial state and solver settings for ``vehicle`` on ``scenario``.
 
+    Everything is built on the host and then moved to ``device`` (:func:`device_of`): the
+    closed loop with its saturation (``saturation`` is moved in place), x₀, the output times and
+    the scenario set. On a GPU the closed loop runs through torch.compile (``sim.compile``) or
+    torchdiffeq; the fused engine is the CPU's (:func:`uses_fused`).
+
     The scenario set is checked by
     :func:`safeguard_nn.config.scenario_checks.validate_scenarios` (empty set, non-finite
     numbers, radii and speeds ≤ 0, starts inside obstacles: ConfigError).
@@ -266,6 +281,8 @@ def build_setup(
         system, x0 = otter_setup(cfg, sc, sat, guidance, dtype, velocity, side)
     else:
         raise ConfigError(f"vehicle.name must be one of {VEHICLES}, got {name!r}")
+    device = device_of(cfg)
+    system, x0, sc = system.to(device), x0.to(device), sc.to(device=device)
     step = cfg.sim.step_s
     options = None if step is None else {"step_size": float(step)}
     compile_ = bool(cfg.sim.compile)
@@ -276,7 +293,7 @@ def build_setup(
     return SimulationSetup(
         system=system,
         x0=x0,
-        t=time_grid(cfg),
+        t=time_grid(cfg).to(device),
         scenarios=sc,
         saturation=sat,
         method=str(cfg.sim.method),
@@ -293,10 +310,14 @@ def uses_fused(cfg: RunConfig) -> bool:
     """Whether ``sim`` selects the fused integrator (:mod:`safeguard_nn.sim._fused.rk4`).
 
     ``sim.engine=fused`` applies to ``sim.method=rk4`` with a fixed step, ``sim.adjoint=false``,
-    ``sim.compile=true`` and output times on the step grid; otherwise torchdiffeq runs.
+    ``sim.compile=true``, output times on the step grid and ``device`` the CPU (its stages are
+    C++ compiled for the CPU); otherwise torchdiffeq runs (torch.compile'd with
+    ``sim.compile=true``).
     """
     sim = cfg.sim
     if str(sim.engine) != "fused" or str(sim.method) != "rk4":
+        return False
+    if device_of(cfg).type != "cpu":
         return False
     if not bool(sim.compile):
         return False

@@ -44,7 +44,7 @@ def redraw(setup: SimulationSetup, sc: ScenarioSet) -> None:
     (:func:`~safeguard_nn.sim.setup.apply_scenarios`; the compiled closed loop is reused), with
     the COLREG sides of the new draw when the closed loop has them (``guidance.side=colreg``)."""
     system = setup.system
-    sc = sc.to(setup.x0.dtype)
+    sc = sc.to(setup.x0.dtype, setup.x0.device)
     if isinstance(system, OtterClosedLoop):
         x0 = otter_initial_state(system, sc)
     elif isinstance(system, UnicycleClosedLoop):

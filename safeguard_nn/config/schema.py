@@ -236,6 +236,7 @@ class RunConfig:
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     seed: int = 0
     torch_threads: int | None = None  # intra-op threads (null: torch's default), docs/sweeps.md
+    device: str = "cpu"  # cpu | cuda | cuda:N | auto (docs/scaling.md)
 
 
 @dataclass

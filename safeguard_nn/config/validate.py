@@ -22,6 +22,7 @@ from collections.abc import Iterator
 from dataclasses import asdict
 from typing import Any
 
+from safeguard_nn.common.device import resolve_device
 from safeguard_nn.config.composition import resolve_conf_path
 from safeguard_nn.config.schema import (
     SATURATIONS,
@@ -326,6 +327,10 @@ def validate_config(cfg: RunConfig) -> None:
     _integer(cfg.logger.figure_every, "logger.figure_every", 0)
     if cfg.torch_threads is not None:
         _integer(cfg.torch_threads, "torch_threads", 1)
+    try:
+        resolve_device(str(cfg.device))
+    except ValueError as err:
+        raise ConfigError(str(err)) from err
     if isinstance(cfg, TrainConfig):
         _optim(cfg.optim)
     _file(getattr(cfg, "resume", None), "resume")

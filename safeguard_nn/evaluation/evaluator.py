@@ -38,6 +38,7 @@ import torch
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
+from safeguard_nn.common.device import HOST
 from safeguard_nn.common.files import atomic_replace_dir, atomic_write_bytes, atomic_write_text
 from safeguard_nn.config.build import build_loss_weights, build_saturation, build_setup, dtype_of
 from safeguard_nn.config.schema import EvaluateConfig
@@ -292,12 +293,12 @@ def evaluate(cfg: EvaluateConfig, run_dir: str | Path) -> EvaluationResult:
             vehicle,
         )
         with torch.no_grad():
-            traj = run_setup(setup)
-        sc = setup.scenarios
+            traj = run_setup(setup).to(HOST)  # scoring, files and figures on the host
+        sc = setup.scenarios.to(device=HOST)
         warnings = check_trajectory(
             traj, sc.obstacles, sc.labels, vehicle, obstacle_velocity=sc.velocity_if_moving
         )
-        arrays = trajectory_arrays(traj, setup.scenarios, vehicle)
+        arrays = trajectory_arrays(traj, sc, vehicle)
         rows = scenario_metrics(arrays, weights)
         check_metric_rows(rows)
         summary = summarize(rows)

@@ -14,6 +14,7 @@ import torch
 from matplotlib.figure import Figure
 from torch import Tensor
 
+from safeguard_nn.common.device import module_device
 from safeguard_nn.saturation.laws import Saturation
 
 __all__ = ["plot_sigma_surface", "plot_trajectories"]
@@ -84,9 +85,9 @@ def plot_sigma_surface(
     A moving-obstacle network (``saturation.inputs=moving``) is shown for a static obstacle:
     its relative-velocity inputs are −(ν₁, ν₂) in the frame (z_o, S z_o).
     """
-    dtype = torch.float64
-    b = torch.linspace(*b_range, n, dtype=dtype)
-    ang = torch.linspace(-math.pi, math.pi, n, dtype=dtype)
+    dtype, device = torch.float64, module_device(saturation)
+    b = torch.linspace(*b_range, n, dtype=dtype, device=device)
+    ang = torch.linspace(-math.pi, math.pi, n, dtype=dtype, device=device)
     bb, aa = torch.meshgrid(b, ang, indexing="ij")
     c, s = torch.cos(aa), torch.sin(aa)
     y = torch.stack((c, s, torch.full_like(aa, nu1), torch.full_like(aa, nu2)), -1)
@@ -97,7 +98,7 @@ def plot_sigma_surface(
         sig = saturation.to(dtype)(bb, y, offset).cpu().numpy()
     fig = plt.figure(figsize=(7, 5))
     ax = fig.add_subplot(projection="3d")
-    ax.plot_surface(np.degrees(aa.numpy()), bb.numpy(), sig, cmap="viridis")
+    ax.plot_surface(np.degrees(aa.cpu().numpy()), bb.cpu().numpy(), sig, cmap="viridis")
     ax.set_xlabel("angle of z_obs [deg]")
     ax.set_ylabel("B [m]")
     ax.set_zlabel("σ")

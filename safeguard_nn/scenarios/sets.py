@@ -121,19 +121,25 @@ class ScenarioSet:
             labels=tuple(self.labels[j] for j in idx),
         )
 
-    def to(self, dtype: torch.dtype) -> ScenarioSet:
-        """Copy with every tensor converted to ``dtype``."""
+    def to(
+        self, dtype: torch.dtype | None = None, device: torch.device | str | None = None
+    ) -> ScenarioSet:
+        """Copy with every tensor converted to ``dtype`` and/or moved to ``device``."""
+
+        def conv(t: Tensor) -> Tensor:
+            return t.to(dtype=dtype, device=device)
+
         return replace(
             self,
-            start=self.start.to(dtype),
-            heading=self.heading.to(dtype),
-            path=self.path.to(dtype),
-            theta0=self.theta0.to(dtype),
-            obstacles=self.obstacles.to(dtype),
-            obstacle_velocity=self.obstacle_velocity.to(dtype),
-            surge_force=self.surge_force.to(dtype),
-            speed=self.speed.to(dtype),
-            current=self.current.to(dtype),
+            start=conv(self.start),
+            heading=conv(self.heading),
+            path=self.path.to(dtype, None if device is None else torch.device(device)),
+            theta0=conv(self.theta0),
+            obstacles=conv(self.obstacles),
+            obstacle_velocity=conv(self.obstacle_velocity),
+            surge_force=conv(self.surge_force),
+            speed=conv(self.speed),
+            current=conv(self.current),
         )
 
 

@@ -75,14 +75,14 @@ def apply_current(setup: SimulationSetup, current: Tensor) -> None:
     old = getattr(setup.system, "current", None)
     if not isinstance(old, Tensor):
         raise ValueError("apply_current needs an Otter setup built with non-zero currents")
-    new = current.to(old.dtype)
+    new = current.to(dtype=old.dtype, device=old.device)
     if new.shape != old.shape:
         raise ValueError(f"current shape {tuple(new.shape)} != {tuple(old.shape)}")
-    heading = setup.scenarios.heading.to(old.dtype)
+    heading = setup.scenarios.heading.to(dtype=old.dtype, device=old.device)
     delta = relative_steady_velocity(new, heading) - relative_steady_velocity(old, heading)
     uv = OtterLoopState.OTTER.start + OtterState.NU.start
     with torch.no_grad():
-        setup.x0[..., uv : uv + 2] += delta.to(setup.x0.dtype)
+        setup.x0[..., uv : uv + 2] += delta.to(setup.x0)
         old.copy_(new)
     setup.scenarios = replace(setup.scenarios, current=old.clone())
 
@@ -137,7 +137,7 @@ def apply_scenarios(
     with torch.no_grad():
         for _, old, new in pairs:
             old.copy_(new.to(old.dtype))
-    setup.scenarios = replace(sc, current=sc.current.to(setup.x0.dtype))
+    setup.scenarios = replace(sc, current=sc.current.to(setup.x0))
 
 
 def _tensor(system: nn.Module, name: str) -> Tensor:

@@ -8,13 +8,15 @@ the :class:`~safeguard_nn.vehicles.trajectory.Trajectory` result object from its
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from typing import Protocol, runtime_checkable
 
-from torch import Tensor
+from torch import Tensor, nn
 
+from safeguard_nn.geometry.paths import Path
 from safeguard_nn.vehicles.trajectory import Trajectory
 
-__all__ = ["ClosedLoop"]
+__all__ = ["ClosedLoop", "apply_to_tables"]
 
 
 @runtime_checkable
@@ -25,3 +27,19 @@ class ClosedLoop(Protocol):
     def __call__(self, t: Tensor, x: Tensor) -> Tensor: ...
 
     def trajectory(self, t: Tensor, xs: Tensor) -> Trajectory: ...
+
+
+def apply_to_tables(
+    module: nn.Module, fn: Callable[[Tensor], Tensor], names: Sequence[str]
+) -> None:
+    """Apply ``fn`` (what ``nn.Module.to``, ``.double()``, ... pass to ``_apply``) to a closed
+    loop's tables that are plain attributes, not buffers: its ``path`` and the tensors
+    ``names`` (obstacles, their velocities and COLREG sides, currents; None is kept). The
+    closed loops call it from their ``_apply``, so ``loop.to(device)`` moves the whole loop."""
+    path: Path = getattr(module, "path")  # noqa: B009 - every closed loop holds its path
+    moved = Path(fn(path.start), fn(path.origin), fn(path.heading), fn(path.curvature))
+    setattr(module, "path", moved)  # noqa: B010 - a plain attribute, not a submodule
+    for name in names:
+        value = getattr(module, name)
+        if isinstance(value, Tensor):
+            setattr(module, name, fn(value))

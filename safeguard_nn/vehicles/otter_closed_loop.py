@@ -18,6 +18,8 @@ assignment uses it, and the autopilot blends its course measurement to the headi
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import torch
 from torch import Tensor, nn
 
@@ -32,6 +34,7 @@ from safeguard_nn.guidance.law import (
 )
 from safeguard_nn.guidance.los import path_errors_at
 from safeguard_nn.saturation.laws import Saturation
+from safeguard_nn.vehicles.closed_loop import apply_to_tables
 from safeguard_nn.vehicles.otter.actuators import Actuators, GeneralizedForces
 from safeguard_nn.vehicles.otter.autopilot import CourseAutopilot
 from safeguard_nn.vehicles.otter.model import Otter, OtterState
@@ -178,6 +181,13 @@ class OtterClosedLoop(nn.Module):
         if self.moving:
             extra.extend(record.moving_extra(g))
         return extra
+
+    def _apply(self, fn: Callable[[Tensor], Tensor], recurse: bool = True) -> OtterClosedLoop:
+        """``nn.Module._apply`` plus the tables held as plain attributes (``.to(device)``
+        moves them too: :func:`~safeguard_nn.vehicles.closed_loop.apply_to_tables`)."""
+        super()._apply(fn, recurse)
+        apply_to_tables(self, fn, ("obstacles", "obstacle_velocity", "obstacle_side", "current"))
+        return self
 
     def forward(self, t: Tensor, x: Tensor) -> Tensor:
         """Right-hand side dx/dt at time t [s] (the closed loop is autonomous)."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field, fields
 
 import torch
@@ -62,13 +63,20 @@ class Trajectory:
 
     def detach(self) -> Trajectory:
         """A copy with every tensor detached from the autograd graph."""
+        return self._map(Tensor.detach)
+
+    def to(self, device: torch.device | str) -> Trajectory:
+        """A copy with every tensor on ``device`` (e.g. the host, for NumPy: docs/scaling.md)."""
+        return self._map(lambda t: t.to(device))
+
+    def _map(self, fn: Callable[[Tensor], Tensor]) -> Trajectory:
         out: dict[str, object] = {}
         for f in fields(self):
             v = getattr(self, f.name)
             if isinstance(v, Tensor):
-                out[f.name] = v.detach()
+                out[f.name] = fn(v)
             elif isinstance(v, dict):
-                out[f.name] = {k: t.detach() for k, t in v.items()}
+                out[f.name] = {k: fn(t) for k, t in v.items()}
             else:
                 out[f.name] = v
         return Trajectory(**out)  # type: ignore[arg-type]

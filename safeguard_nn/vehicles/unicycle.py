@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from types import MappingProxyType
 from typing import Any, ClassVar
 
@@ -19,6 +19,7 @@ from safeguard_nn.guidance.law import (
     safe_guidance,
 )
 from safeguard_nn.saturation.laws import Saturation, TanhSaturation
+from safeguard_nn.vehicles.closed_loop import apply_to_tables
 from safeguard_nn.vehicles.trajectory import Trajectory, central_rate
 
 __all__ = ["UnicycleClosedLoop", "UnicycleState"]
@@ -110,6 +111,13 @@ class UnicycleClosedLoop(nn.Module):
         return safe_guidance(
             self.path, obs, self.saturation, self.params, p, theta, v, None, vel, w, clock, side
         )
+
+    def _apply(self, fn: Callable[[Tensor], Tensor], recurse: bool = True) -> UnicycleClosedLoop:
+        """``nn.Module._apply`` plus the tables held as plain attributes (``.to(device)``
+        moves them too: :func:`~safeguard_nn.vehicles.closed_loop.apply_to_tables`)."""
+        super()._apply(fn, recurse)
+        apply_to_tables(self, fn, ("obstacles", "obstacle_velocity", "obstacle_side"))
+        return self
 
     def forward(self, t: Tensor, x: Tensor) -> Tensor:
         """Right-hand side dx/dt of (17) at time t [s] (unused: the system is autonomous)."""
