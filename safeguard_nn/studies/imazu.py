@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from safeguard_nn.common.device import HOST
 from safeguard_nn.common.summary import files_summary
 from safeguard_nn.config.build import a_min_time, build_scenarios, build_setup
 from safeguard_nn.config.composition import compose, to_typed
@@ -134,8 +135,8 @@ def simulate(cfg: EvaluateConfig, sc: ScenarioSet) -> Arrays:
     sat, _ = build_variant(cfg)
     setup = build_setup(cfg, scenarios=sc, saturation=sat)
     with torch.no_grad():
-        traj = run_setup(setup)
-    return trajectory_arrays(traj, setup.scenarios, str(cfg.vehicle.name))
+        traj = run_setup(setup).to(HOST)
+    return trajectory_arrays(traj, setup.scenarios.to(device=HOST), str(cfg.vehicle.name))
 
 
 def _lengths(p: np.ndarray) -> np.ndarray:

@@ -27,6 +27,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
+from safeguard_nn.common.device import HOST
 from safeguard_nn.common.files import atomic_write_bytes, atomic_write_text
 from safeguard_nn.config.build import build_scenarios, build_setup
 from safeguard_nn.geometry.obstacles import entered
@@ -55,7 +56,7 @@ def outside_encounters(s: MovingSettings, count: int = 8) -> tuple[dict[str, Any
     sub = sc.subset(idx)
     sat = NeuralSaturation(seed=int(s.fresh_seeds[0]), inputs="moving").double()
     with torch.no_grad():
-        traj = run_setup(build_setup(cfg, scenarios=sub, saturation=sat))
+        traj = run_setup(build_setup(cfg, scenarios=sub, saturation=sat)).to(HOST)
     c = sub.clearance(traj.p, traj.t)  # (N, M)
     low = c.min(dim=0)
     bad = traj.diagnostics["infeasible"].any(dim=0)

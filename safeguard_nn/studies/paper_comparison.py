@@ -38,6 +38,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import torch
 
+from safeguard_nn.common.device import HOST
 from safeguard_nn.common.files import atomic_write_bytes, atomic_write_text
 from safeguard_nn.common.summary import files_summary
 from safeguard_nn.common.tables import fmt, markdown_table
@@ -103,8 +104,8 @@ def simulate_variant(
     """
     setup = build_setup(cfg, scenarios=scenarios, saturation=saturation.to(torch.float64))
     with torch.no_grad():
-        traj = run_setup(setup)
-    arrays = trajectory_arrays(traj, setup.scenarios, cfg.vehicle.name)
+        traj = run_setup(setup).to(HOST)
+    arrays = trajectory_arrays(traj, setup.scenarios.to(device=HOST), cfg.vehicle.name)
     s = summarize(scenario_metrics(arrays, build_loss_weights(cfg)))
     a = float(saturation.a) if isinstance(saturation, TanhSaturation) else None
     row = {

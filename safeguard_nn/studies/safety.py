@@ -33,6 +33,7 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
+from safeguard_nn.common.device import HOST
 from safeguard_nn.config.build import build_loss_weights, build_setup
 from safeguard_nn.config.replace import replace_paths
 from safeguard_nn.config.schema import RunConfig
@@ -162,7 +163,7 @@ def simulate_clearance(
         sub = scenarios.subset(idx)
         setup = build_setup(cfg, scenarios=sub, saturation=saturation)
         with torch.no_grad():
-            traj = run_setup(setup)
+            traj = run_setup(setup).to(HOST)
         c = sub.clearance(traj.p.detach().to(torch.float64), traj.t.detach().to(torch.float64))
         err = ssa(traj.course.detach() - angle(traj.course_cmd.detach())).abs()
         near = torch.where(c < near_m, err.to(torch.float64), 0.0)
