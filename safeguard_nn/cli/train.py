@@ -55,7 +55,7 @@ def main(cfg: DictConfig) -> float:
     result = run_cli(job)
     value = train_objective(result)
     log.info("returning best total loss %.6g", value)
-    if result is not None and hydra_cfg.mode != RunMode.MULTIRUN:
+    if result is not None and result.rank == 0 and hydra_cfg.mode != RunMode.MULTIRUN:
         log_run_summary(result.run_dir, "train")
     return value
 

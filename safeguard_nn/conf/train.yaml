@@ -24,7 +24,11 @@ hydra:
   callbacks:
     job_return:  # multirun: <job dir>/job_return.json with the returned value (docs/sweeps.md)
       _target_: safeguard_nn.cli.sweep.ReturnRecorder
-  run:
+  job_logging:
+    handlers:
+      file:  # torchrun: rank N > 0 logs to train_rankN.log beside rank 0's train.log
+        filename: ${hydra.runtime.output_dir}/${hydra.job.name}${rank_suffix:}.log
+  run:  # torchrun: pass hydra.run.dir=DIR, so that every rank uses the same folder
     dir: outputs/train/${now:%Y-%m-%d}/${now:%H-%M-%S}
   sweep:
     dir: multirun/train/${now:%Y-%m-%d}/${now:%H-%M-%S}

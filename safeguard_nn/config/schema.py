@@ -9,10 +9,12 @@ See ``docs/configuration.md`` for every key.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from typing import Any
 
 from hydra.core.config_store import ConfigStore
+from omegaconf import OmegaConf
 
 __all__ = [
     "SATURATIONS",
@@ -259,6 +261,13 @@ class EvaluateConfig(RunConfig):
     animate_dpi: int = 80  # resolution [dots per inch] of the 4 in × 4 in subplots
 
 
+def _rank_suffix() -> str:
+    """``""`` in a plain run and on rank 0 of ``torchrun``, ``_rankN`` on rank N > 0 (its
+    ``RANK``): every process of a multi-process training keeps its own log file."""
+    rank = os.environ.get("RANK", "0")
+    return "" if rank in ("", "0") else f"_rank{rank}"
+
+
 def register_configs() -> None:
     """Register the primary schemas with Hydra's ConfigStore (idempotent).
 
@@ -267,6 +276,8 @@ def register_configs() -> None:
     them (vehicle, scenario, saturation, guidance, solver → ``sim``, loss, optim, logger) is
     validated against the typed schema.
     """
+    if not OmegaConf.has_resolver("rank_suffix"):  # torchrun: train_rank1.log, ... (scaling.md)
+        OmegaConf.register_new_resolver("rank_suffix", _rank_suffix)
     cs = ConfigStore.instance()
     cs.store(name="train_schema", node=TrainConfig)
     cs.store(name="evaluate_schema", node=EvaluateConfig)

@@ -19,7 +19,13 @@ from typing import Any
 import torch
 
 from safeguard_nn.common.rng import rng_state, set_rng_state
-from safeguard_nn.config.build import build_loss_weights, build_setup, randomisation
+from safeguard_nn.config.build import (
+    build_loss_weights,
+    build_scenarios,
+    build_setup,
+    device_of,
+    randomisation,
+)
 from safeguard_nn.config.composition import to_yaml
 from safeguard_nn.config.schedule import redraw, scenario_schedule
 from safeguard_nn.config.schema import TrainConfig
@@ -34,9 +40,10 @@ from safeguard_nn.saturation.checkpoint import (
 )
 from safeguard_nn.saturation.laws import NeuralSaturation
 from safeguard_nn.scenarios.currents import random_currents
-from safeguard_nn.scoring.loss import evaluate_loss
+from safeguard_nn.scoring.loss import LossBreakdown, evaluate_loss
 from safeguard_nn.sim.guards import check_metrics, check_trajectory
 from safeguard_nn.sim.setup import apply_current
+from safeguard_nn.training.distributed import World, join_world
 from safeguard_nn.training.tensorboard import TrainLogger
 from safeguard_nn.vehicles.trajectory import Trajectory
 
@@ -57,6 +64,7 @@ class TrainResult:
         best_loss: lowest selection loss seen (the weights are in ``best.ckpt``): the total loss,
             or with a redrawn set (``scenario=mixed_train``) the loss of its fixed part.
         wall_s: wall time of the run [s].
+        rank: this process's rank under ``torchrun`` (0 otherwise; rank 0 wrote the files).
     """
 
     run_dir: Path
@@ -65,6 +73,7 @@ class TrainResult:
     metrics: dict[str, float] = field(default_factory=dict)
     best_loss: float = math.inf
     wall_s: float = 0.0
+    rank: int = 0
 
 
 def learning_rates(cfg: TrainConfig) -> list[float]:
@@ -86,14 +95,62 @@ def _locate_nonfinite(traj: Trajectory) -> str:
     return f"first non-finite state in scenario {s} at t = {float(traj.t[k]):.3f} s"
 
 
-def _guard(it: int, run_dir: Path, check: Callable[..., object], *args: Any, **kw: Any) -> None:
-    """Run a guard of :mod:`safeguard_nn.sim.guards`; its failure stops the training."""
+def _guard(
+    world: World, it: int, run_dir: Path, check: Callable[..., object], *args: Any, **kw: Any
+) -> None:
+    """Run a guard of :mod:`safeguard_nn.sim.guards`; its failure on any rank stops the
+    training on every rank (:meth:`World.first_failure`)."""
+    message, cause = None, None
     try:
         check(*args, **kw)
     except SimulationError as err:
+        message, cause = str(err), err
+    failure = world.first_failure(message, torch.zeros((), dtype=torch.float64))
+    if failure is not None:
         raise TrainingError(
-            f"iteration {it}: {err}; the last good checkpoint is {run_dir / 'last.ckpt'}"
-        ) from err
+            f"iteration {it}: {failure}; the last good checkpoint is {run_dir / 'last.ckpt'}"
+        ) from cause
+
+
+def _loss_parts(world: World, lb: LossBreakdown, fixed: int) -> dict[str, float]:
+    """The loss parts of the whole batch: this rank's sums, summed over the ranks (the
+    fractions weighted by each rank's samples); ``fixed``: how many of this rank's scenarios
+    belong to the fixed part of a redrawn set (``loss/fixed_part``)."""
+    per = lb.per_scenario.detach()
+    local = {
+        "loss/total": float(lb.total.detach()),
+        "loss/cross_track": float(lb.cross_track.detach().sum()),
+        "loss/turn_rate": float(lb.turn_rate.detach().sum()),
+        "loss/entry": float(lb.entry.detach().sum()),
+        "loss/penalised_fraction": float(lb.penalised_fraction),
+        "loss/evasive_fraction": float(lb.evasive_fraction),
+        "loss/fixed_part": float(per[: max(fixed, 0)].sum()),
+    }
+    if not world.distributed:
+        return local
+    n = float(per.numel())  # the fractions' weights: samples k ≥ 1 × this rank's scenarios
+    keys = list(local)
+    values = [local[k] * n if k.endswith("_fraction") else local[k] for k in keys]
+    *sums, total_n = world.sum([*values, n], per)
+    summed = dict(zip(keys, sums, strict=True))
+    for k in keys:
+        if k.endswith("_fraction"):
+            summed[k] /= total_n
+    return summed
+
+
+def _sharded_setup(cfg: TrainConfig, world: World) -> tuple[Any, range, int]:
+    """The setup of this rank's share of the scenarios, the share, and the batch size."""
+    if not world.distributed:
+        setup = build_setup(cfg)
+        return setup, range(len(setup.scenarios)), len(setup.scenarios)
+    full = build_scenarios(cfg)
+    share = world.share(len(full))
+    if not len(share):
+        raise ConfigError(
+            f"{world.size} processes for {len(full)} scenarios: every rank needs one at least"
+        )
+    return build_setup(cfg, scenarios=full.subset(list(share))), share, len(full)
 
 
 def train(cfg: TrainConfig, run_dir: str | Path) -> TrainResult:
@@ -102,6 +159,8 @@ def train(cfg: TrainConfig, run_dir: str | Path) -> TrainResult:
 
     Writes ``last.ckpt`` (every iteration) and ``best.ckpt`` (lowest loss) atomically, and
     TensorBoard events under ``run_dir/tensorboard``. Resumes from ``cfg.resume`` if set.
+    Under ``torchrun`` each process simulates its share of the scenarios, the gradients are
+    summed over the processes, and rank 0 alone writes (:mod:`safeguard_nn.training.distributed`).
 
     Raises:
         ConfigError: invalid configuration (before any work).
@@ -122,7 +181,24 @@ def train(cfg: TrainConfig, run_dir: str | Path) -> TrainResult:
     seed = int(cfg.seed)
     torch.manual_seed(seed)
     random.seed(seed)
-    setup = build_setup(cfg)
+    world = join_world(device_of(cfg))
+    try:
+        return _train(cfg, run_dir, world, start_wall, lrs, weights)
+    finally:
+        world.close()
+
+
+def _train(
+    cfg: TrainConfig,
+    run_dir: Path,
+    world: World,
+    start_wall: float,
+    lrs: list[float],
+    weights: Any,
+) -> TrainResult:
+    setup, share, batch = _sharded_setup(cfg, world)
+    if world.distributed:
+        log.info("%s (this is rank %d)", world.describe(batch), world.rank)
     randomised = randomisation(cfg)  # scenario.randomise_current: new currents every iteration
     schedule = scenario_schedule(cfg)  # scenario=mixed_train: new random encounters every iteration
     sat = setup.saturation
@@ -145,11 +221,13 @@ def train(cfg: TrainConfig, run_dir: str | Path) -> TrainResult:
         set_rng_state(state["rng"])
         start, best = int(state["iteration"]), float(state.get("best_loss", math.inf))
         log.info("resumed from %s at iteration %d", cfg.resume, start)
-    tracker = TrainLogger(cfg, run_dir, total=len(lrs), initial=start)
+    tracker = TrainLogger(cfg, run_dir, total=len(lrs), initial=start) if world.is_main else None
 
     def checkpoint(
         name: str, model: dict[str, Any], iteration: int, metrics: dict[str, float]
     ) -> None:
+        if not world.is_main:  # rank 0 writes; every rank holds the same numbers
+            return
         save_checkpoint(
             run_dir / name,
             {
@@ -176,15 +254,17 @@ def train(cfg: TrainConfig, run_dir: str | Path) -> TrainResult:
             for group in optimizer.param_groups:
                 group["lr"] = lrs[it]
             optimizer.zero_grad(set_to_none=True)
-            if randomised is not None:
-                n = len(setup.scenarios)
-                apply_current(setup, random_currents(n, *randomised, it, setup.x0.dtype))
+            if randomised is not None:  # the whole batch's draw, this rank's rows
+                drawn = random_currents(batch, *randomised, it, setup.x0.dtype)
+                apply_current(setup, drawn[share.start : share.stop])
             if schedule is not None:
-                redraw(setup, schedule.draw(it))
+                draw = schedule.draw(it)
+                redraw(setup, draw.subset(list(share)) if world.distributed else draw)
             guard_args = (setup.scenarios.obstacles, setup.scenarios.labels, str(cfg.vehicle.name))
             traj, lb = evaluate_loss(setup, weights)
             moving = setup.scenarios.velocity_if_moving
             _guard(
+                world,
                 it,
                 run_dir,
                 check_trajectory,
@@ -193,17 +273,19 @@ def train(cfg: TrainConfig, run_dir: str | Path) -> TrainResult:
                 seen=seen,
                 obstacle_velocity=moving,
             )
-            if not bool(torch.isfinite(lb.total)):
+            parts = _loss_parts(world, lb, schedule.fixed - share.start if schedule else 0)
+            if not math.isfinite(parts["loss/total"]):
                 raise TrainingError(
                     f"non-finite loss at iteration {it}: {_locate_nonfinite(traj)}; "
                     f"the last good checkpoint is {run_dir / 'last.ckpt'}"
                 )
             lb.total.backward()
+            world.sum_gradients(list(sat.parameters()))
             grads = [p.grad for p in sat.parameters() if p.grad is not None]
             grad_norm = float(torch.linalg.vector_norm(torch.stack([g.norm() for g in grads])))
             if not math.isfinite(grad_norm):
                 raise TrainingError(
-                    f"non-finite gradient at iteration {it} (loss {float(lb.total.detach()):.6g}); "
+                    f"non-finite gradient at iteration {it} (loss {parts['loss/total']:.6g}); "
                     f"the last good checkpoint is {run_dir / 'last.ckpt'}"
                 )
             if cfg.optim.grad_clip is not None:
@@ -213,32 +295,30 @@ def train(cfg: TrainConfig, run_dir: str | Path) -> TrainResult:
             optimizer.step()
             clear = setup.scenarios.clearance(traj.p.detach(), traj.t).min(dim=0).values
             metrics = {
-                "loss/total": float(lb.total.detach()),
-                "loss/cross_track": float(lb.cross_track.detach().sum()),
-                "loss/turn_rate": float(lb.turn_rate.detach().sum()),
-                "loss/entry": float(lb.entry.detach().sum()),
-                "loss/penalised_fraction": float(lb.penalised_fraction),
-                "loss/evasive_fraction": float(lb.evasive_fraction),
-                "safety/min_clearance_m": float(clear.min()),
-                "safety/entered": float(entered(clear).sum()),
+                **{k: v for k, v in parts.items() if k != "loss/fixed_part"},
+                "safety/min_clearance_m": world.min(float(clear.min()), clear),
+                "safety/entered": world.sum([float(entered(clear).sum())], clear)[0],
                 "train/grad_norm": grad_norm,
                 "train/lr": lrs[it],
                 "train/iteration_s": time.perf_counter() - t0,
             }
             if randomised is not None:
                 speeds = setup.scenarios.current.norm(dim=-1)
-                metrics["scenario/current_mean_speed_mps"] = float(speeds.mean())
-            _guard(it, run_dir, check_metrics, metrics)
+                mean = float(speeds.mean())
+                if world.distributed:
+                    mean = world.sum([float(speeds.sum())], speeds)[0] / batch
+                metrics["scenario/current_mean_speed_mps"] = mean
+            _guard(world, it, run_dir, check_metrics, metrics)
             if schedule is not None:  # a redrawn set: select on the part that stays the same
-                fixed = lb.per_scenario.detach()[: schedule.fixed].sum()
-                metrics["loss/fixed_part"] = float(fixed)
+                metrics["loss/fixed_part"] = parts["loss/fixed_part"]
             selection = metrics.get("loss/fixed_part", metrics["loss/total"])
             if selection < best:
                 best = selection
                 checkpoint("best.ckpt", evaluated, it, metrics)
             checkpoint("last.ckpt", sat.state_dict(), it + 1, metrics)
             stepped = False
-            tracker.log_iteration(it, metrics, traj, setup, sat)
+            if tracker is not None:
+                tracker.log_iteration(it, metrics, traj, setup, sat)
         it = len(lrs)
     except KeyboardInterrupt:
         status = "interrupted"
@@ -246,8 +326,9 @@ def train(cfg: TrainConfig, run_dir: str | Path) -> TrainResult:
             checkpoint("last.ckpt", sat.state_dict(), it, metrics)
         log.warning("interrupted: %s holds %d completed iterations", run_dir / "last.ckpt", it)
     finally:
-        tracker.close(metrics, status)
+        if tracker is not None:
+            tracker.close(metrics, status)
     if status == "completed" and start == len(lrs):
         log.info("nothing to do: the checkpoint already completed %d iterations", start)
     wall = time.perf_counter() - start_wall
-    return TrainResult(run_dir, it, status, metrics, best, wall)
+    return TrainResult(run_dir, it, status, metrics, best, wall, world.rank)
