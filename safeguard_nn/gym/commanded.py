@@ -27,14 +27,22 @@ from torch import Tensor, nn
 from safeguard_nn.geometry.paths import Path
 from safeguard_nn.geometry.plane import rotate, unit
 from safeguard_nn.guidance.kappa import critical_obstacle, safeguard
-from safeguard_nn.guidance.law import SafeGuidance, course_direction, select_rows
+from safeguard_nn.guidance.law import (
+    GuidanceParameters,
+    SafeGuidance,
+    course_direction,
+    select_rows,
+)
 from safeguard_nn.saturation.laws import Saturation
+from safeguard_nn.vehicles.otter.actuators import Actuators
+from safeguard_nn.vehicles.otter.autopilot import CourseAutopilot
 from safeguard_nn.vehicles.otter.model import Otter, OtterState
 from safeguard_nn.vehicles.otter_closed_loop import OtterClosedLoop, OtterLoopState
 from safeguard_nn.vehicles.unicycle import UnicycleClosedLoop, UnicycleState
 
 __all__ = [
     "MODES",
+    "Command",
     "CommandedOtter",
     "CommandedUnicycle",
     "commanded_course",
@@ -53,26 +61,32 @@ def commanded_course(mode: str, value: Tensor, nominal_course: Tensor) -> Tensor
     return unit(value).to(nominal_course.dtype).expand_as(nominal_course)
 
 
-def _obstacle_sides(loop: nn.Module, p: Tensor, clock: Tensor | None) -> Tensor | None:
+def _obstacle_sides(
+    loop: UnicycleClosedLoop | OtterClosedLoop, p: Tensor, clock: Tensor | None
+) -> Tensor | None:
     """The COLREG side of the critical obstacle (``guidance.side=colreg``), as the law takes it
-    (:func:`~safeguard_nn.guidance.law.safe_guidance`), or None."""
-    side_table: Tensor | None = getattr(loop, "obstacle_side", None)
-    obstacles: Tensor | None = getattr(loop, "obstacles", None)
+    (:func:`~safeguard_nn.guidance.law.safe_guidance`: the discs with the guidance margin, at
+    the clock's time), or None for every other side rule."""
+    side_table, obstacles = loop.obstacle_side, loop.obstacles
     if loop.params.side != "colreg" or side_table is None or obstacles is None:
         return None
     discs = obstacles.to(p.dtype)
-    margin = float(loop.params.safety_margin_m)
-    velocity: Tensor | None = getattr(loop, "obstacle_velocity", None)
-    centres, radii = discs[..., :2], discs[..., 2:] + margin
-    if velocity is not None and clock is not None:
-        centres = centres + clock[..., None, None] * velocity.to(p.dtype)
-    discs = torch.cat((centres, radii.expand_as(centres[..., :1])), dim=-1)
-    _, _, idx = critical_obstacle(p, discs)
+    centres, radii = discs[..., :2], discs[..., 2:] + loop.params.safety_margin_m
+    if loop.obstacle_velocity is not None and clock is not None:
+        centres = centres + clock[..., None, None] * loop.obstacle_velocity.to(p.dtype)
+    _, _, idx = critical_obstacle(p, torch.cat((centres, radii.expand_as(centres[..., :1])), -1))
     return select_rows(side_table.to(p.dtype).unsqueeze(-1), idx).squeeze(-1)
 
 
-class _Command:
-    """The command of one control interval and what the last ``guide`` call applied."""
+class Command:
+    """The command of one control interval and what the last ``guide`` call applied.
+
+    Attributes:
+        mode: one of :data:`MODES`.
+        value: (S,) the held offset δ or course χ_c [rad].
+        filtered: whether κ acts on the command (the safety filter).
+        last_command, last_course: z and the course applied at the last ``guide`` call.
+    """
 
     def __init__(self, mode: str, batch: int, dtype: torch.dtype, device: torch.device) -> None:
         if mode not in MODES:
@@ -83,27 +97,27 @@ class _Command:
         self.last_command: Tensor | None = None
         self.last_course: Tensor | None = None
 
-
-def _apply_command(
-    cmd: _Command,
-    g: SafeGuidance,
-    side_tolerance: float,
-    side_reference: Tensor | None,
-    side_override: Tensor | None,
-) -> SafeGuidance:
-    z = commanded_course(cmd.mode, cmd.value, g.nominal.course)
-    course = z
-    if cmd.filtered:
-        course = safeguard(z, g.z_o, g.threshold, side_tolerance, side_reference, side_override)
-    cmd.last_command, cmd.last_course = z, course
-    return replace(g, course=course)
+    def apply(
+        self,
+        g: SafeGuidance,
+        side_tolerance: float,
+        side_reference: Tensor | None = None,
+        side_override: Tensor | None = None,
+    ) -> SafeGuidance:
+        """``g`` with its course replaced by z, or by κ(z, z_o, s) with the filter on."""
+        z = commanded_course(self.mode, self.value, g.nominal.course)
+        course = z
+        if self.filtered:
+            course = safeguard(z, g.z_o, g.threshold, side_tolerance, side_reference, side_override)
+        self.last_command, self.last_course = z, course
+        return replace(g, course=course)
 
 
 class CommandedUnicycle(UnicycleClosedLoop):
     """The unicycle ṗ = v z (unfiltered) or ṗ = v κ(z, z_o, s) (filtered), θ̇ from (9).
 
     Args: those of :class:`~safeguard_nn.vehicles.unicycle.UnicycleClosedLoop` and ``mode``
-    (:data:`MODES`); ``saturation`` is the filter's σ (unused without the filter).
+    (:data:`MODES`); ``saturation`` is the filter's σ (computed but unused without the filter).
     """
 
     def __init__(
@@ -112,49 +126,79 @@ class CommandedUnicycle(UnicycleClosedLoop):
         speed: Tensor,
         saturation: Saturation,
         obstacles: Tensor | None,
-        guidance: object,
+        guidance: GuidanceParameters,
         obstacle_velocity: Tensor | None,
         obstacle_side: Tensor | None,
         mode: str,
     ) -> None:
         super().__init__(
             path, speed, saturation, obstacles, guidance, obstacle_velocity, obstacle_side
-        )  # type: ignore[arg-type]
-        self.command = _Command(mode, path.batch_size, path.start.dtype, path.start.device)
+        )
+        self.command = Command(mode, path.batch_size, path.start.dtype, path.start.device)
 
     def guide(self, x: Tensor) -> SafeGuidance:
         """The base law at x, with the course replaced by the (filtered) command."""
         g = super().guide(x)
+        if not self.command.filtered:
+            return self.command.apply(g, self.params.side_tolerance)
         clock = x[..., UnicycleState.CLOCK] if self.moving else None
         rule = _obstacle_sides(self, x[..., UnicycleState.P], clock)
-        return _apply_command(self.command, g, self.params.side_tolerance, None, rule)
+        return self.command.apply(g, self.params.side_tolerance, None, rule)
 
 
 class CommandedOtter(OtterClosedLoop):
     """The Otter whose autopilot follows the command z (unfiltered) or κ(z, z_o, s) (filtered).
 
     With ``guidance.side`` ``course``/``colreg`` the side of κ comes from the course over
-    ground, as in the package's Otter safeguard (:func:`~safeguard_nn.guidance.law.
-    course_direction`). Args: those of
+    ground (:func:`~safeguard_nn.guidance.law.course_direction`), as in the package's Otter
+    safeguard. Args: those of
     :class:`~safeguard_nn.vehicles.otter_closed_loop.OtterClosedLoop` and ``mode``.
     """
 
-    def __init__(self, *args: object, mode: str, **kwargs: object) -> None:
-        super().__init__(*args, **kwargs)  # type: ignore[arg-type]
-        start = self.path.start
-        self.command = _Command(mode, self.path.batch_size, start.dtype, start.device)
+    def __init__(
+        self,
+        otter: Otter,
+        autopilot: CourseAutopilot,
+        path: Path,
+        surge_force: Tensor,
+        saturation: Saturation,
+        obstacles: Tensor | None,
+        guidance: GuidanceParameters,
+        current: Tensor | None,
+        actuators: Actuators,
+        obstacle_velocity: Tensor | None,
+        obstacle_side: Tensor | None,
+        mode: str,
+    ) -> None:
+        super().__init__(
+            otter,
+            autopilot,
+            path,
+            surge_force,
+            saturation,
+            obstacles,
+            guidance,
+            current,
+            actuators,
+            obstacle_velocity,
+            obstacle_side,
+        )
+        self.command = Command(mode, path.batch_size, path.start.dtype, path.start.device)
 
     def guide(self, x: Tensor) -> SafeGuidance:
         """The base law at x, with the course replaced by the (filtered) command."""
         g = super().guide(x)
+        if not self.command.filtered:
+            return self.command.apply(g, self.params.side_tolerance)
         xo = x[..., OtterLoopState.OTTER]
         side_ref = None
         if self.params.side in ("course", "colreg"):
             heading = Otter.heading_vector(xo)
-            side_ref = course_direction(rotate(heading, xo[..., OtterState.NU][..., 0:2]), heading)
+            velocity = rotate(heading, xo[..., OtterState.NU][..., 0:2])
+            side_ref = course_direction(velocity, heading)
         clock = x[..., OtterLoopState.clock(self.actuators.n_states)] if self.moving else None
         rule = _obstacle_sides(self, xo[..., OtterState.NE], clock)
-        return _apply_command(self.command, g, self.params.side_tolerance, side_ref, rule)
+        return self.command.apply(g, self.params.side_tolerance, side_ref, rule)
 
 
 def _take(t: Tensor | None, idx: Tensor) -> Tensor | None:
@@ -162,39 +206,62 @@ def _take(t: Tensor | None, idx: Tensor) -> Tensor | None:
 
 
 def select_loop(
-    pool: nn.Module, idx: Tensor, saturation: Saturation, mode: str | None
-) -> nn.Module:
+    pool: nn.Module,
+    idx: Tensor,
+    saturation: Saturation,
+    mode: str | None,
+    obstacles_needed: bool = True,
+) -> UnicycleClosedLoop | OtterClosedLoop:
     """A closed loop over the encounters ``idx`` (S,) of the pool's loop (M encounters).
 
     ``mode`` None gives the package's own closed loop (the reference law, with ``saturation``);
-    a mode gives the commanded loop (``saturation`` is then the filter's σ).
+    a mode (:data:`MODES`) the commanded loop (``saturation`` is then the filter's σ).
+    ``obstacles_needed=False`` leaves the obstacles out of the loop (their motion stays, so the
+    state keeps its clock): an unfiltered commanded loop needs only θ̇ of the law, and skips
+    the critical obstacle, σ and κ at every stage.
     """
-    p: Path = pool.path  # type: ignore[assignment]
+    if not isinstance(pool, UnicycleClosedLoop | OtterClosedLoop):
+        raise TypeError(f"not a closed loop of the package: {type(pool).__name__}")
+    p = pool.path
     path = Path(p.start[idx], p.origin[idx], p.heading[idx], p.curvature[idx])
-    obstacles = _take(pool.obstacles, idx)  # type: ignore[arg-type]
-    velocity = _take(pool.obstacle_velocity, idx)  # type: ignore[arg-type]
-    side = _take(pool.obstacle_side, idx)  # type: ignore[arg-type]
+    obstacles = _take(pool.obstacles, idx) if obstacles_needed else None
+    velocity = _take(pool.obstacle_velocity, idx)
+    side = _take(pool.obstacle_side, idx)
     if isinstance(pool, UnicycleClosedLoop):
         speed = pool.speed[idx]
-        args = (path, speed, saturation, obstacles, pool.params, velocity, side)
         if mode is None:
-            return UnicycleClosedLoop(*args)
-        return CommandedUnicycle(*args, mode=mode)
-    if isinstance(pool, OtterClosedLoop):
-        oargs = (
+            return UnicycleClosedLoop(
+                path, speed, saturation, obstacles, pool.params, velocity, side
+            )
+        return CommandedUnicycle(
+            path, speed, saturation, obstacles, pool.params, velocity, side, mode
+        )
+    force, current = pool.surge_force[idx], _take(pool.current, idx)
+    if mode is None:
+        return OtterClosedLoop(
             pool.otter,
             pool.autopilot,
             path,
-            pool.surge_force[idx],
+            force,
             saturation,
             obstacles,
             pool.params,
-            _take(pool.current, idx),
+            current,
             pool.actuators,
             velocity,
             side,
         )
-        if mode is None:
-            return OtterClosedLoop(*oargs)
-        return CommandedOtter(*oargs, mode=mode)
-    raise TypeError(f"not a closed loop of the package: {type(pool).__name__}")
+    return CommandedOtter(
+        pool.otter,
+        pool.autopilot,
+        path,
+        force,
+        saturation,
+        obstacles,
+        pool.params,
+        current,
+        pool.actuators,
+        velocity,
+        side,
+        mode,
+    )

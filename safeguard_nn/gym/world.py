@@ -144,8 +144,9 @@ def build_world(
             :class:`~safeguard_nn.scenarios.sets.ScenarioSet` (used as it is).
         count: ``scenario.count`` (random encounters), None: the config's (100).
         seed: ``scenario.seed`` (random encounters), None: the config's (0).
-        overrides: further Hydra overrides of ``conf/train.yaml`` (e.g. ``"sim.horizon_s=30"``,
-            ``"saturation.a=5"``, ``"guidance.safety_margin_m=1"``, ``"scenario.moving_share=0.5"``).
+        overrides: further Hydra overrides of ``conf/train.yaml``, e.g. ``"sim.horizon_s=30"``,
+            ``"saturation.a=5"``, ``"guidance.safety_margin_m=1"``,
+            ``"scenario.moving_share=0.5"``.
 
     Raises:
         ConfigError: an invalid value (the message names the key), or a vehicle other than the

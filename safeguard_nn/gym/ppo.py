@@ -1,0 +1,249 @@
+"""Example: stable-baselines3 PPO trained inside the safety filter on the unicycle.
+
+``python -m safeguard_nn.gym.ppo --timesteps 4096 --out outputs/gym/ppo.json`` trains PPO
+(``MlpPolicy``) for ``--timesteps`` steps on ``--envs`` unicycle encounters stepped as one torch
+batch (:class:`~safeguard_nn.gym.vector.UnicycleEncounterVectorEnv` under
+:class:`~safeguard_nn.gym.safety.VectorSafetyFilter`, adapted to stable-baselines3's ``VecEnv``),
+then runs the deterministic policy for one episode on each of ``--eval-episodes`` encounters of
+another random draw, still filtered, and reports the entries (logged, and a JSON file at
+``--out``). Needs the optional extra ``rl``: ``pip install "safeguard-nn[rl]"``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from safeguard_nn.common.files import atomic_write_text
+from safeguard_nn.gym.safety import VectorSafetyFilter, core_of
+from safeguard_nn.gym.vector import EncounterVectorEnv, UnicycleEncounterVectorEnv
+
+__all__ = ["main", "rollout", "run_ppo"]
+
+log = logging.getLogger(__name__)
+
+_MISSING = (
+    'the PPO example needs stable-baselines3: pip install "safeguard-nn[rl]" '
+    "(the optional extra rl: gymnasium and stable-baselines3)"
+)
+
+
+def _import_sb3() -> Any:
+    try:
+        import stable_baselines3
+    except ImportError as err:  # the optional extra is not installed
+        raise ImportError(_MISSING) from err
+    return stable_baselines3
+
+
+def _sb3_vec_env(env: EncounterVectorEnv | VectorSafetyFilter) -> Any:
+    """A stable-baselines3 ``VecEnv`` over a same-step-autoreset encounter vector env."""
+    from stable_baselines3.common.vec_env import VecEnv
+
+    class EncounterVecEnv(VecEnv):
+        """SB3's API on the batched encounters: dones, list infos, ``terminal_observation``."""
+
+        def __init__(self) -> None:
+            self.env = env
+            self._actions: np.ndarray | None = None
+            super().__init__(env.num_envs, env.single_observation_space, env.single_action_space)
+
+        def reset(self) -> np.ndarray:
+            seed = self._seeds[0]
+            obs, _ = self.env.reset(seed=seed)
+            self._reset_seeds()
+            return obs
+
+        def step_async(self, actions: np.ndarray) -> None:
+            self._actions = np.asarray(actions, dtype=np.float32).reshape(self.num_envs, 1)
+
+        def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
+            assert self._actions is not None
+            obs, reward, terminated, truncated, info = self.env.step(self._actions)
+            done = terminated | truncated
+            infos: list[dict[str, Any]] = []
+            for i in range(self.num_envs):
+                item: dict[str, Any] = {"entered": bool(info["entered"][i])}
+                if done[i]:
+                    item["terminal_observation"] = info["final_obs"][i]
+                    item["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+                infos.append(item)
+            return obs, reward.astype(np.float32), done, infos
+
+        def close(self) -> None:
+            self.env.close()
+
+        def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+            if attr_name == "render_mode":
+                return [None] * self.num_envs
+            return [getattr(self.env, attr_name)] * self.num_envs
+
+        def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
+            setattr(self.env, attr_name, value)
+
+        def env_method(
+            self, method_name: str, *args: Any, indices: Any = None, **kwargs: Any
+        ) -> list[Any]:
+            return [getattr(self.env, method_name)(*args, **kwargs)] * self.num_envs
+
+        def env_is_wrapped(self, wrapper_class: type, indices: Any = None) -> list[bool]:
+            return [False] * self.num_envs
+
+    return EncounterVecEnv()
+
+
+def rollout(
+    env: EncounterVectorEnv | VectorSafetyFilter,
+    policy: Any,
+    seed: int = 0,
+) -> dict[str, Any]:
+    """One episode on each sub-environment (encounter i in slot i) under ``policy(obs) ->
+    actions``; entries, smallest clearance, returns and how often the filter acted."""
+    n = env.num_envs
+    size = core_of(env).world.size
+    obs, _ = env.reset(seed=seed, options={"encounters": np.arange(n) % size})
+    done = np.zeros(n, dtype=bool)
+    hit, acted = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+    low, ret = np.full(n, math.inf), np.zeros(n)
+    while not done.all():
+        obs, reward, terminated, truncated, info = env.step(policy(obs))
+        live = ~done
+        hit |= live & info["entered"]
+        acted |= live & (info["filtered"] > 1e-9)
+        low = np.where(live, np.minimum(low, info["clearance_m"]), low)
+        ret += np.where(live, reward, 0.0)
+        done |= terminated | truncated
+    return {
+        "episodes": n,
+        "entries": int(hit.sum()),
+        "min_clearance_m": float(low.min()),
+        "mean_return": float(ret.mean()),
+        "filter_acted_episodes": int(acted.sum()),
+    }
+
+
+def run_ppo(
+    timesteps: int = 4096,
+    envs: int = 32,
+    n_steps: int = 64,
+    seed: int = 0,
+    count: int = 200,
+    eval_episodes: int = 100,
+    horizon_s: float = 20.0,
+    a: float | None = None,
+    checkpoint: str | None = None,
+) -> dict[str, Any]:
+    """Train PPO inside the safety filter and evaluate it (module docstring); the report."""
+    sb3 = _import_sb3()
+    from stable_baselines3 import PPO
+
+    overrides = [f"sim.horizon_s={horizon_s}"]
+    kwargs: dict[str, Any] = {"scenario": "random_encounters", "overrides": overrides}
+    start = time.perf_counter()
+    train_env = VectorSafetyFilter(
+        UnicycleEncounterVectorEnv(
+            num_envs=envs, autoreset_mode="same_step", count=count, seed=seed, **kwargs
+        ),
+        a=a,
+        checkpoint=checkpoint,
+    )
+    vec = _sb3_vec_env(train_env)
+    vec.seed(seed)
+    model = PPO(
+        "MlpPolicy",
+        vec,
+        n_steps=n_steps,
+        batch_size=min(256, n_steps * envs),
+        n_epochs=4,
+        seed=seed,
+        device="cpu",
+        verbose=0,
+    )
+    model.learn(total_timesteps=int(timesteps))
+    trained_s = time.perf_counter() - start
+    log.info("PPO: %d steps in %.1f s", model.num_timesteps, trained_s)
+    eval_env = VectorSafetyFilter(
+        UnicycleEncounterVectorEnv(
+            num_envs=eval_episodes, count=eval_episodes, seed=seed + 1000, **kwargs
+        ),
+        a=a,
+        checkpoint=checkpoint,
+    )
+
+    def policy(obs: np.ndarray) -> np.ndarray:
+        actions, _ = model.predict(obs, deterministic=True)
+        return np.asarray(actions)
+
+    report = rollout(eval_env, policy, seed)
+    report.update(
+        {
+            "timesteps": int(model.num_timesteps),
+            "requested_timesteps": int(timesteps),
+            "envs": envs,
+            "train_encounters": count,
+            "horizon_s": horizon_s,
+            "saturation": "checkpoint" if checkpoint else "tanh",
+            "checkpoint": checkpoint,
+            "a_m": a,
+            "train_s": round(trained_s, 2),
+            "wall_s": round(time.perf_counter() - start, 2),
+            "stable_baselines3": str(sb3.__version__),
+        }
+    )
+    log.info(
+        "PPO evaluated under the filter: %d entries in %d episodes (smallest clearance %.3g m, "
+        "the filter acted in %d)",
+        report["entries"],
+        report["episodes"],
+        report["min_clearance_m"],
+        report["filter_acted_episodes"],
+    )
+    return report
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command line of the example (``--help``)."""
+    parser = argparse.ArgumentParser(prog="python -m safeguard_nn.gym.ppo", description=__doc__)
+    parser.add_argument("--timesteps", type=int, default=4096, help="PPO steps to train")
+    parser.add_argument("--envs", type=int, default=32, help="encounters per batch")
+    parser.add_argument("--n-steps", type=int, default=64, help="PPO rollout steps per env")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--count", type=int, default=200, help="training encounters")
+    parser.add_argument("--eval-episodes", type=int, default=100)
+    parser.add_argument("--horizon-s", type=float, default=20.0, help="episode horizon [s]")
+    parser.add_argument("--a", type=float, default=None, help="tanh's a [m] (default: 3)")
+    parser.add_argument("--checkpoint", default=None, help="a checkpoint's sigma_phi instead")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads")
+    parser.add_argument("--out", default="outputs/gym/ppo.json", help="the JSON report")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    torch.set_num_threads(max(1, args.threads))
+    report = run_ppo(
+        args.timesteps,
+        args.envs,
+        args.n_steps,
+        args.seed,
+        args.count,
+        args.eval_episodes,
+        args.horizon_s,
+        args.a,
+        args.checkpoint,
+    )
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out, json.dumps(report, indent=2) + "\n")
+    log.info("report: %s", out)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
