@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import math
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -24,10 +23,11 @@ import numpy as np
 import torch
 
 from safeguard_nn.common.files import atomic_write_text
-from safeguard_nn.gym.safety import VectorSafetyFilter, core_of
+from safeguard_nn.gym.rollout import rollout
+from safeguard_nn.gym.safety import VectorSafetyFilter
 from safeguard_nn.gym.vector import EncounterVectorEnv, UnicycleEncounterVectorEnv
 
-__all__ = ["main", "rollout", "run_ppo"]
+__all__ = ["main", "run_ppo"]
 
 log = logging.getLogger(__name__)
 
@@ -99,36 +99,6 @@ def _sb3_vec_env(env: EncounterVectorEnv | VectorSafetyFilter) -> Any:
             return [False] * self.num_envs
 
     return EncounterVecEnv()
-
-
-def rollout(
-    env: EncounterVectorEnv | VectorSafetyFilter,
-    policy: Any,
-    seed: int = 0,
-) -> dict[str, Any]:
-    """One episode on each sub-environment (encounter i in slot i) under ``policy(obs) ->
-    actions``; entries, smallest clearance, returns and how often the filter acted."""
-    n = env.num_envs
-    size = core_of(env).world.size
-    obs, _ = env.reset(seed=seed, options={"encounters": np.arange(n) % size})
-    done = np.zeros(n, dtype=bool)
-    hit, acted = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
-    low, ret = np.full(n, math.inf), np.zeros(n)
-    while not done.all():
-        obs, reward, terminated, truncated, info = env.step(policy(obs))
-        live = ~done
-        hit |= live & info["entered"]
-        acted |= live & (info["filtered"] > 1e-9)
-        low = np.where(live, np.minimum(low, info["clearance_m"]), low)
-        ret += np.where(live, reward, 0.0)
-        done |= terminated | truncated
-    return {
-        "episodes": n,
-        "entries": int(hit.sum()),
-        "min_clearance_m": float(low.min()),
-        "mean_return": float(ret.mean()),
-        "filter_acted_episodes": int(acted.sum()),
-    }
 
 
 def run_ppo(

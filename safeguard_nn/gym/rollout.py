@@ -1,0 +1,147 @@
+"""One episode per sub-environment of a vector env under a policy: entries, clearance, returns.
+
+Used by the PPO example (:mod:`safeguard_nn.gym.ppo`) and by the safety filter's test of a
+random policy (tests/test_safety_filter.py). As a command, the measurement of docs/gym.md:
+
+    python -m safeguard_nn.gym.rollout --vehicle unicycle --episodes 1000 --horizon-s 20
+
+runs the uniformly random policy on ``--episodes`` random encounters (``scenario.seed``
+``--seed``) in one batch, without and with the safety filter, and writes both reports as JSON
+(``--out``, default: standard output).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import sys
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+import torch
+
+from safeguard_nn.common.files import atomic_write_text
+from safeguard_nn.gym.safety import VectorSafetyFilter, core_of
+from safeguard_nn.gym.vector import (
+    EncounterVectorEnv,
+    OtterEncounterVectorEnv,
+    UnicycleEncounterVectorEnv,
+)
+
+__all__ = ["main", "measure", "rollout", "uniform_policy"]
+
+log = logging.getLogger(__name__)
+
+
+def uniform_policy(seed: int) -> Callable[[np.ndarray], np.ndarray]:
+    """The uniformly random policy: every action drawn from U(−1, 1), one generator."""
+    rng = np.random.default_rng(seed)
+
+    def policy(obs: np.ndarray) -> np.ndarray:
+        return rng.uniform(-1.0, 1.0, size=(obs.shape[0], 1)).astype(np.float32)
+
+    return policy
+
+
+def rollout(
+    env: EncounterVectorEnv | VectorSafetyFilter,
+    policy: Callable[[np.ndarray], Any],
+    seed: int = 0,
+) -> dict[str, Any]:
+    """One episode on each sub-environment (encounter i in slot i) under ``policy(obs) ->
+    actions``: entries (:func:`~safeguard_nn.geometry.obstacles.entered` on the clearance at
+    every rk4 step, true radii), the smallest clearance [m], the mean return, the episodes in
+    which the filter changed the command and those that came within 1 m of an obstacle."""
+    n = env.num_envs
+    size = core_of(env).world.size
+    obs, _ = env.reset(seed=seed, options={"encounters": np.arange(n) % size})
+    done = np.zeros(n, dtype=bool)
+    hit, acted = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+    low, ret = np.full(n, math.inf), np.zeros(n)
+    while not done.all():
+        obs, reward, terminated, truncated, info = env.step(policy(obs))
+        live = ~done
+        hit |= live & info["entered"]
+        acted |= live & (info["filtered"] > 1e-9)
+        low = np.where(live, np.minimum(low, info["clearance_m"]), low)
+        ret += np.where(live, reward, 0.0)
+        done |= terminated | truncated
+    return {
+        "episodes": n,
+        "entries": int(hit.sum()),
+        "min_clearance_m": float(low.min()),
+        "mean_return": float(ret.mean()),
+        "filter_acted_episodes": int(acted.sum()),
+        "within_1m_episodes": int((low < 1.0).sum()),
+    }
+
+
+def measure(
+    vehicle: str = "unicycle",
+    episodes: int = 1000,
+    seed: int = 1,
+    policy_seed: int = 0,
+    horizon_s: float = 20.0,
+    a: float | None = None,
+    checkpoint: str | None = None,
+) -> dict[str, Any]:
+    """The random policy on ``episodes`` random encounters, without and with the filter."""
+    cls = UnicycleEncounterVectorEnv if vehicle == "unicycle" else OtterEncounterVectorEnv
+    start = time.perf_counter()
+    env = cls(
+        num_envs=episodes, count=episodes, seed=seed, overrides=[f"sim.horizon_s={horizon_s}"]
+    )
+    unfiltered = rollout(env, uniform_policy(policy_seed), policy_seed)
+    safe = VectorSafetyFilter(env, a=a, checkpoint=checkpoint)
+    filtered = rollout(safe, uniform_policy(policy_seed), policy_seed)
+    return {
+        "vehicle": vehicle,
+        "encounters": f"random_encounters count={episodes} seed={seed}",
+        "horizon_s": horizon_s,
+        "policy": f"uniform on [-1, 1], seed {policy_seed}",
+        "saturation": checkpoint if checkpoint else f"tanh a={a if a is not None else 'config'}",
+        "unfiltered": unfiltered,
+        "filtered": filtered,
+        "wall_s": round(time.perf_counter() - start, 1),
+    }
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command line of :func:`measure` (``--help``)."""
+    parser = argparse.ArgumentParser(prog="python -m safeguard_nn.gym.rollout")
+    parser.add_argument("--vehicle", choices=("unicycle", "otter"), default="unicycle")
+    parser.add_argument("--episodes", type=int, default=1000)
+    parser.add_argument("--seed", type=int, default=1, help="scenario.seed of the encounters")
+    parser.add_argument("--policy-seed", type=int, default=0)
+    parser.add_argument("--horizon-s", type=float, default=20.0)
+    parser.add_argument("--a", type=float, default=None, help="tanh's a [m] (default: 3)")
+    parser.add_argument("--checkpoint", default=None, help="a checkpoint's sigma_phi instead")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads")
+    parser.add_argument("--out", default=None, help="JSON report (default: standard output)")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    torch.set_num_threads(max(1, args.threads))
+    report = measure(
+        args.vehicle,
+        args.episodes,
+        args.seed,
+        args.policy_seed,
+        args.horizon_s,
+        args.a,
+        args.checkpoint,
+    )
+    text = json.dumps(report, indent=2) + "\n"
+    if args.out:
+        atomic_write_text(args.out, text)
+        log.info("report: %s", args.out)
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
