@@ -3,7 +3,8 @@
 # time with joblib (pip install "safeguard-nn[sweep]"):
 #   python train.py -m experiment=sweep_loss_weights
 # Each job returns its lowest total loss, but the losses of different weights are not comparable:
-# rank the jobs by evaluating their best.ckpt with one fixed loss (docs/sweeps.md).
+# rank the jobs by evaluating their best.ckpt with one fixed loss (docs/sweeps.md), or use
+# experiment=sweep_loss_weights_optuna, whose trials return their loss under fixed weights.
 defaults:
   - override /hydra/launcher: joblib
 
