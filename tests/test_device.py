@@ -54,7 +54,7 @@ def test_auto_and_cuda_follow_availability(monkeypatch: pytest.MonkeyPatch) -> N
 @pytest.mark.skipif(torch.cuda.is_available(), reason="checks the message of a CPU-only machine")
 def test_cuda_without_a_gpu_is_a_config_error() -> None:
     cfg = compose_config("train", ["device=cuda"])
-    with pytest.raises(ConfigError, match="device=cuda: torch.cuda.is_available"):
+    with pytest.raises(ConfigError, match=r"device=cuda: torch\.cuda\.is_available"):
         validate_config(cfg)
 
 
@@ -125,7 +125,9 @@ def test_every_run_time_tensor_follows_the_device(overrides: list[str]) -> None:
 
 #: Where the package may name a device: the device module itself. Everything else follows its
 #: inputs, or moves results to HOST (the one host constant) at the edges.
-_DEVICE_LITERAL = re.compile(r"""device\s*=\s*["']|torch\.device\(\s*["']|\.cuda\(|\.to\(\s*["'](cpu|cuda)""")
+_DEVICE_LITERAL = re.compile(
+    r"""device\s*=\s*["']|torch\.device\(\s*["']|\.cuda\(|\.to\(\s*["'](cpu|cuda)"""
+)
 
 
 def test_no_hard_coded_device_in_the_library() -> None:

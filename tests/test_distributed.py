@@ -80,15 +80,11 @@ CASES = {
 
 
 @pytest.mark.parametrize("case", list(CASES))
-def test_two_processes_give_the_single_process_loss_and_gradient(
-    case: str, tmp_path: Path
-) -> None:
+def test_two_processes_give_the_single_process_loss_and_gradient(case: str, tmp_path: Path) -> None:
     overrides = [*CASES[case], "optim.max_iterations=1"]
     out = _train(tmp_path / "two", overrides, 2)
     _train(tmp_path / "one", overrides, 1)
-    two, one = (
-        torch.load(tmp_path / d / "last.ckpt", weights_only=True) for d in ("two", "one")
-    )
+    two, one = (torch.load(tmp_path / d / "last.ckpt", weights_only=True) for d in ("two", "one"))
     for key in ("loss/total", "loss/cross_track", "loss/turn_rate", "train/grad_norm"):
         assert two["metrics"][key] == pytest.approx(one["metrics"][key], rel=1e-10), key
     if case == "otter-mixed":
