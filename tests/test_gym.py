@@ -205,22 +205,56 @@ def test_entry_terminates_and_the_filter_prevents_it(hand_file: Path) -> None:
     assert acted > math.radians(30)  # κ turned the command away from the obstacle
 
 
-def test_zero_offset_under_the_filter_is_the_package_law() -> None:
+#: Head-on with a moving obstacle: COLREG Rule 14 prescribes starboard (East), the paper's side
+#: rule (sgn with its tie band) takes port for an exactly head-on course.
+HEAD_ON_FILE = """
+encounters:
+  - start: [0.0, 0.0]
+    heading_deg: 0.0
+    speed: 2.0
+    path: {type: line, origin: [0.0, 0.0], heading_deg: 0.0}
+    obstacles: [{center: [30.0, 0.0], radius: 5.0, velocity: [-1.0, 0.0]}]
+"""
+
+
+@pytest.mark.parametrize("env_id", [UNICYCLE, OTTER], ids=["unicycle", "otter"])
+def test_zero_offset_under_the_filter_is_the_package_law(env_id: str) -> None:
     """δ = 0 through the filter with the reference σ is the closed loop (15)/(17) itself."""
-    for env_id in (UNICYCLE, OTTER):
-        vec = gymnasium.make_vec(env_id, num_envs=4, **SMALL, overrides=["sim.horizon_s=4"])
-        vec = VectorSafetyFilter(vec)
-        core = vec.unwrapped.core
-        vec.reset(seed=0, options={"encounters": [0, 1, 2, 3]})
-        states = [core.x.clone()]
-        for _ in range(8):
-            vec.step(np.zeros((4, 1), dtype=np.float32))
-            states.append(core.x.clone())
-        world = core.world
-        times = torch.arange(9, dtype=torch.float64) * 0.5
-        reference = select_loop(world.loop, torch.arange(4), world.saturation, None)
-        traj = simulate(reference, world.x0[:4], times, "rk4", {"step_size": world.step_s})
-        torch.testing.assert_close(torch.stack(states), traj.x, rtol=0, atol=1e-9)
+    vec = gymnasium.make_vec(env_id, num_envs=4, **SMALL, overrides=["sim.horizon_s=4"])
+    _same_as_the_law(VectorSafetyFilter(vec), 8)
+
+
+@pytest.mark.parametrize("env_id", [UNICYCLE, OTTER], ids=["unicycle", "otter"])
+def test_zero_offset_with_a_moving_obstacle_and_colreg_is_the_package_law(
+    env_id: str, tmp_path: Path
+) -> None:
+    """The same with a moving obstacle, head-on, and ``guidance.side=colreg``: the filter takes
+    the law's COLREG side (starboard, East), not the paper's side (port)."""
+    path = tmp_path / "head_on.yaml"
+    path.write_text(HEAD_ON_FILE)
+    vec = gymnasium.make_vec(
+        env_id, num_envs=1, scenario=str(path), overrides=["guidance.side=colreg"]
+    )
+    states = _same_as_the_law(VectorSafetyFilter(vec), 16)
+    core = vec.unwrapped.core
+    assert core.dynamics.moving and core.dynamics.obstacle_side is not None
+    assert float(states[..., 1].max()) > 1.0  # evaded to starboard
+
+
+def _same_as_the_law(vec: VectorSafetyFilter, steps: int) -> torch.Tensor:
+    core = vec.unwrapped.core
+    n = vec.num_envs
+    vec.reset(seed=0, options={"encounters": list(range(n))})
+    states = [core.x.clone()]
+    for _ in range(steps):
+        vec.step(np.zeros((n, 1), dtype=np.float32))
+        states.append(core.x.clone())
+    world = core.world
+    times = torch.arange(steps + 1, dtype=torch.float64) * 0.5
+    reference = select_loop(world.loop, torch.arange(n), world.saturation, None)
+    traj = simulate(reference, world.x0[:n], times, "rk4", {"step_size": world.step_s})
+    torch.testing.assert_close(torch.stack(states), traj.x, rtol=0, atol=1e-9)
+    return torch.stack(states)
 
 
 def _actions(n: int, steps: int) -> np.ndarray:

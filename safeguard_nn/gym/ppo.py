@@ -111,8 +111,13 @@ def run_ppo(
     horizon_s: float = 20.0,
     a: float | None = None,
     checkpoint: str | None = None,
+    baseline: bool = False,
 ) -> dict[str, Any]:
-    """Train PPO inside the safety filter and evaluate it (module docstring); the report."""
+    """Train PPO inside the safety filter and evaluate it (module docstring); the report.
+
+    ``baseline``: also evaluate the zero action (the LOS law (15) through the filter) on the
+    same encounters, under ``"baseline_zero_offset"``, as the reference for the return.
+    """
     sb3 = _import_sb3()
     from stable_baselines3 import PPO
 
@@ -154,6 +159,10 @@ def run_ppo(
         return np.asarray(actions)
 
     report = rollout(eval_env, policy, seed)
+    if baseline:
+        report["baseline_zero_offset"] = rollout(
+            eval_env, lambda obs: np.zeros((obs.shape[0], 1), dtype=np.float32), seed
+        )
     report.update(
         {
             "timesteps": int(model.num_timesteps),
@@ -193,6 +202,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--a", type=float, default=None, help="tanh's a [m] (default: 3)")
     parser.add_argument("--checkpoint", default=None, help="a checkpoint's sigma_phi instead")
     parser.add_argument("--threads", type=int, default=1, help="torch threads")
+    parser.add_argument(
+        "--baseline", action="store_true", help="also evaluate the zero offset (the LOS law)"
+    )
     parser.add_argument("--out", default="outputs/gym/ppo.json", help="the JSON report")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
@@ -207,6 +219,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.horizon_s,
         args.a,
         args.checkpoint,
+        args.baseline,
     )
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

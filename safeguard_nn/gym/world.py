@@ -154,9 +154,13 @@ def build_world(
     """
     if vehicle not in VEHICLE_STEPS_S:
         raise ConfigError(f"vehicle must be one of {sorted(VEHICLE_STEPS_S)}, got {vehicle!r}")
-    given = scenario if isinstance(scenario, ScenarioSet) else None
-    name = None if given is not None else scenario
-    ov = world_overrides(vehicle, name, count, seed, overrides)  # type: ignore[arg-type]
+    given: ScenarioSet | None = None
+    name: str | os.PathLike[str] | None = None
+    if isinstance(scenario, ScenarioSet):
+        given = scenario
+    else:
+        name = scenario
+    ov = world_overrides(vehicle, name, count, seed, overrides)
     cfg = to_typed(compose("train", ov))
     validate_config(cfg)
     setup = build_setup(cfg, given, build_saturation(cfg))
