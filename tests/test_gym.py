@@ -282,11 +282,11 @@ def test_vector_env_equals_single_envs_with_the_same_actions(filtered: bool) -> 
                 r, te, tr = 0.0, False, False
             else:
                 o, r, te, tr, inf = e.step(a[i])
-            np.testing.assert_allclose(obs[i], o, rtol=0, atol=1e-6)
-            assert reward[i] == pytest.approx(r, rel=1e-9, abs=1e-12)
+            np.testing.assert_array_equal(obs[i], o)  # bit for bit: one core, N = 1 or 3
+            assert reward[i] == r
             assert (term[i], trunc[i]) == (te, tr)
             assert info["encounter"][i] == inf["encounter"]
-            assert info["filtered"][i] == pytest.approx(inf["filtered"], abs=1e-12)
+            assert info["filtered"][i] == inf["filtered"]
         pending = term | trunc
     assert resets >= n
 

@@ -9,12 +9,15 @@ rk4 step. The counts are in docs/gym.md ("Measured").
 from __future__ import annotations
 
 import logging
+from pathlib import Path
 
 import pytest
 
 from safeguard_nn.geometry.obstacles import ENTRY_TOLERANCE_M
 from safeguard_nn.gym import UnicycleEncounterVectorEnv, VectorSafetyFilter
-from safeguard_nn.gym.rollout import rollout, uniform_policy
+from safeguard_nn.gym.held import held_filter
+from safeguard_nn.gym.rollout import rollout, uniform_policy, zero_policy
+from safeguard_nn.saturation.laws import TanhSaturation
 
 log = logging.getLogger(__name__)
 
@@ -64,3 +67,29 @@ def test_filter_with_a_checkpoint_sigma_phi() -> None:
     assert filtered["entries"] == 0, filtered
     assert filtered["min_clearance_m"] >= -ENTRY_TOLERANCE_M, filtered
     assert filtered["filter_acted_episodes"] > 100, filtered  # 132 measured
+
+
+#: Straight at a disc: the path runs North through the centre (20 m N, r = 5 m), the unicycle
+#: starts on it 3 m before the boundary at 2 m/s.
+HEAD_ON = """
+obstacles: [{center: [20.0, 0.0], radius: 5.0}]
+encounters:
+  - start: [12.0, 0.0]
+    heading_deg: 0.0
+    speed: 2.0
+    path: {type: line, origin: [0.0, 0.0], heading_deg: 0.0}
+"""
+
+
+def test_kappa_once_per_control_step_is_not_enough(tmp_path: Path) -> None:
+    """κ(κ̄, z_o, tanh(B/0.3)) on the LOS course: held over each 0.5-s interval from the
+    interval's first state it enters the disc; at every rk4 stage (the filter) it does not."""
+    path = tmp_path / "head_on.yaml"
+    path.write_text(HEAD_ON)
+    kwargs = {"num_envs": 1, "scenario": str(path), "overrides": ["sim.horizon_s=10"]}
+    course_env = UnicycleEncounterVectorEnv(action="course", **kwargs)
+    once = held_filter(zero_policy, TanhSaturation(0.3))
+    held = rollout(course_env, once, with_info=True)
+    staged = rollout(VectorSafetyFilter(UnicycleEncounterVectorEnv(**kwargs), a=0.3), zero_policy)
+    assert held["entries"] == 1 and held["min_clearance_m"] < -0.05, held
+    assert staged["entries"] == 0 and staged["filter_acted_episodes"] == 1, staged

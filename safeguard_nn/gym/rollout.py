@@ -7,7 +7,8 @@ random policy (tests/test_safety_filter.py). As a command, the measurement of do
 
 runs the uniformly random policy on ``--episodes`` random encounters (``scenario.seed``
 ``--seed``) in one batch, without and with the safety filter, and writes both reports as JSON
-(``--out``, default: standard output).
+(``--out``, default: standard output). ``--held`` adds the comparison with κ applied once per
+control step and held (:mod:`safeguard_nn.gym.held`).
 """
 
 from __future__ import annotations
@@ -25,14 +26,16 @@ import numpy as np
 import torch
 
 from safeguard_nn.common.files import atomic_write_text
-from safeguard_nn.gym.safety import VectorSafetyFilter, core_of
+from safeguard_nn.errors import ConfigError
+from safeguard_nn.gym.held import held_filter
+from safeguard_nn.gym.safety import VectorSafetyFilter, core_of, filter_saturation
 from safeguard_nn.gym.vector import (
     EncounterVectorEnv,
     OtterEncounterVectorEnv,
     UnicycleEncounterVectorEnv,
 )
 
-__all__ = ["main", "measure", "rollout", "uniform_policy"]
+__all__ = ["main", "measure", "rollout", "uniform_policy", "zero_policy"]
 
 log = logging.getLogger(__name__)
 
@@ -49,21 +52,24 @@ def uniform_policy(seed: int) -> Callable[[np.ndarray], np.ndarray]:
 
 def rollout(
     env: EncounterVectorEnv | VectorSafetyFilter,
-    policy: Callable[[np.ndarray], Any],
+    policy: Callable[..., Any],
     seed: int = 0,
+    with_info: bool = False,
 ) -> dict[str, Any]:
     """One episode on each sub-environment (encounter i in slot i) under ``policy(obs) ->
-    actions``: entries (:func:`~safeguard_nn.geometry.obstacles.entered` on the clearance at
-    every rk4 step, true radii), the smallest clearance [m], the mean return, the episodes in
-    which the filter changed the command and those that came within 1 m of an obstacle."""
+    actions`` (``policy(obs, info)`` with ``with_info``): entries
+    (:func:`~safeguard_nn.geometry.obstacles.entered` on the clearance at every rk4 step, true
+    radii), the smallest clearance [m], the mean return, the episodes in which the filter
+    changed the command and those that came within 1 m of an obstacle."""
     n = env.num_envs
     size = core_of(env).world.size
-    obs, _ = env.reset(seed=seed, options={"encounters": np.arange(n) % size})
+    obs, info = env.reset(seed=seed, options={"encounters": np.arange(n) % size})
     done = np.zeros(n, dtype=bool)
     hit, acted = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
     low, ret = np.full(n, math.inf), np.zeros(n)
     while not done.all():
-        obs, reward, terminated, truncated, info = env.step(policy(obs))
+        actions = policy(obs, info) if with_info else policy(obs)
+        obs, reward, terminated, truncated, info = env.step(actions)
         live = ~done
         hit |= live & info["entered"]
         acted |= live & (info["filtered"] > 1e-9)
@@ -80,6 +86,11 @@ def rollout(
     }
 
 
+def zero_policy(obs: np.ndarray) -> np.ndarray:
+    """The zero action: the LOS course itself (offset mode)."""
+    return np.zeros((obs.shape[0], 1), dtype=np.float32)
+
+
 def measure(
     vehicle: str = "unicycle",
     episodes: int = 1000,
@@ -88,24 +99,57 @@ def measure(
     horizon_s: float = 20.0,
     a: float | None = None,
     checkpoint: str | None = None,
+    max_offset_rad: float = math.pi / 2,
+    policy: str = "uniform",
+    overrides: Sequence[str] = (),
+    held: bool = False,
 ) -> dict[str, Any]:
-    """The random policy on ``episodes`` random encounters, without and with the filter."""
+    """A policy (``"uniform"`` random or ``"zero"``) on ``episodes`` random encounters
+    (``scenario.seed`` ``seed``), without and with the safety filter; with ``held`` (unicycle,
+    tanh) also with κ applied once per control step and held
+    (:func:`~safeguard_nn.gym.held.held_filter`), under ``"filtered_once_per_step"``."""
     cls = UnicycleEncounterVectorEnv if vehicle == "unicycle" else OtterEncounterVectorEnv
     start = time.perf_counter()
     env = cls(
-        num_envs=episodes, count=episodes, seed=seed, overrides=[f"sim.horizon_s={horizon_s}"]
+        num_envs=episodes,
+        count=episodes,
+        seed=seed,
+        overrides=[f"sim.horizon_s={horizon_s}", *overrides],
+        max_offset_rad=max_offset_rad,
     )
-    unfiltered = rollout(env, uniform_policy(policy_seed), policy_seed)
+
+    def make() -> Callable[[np.ndarray], np.ndarray]:
+        return zero_policy if policy == "zero" else uniform_policy(policy_seed)
+
+    unfiltered = rollout(env, make(), policy_seed)
     safe = VectorSafetyFilter(env, a=a, checkpoint=checkpoint)
-    filtered = rollout(safe, uniform_policy(policy_seed), policy_seed)
+    filtered = rollout(safe, make(), policy_seed)
+    once: dict[str, Any] | None = None
+    if held:
+        if vehicle != "unicycle" or checkpoint is not None:
+            raise ConfigError("--held compares the unicycle under tanh only")
+        course_env = cls(
+            num_envs=episodes,
+            count=episodes,
+            seed=seed,
+            overrides=[f"sim.horizon_s={horizon_s}", *overrides],
+            action="course",
+        )
+        sat = filter_saturation(core_of(course_env).world, "tanh", a)
+        chooser = held_filter(make(), sat, max_offset_rad)
+        once = rollout(course_env, chooser, policy_seed, with_info=True)
+    described = "zero offset" if policy == "zero" else f"uniform on [-1, 1], seed {policy_seed}"
     return {
         "vehicle": vehicle,
         "encounters": f"random_encounters count={episodes} seed={seed}",
         "horizon_s": horizon_s,
-        "policy": f"uniform on [-1, 1], seed {policy_seed}",
+        "policy": described,
+        "max_offset_deg": math.degrees(max_offset_rad),
+        "overrides": list(overrides),
         "saturation": checkpoint if checkpoint else f"tanh a={a if a is not None else 'config'}",
         "unfiltered": unfiltered,
         "filtered": filtered,
+        **({} if once is None else {"filtered_once_per_step": once}),
         "wall_s": round(time.perf_counter() - start, 1),
     }
 
@@ -116,10 +160,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--vehicle", choices=("unicycle", "otter"), default="unicycle")
     parser.add_argument("--episodes", type=int, default=1000)
     parser.add_argument("--seed", type=int, default=1, help="scenario.seed of the encounters")
+    parser.add_argument("--policy", choices=("uniform", "zero"), default="uniform")
     parser.add_argument("--policy-seed", type=int, default=0)
     parser.add_argument("--horizon-s", type=float, default=20.0)
+    parser.add_argument("--max-offset-deg", type=float, default=90.0, help="largest offset")
     parser.add_argument("--a", type=float, default=None, help="tanh's a [m] (default: 3)")
     parser.add_argument("--checkpoint", default=None, help="a checkpoint's sigma_phi instead")
+    parser.add_argument(
+        "--override", action="append", default=[], help="a Hydra override (repeatable)"
+    )
+    parser.add_argument(
+        "--held", action="store_true", help="also: kappa once per control step, held"
+    )
     parser.add_argument("--threads", type=int, default=1, help="torch threads")
     parser.add_argument("--out", default=None, help="JSON report (default: standard output)")
     args = parser.parse_args(argv)
@@ -133,6 +185,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.horizon_s,
         args.a,
         args.checkpoint,
+        math.radians(args.max_offset_deg),
+        args.policy,
+        args.override,
+        args.held,
     )
     text = json.dumps(report, indent=2) + "\n"
     if args.out:
