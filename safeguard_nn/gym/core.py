@@ -18,6 +18,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from safeguard_nn.common.device import HOST
 from safeguard_nn.errors import ConfigError, SimulationError
 from safeguard_nn.geometry.obstacles import clearance, entered
 from safeguard_nn.geometry.plane import angle, rotate_T, ssa, unit
@@ -92,7 +93,7 @@ class StepResult:
 
 
 def _np(t: Tensor) -> np.ndarray:
-    return t.detach().to("cpu").numpy().copy()
+    return t.detach().to(HOST).numpy().copy()
 
 
 class EncounterBatch:

@@ -31,6 +31,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from safeguard_nn.common.device import HOST
 from safeguard_nn.geometry.plane import rotate_T
 
 __all__ = [
@@ -115,5 +116,5 @@ def observation_vector(
         rotate_T(axis, obstacle_velocity),
         velocities,
     ]
-    out = torch.cat(parts, dim=-1).detach().to("cpu", torch.float64).numpy()
+    out = torch.cat(parts, dim=-1).detach().to(HOST, torch.float64).numpy()
     return np.clip(out, bounds[0], bounds[1]).astype(np.float32)

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from safeguard_nn.common.device import HOST
 from safeguard_nn.common.files import atomic_write_text
 from safeguard_nn.gym.rollout import rollout
 from safeguard_nn.gym.safety import VectorSafetyFilter
@@ -140,7 +141,7 @@ def run_ppo(
         batch_size=min(256, n_steps * envs),
         n_epochs=4,
         seed=seed,
-        device="cpu",
+        device=HOST,  # the policy network on the host (the envs step in torch there)
         verbose=0,
     )
     model.learn(total_timesteps=int(timesteps))
