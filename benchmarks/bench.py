@@ -77,14 +77,22 @@ def compose_cfg(overrides: list[str]) -> TrainConfig:
     return to_typed(compose("train", overrides, CONF_DIR), TrainConfig)
 
 
+def _synchronize() -> None:
+    """Wait for queued GPU work (``device=cuda``), so that the timings hold it."""
+    if torch.cuda.is_available() and torch.cuda.is_initialized():
+        torch.cuda.synchronize()
+
+
 def timed(fn: Callable[[], Any], repeats: int, warmup: int = 1) -> tuple[float, list[float]]:
     """Median wall time of ``fn`` over ``repeats`` calls after ``warmup`` warm-up calls."""
     for _ in range(warmup):
         fn()
     times = []
     for _ in range(repeats):
+        _synchronize()
         t0 = time.perf_counter()
         fn()
+        _synchronize()
         times.append(time.perf_counter() - t0)
     return statistics.median(times), times
 

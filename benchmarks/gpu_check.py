@@ -226,8 +226,19 @@ def main(argv: list[str] | None = None) -> int:
     return 0 if ok else 1
 
 
+def _finite(value: Any) -> Any:
+    """``value`` with every non-finite float as None (strict JSON)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite(v) for v in value]
+    return value
+
+
 def _emit(result: dict[str, Any], args: argparse.Namespace) -> None:
-    text = json.dumps(result, indent=1, default=lambda x: None if not math.isfinite(x) else x)
+    text = json.dumps(_finite(result), indent=1, allow_nan=False)
     if args.out:
         args.out.write_text(text + "\n", encoding="utf-8")
     if args.json:

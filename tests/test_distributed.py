@@ -18,6 +18,7 @@ from pathlib import Path
 import pytest
 import torch
 
+from safeguard_nn.errors import ConfigError
 from safeguard_nn.training.distributed import World, join_world, shares
 from tests.hydra_config import SHRINK
 
@@ -37,9 +38,14 @@ def test_shares_split_contiguously_like_array_split() -> None:
 def test_a_plain_run_is_the_single_process_world() -> None:
     world = join_world(torch.device("cpu"), env={})
     assert (world.rank, world.size, world.distributed) == (0, 1, False)
-    assert world.sum([1.5, 2.0], torch.zeros(())) == [1.5, 2.0]
-    assert world.first_failure(None, torch.zeros(())) is None
-    assert world.first_failure("boom", torch.zeros(())) == "boom"
+    assert world.sum([1.5, 2.0]) == [1.5, 2.0]
+    assert world.first_failure(None) is None
+    assert world.first_failure("boom") == "boom"
+
+
+def test_cuda_n_under_torchrun_is_a_config_error() -> None:
+    with pytest.raises(ConfigError, match="use device=cuda"):
+        join_world(torch.device("cuda", 1), env={"WORLD_SIZE": "2", "RANK": "0"})
 
 
 def _train(run_dir: Path, overrides: list[str], processes: int) -> str:

@@ -13,7 +13,8 @@ from safeguard_nn.gym import ppo
 
 
 def test_ppo_trains_inside_the_filter_and_enters_nothing(tmp_path: Path) -> None:
-    pytest.importorskip("stable_baselines3")
+    import stable_baselines3  # noqa: F401 - in the dev install (extra rl): a missing one fails
+
     out = tmp_path / "ppo.json"
     argv = ["--timesteps", "2048", "--envs", "32", "--n-steps", "64", "--count", "64"]
     argv += ["--eval-episodes", "32", "--horizon-s", "15", "--out", str(out)]

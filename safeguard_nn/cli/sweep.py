@@ -171,7 +171,9 @@ class ReferenceObjective(ReturnRecorder):
     reference simulation fails. Single runs are left alone.
     """
 
-    def __init__(self, loss: Mapping[str, Any] | None = None, checkpoint: str = "best.ckpt"):
+    def __init__(
+        self, loss: Mapping[str, Any] | None = None, checkpoint: str = "best.ckpt"
+    ) -> None:
         fields = {**asdict(LossConfig()), **dict(loss or {})}
         self.weights = LossWeights(**fields)  # ValueError for a bad weight, before any job
         self.checkpoint = str(checkpoint)

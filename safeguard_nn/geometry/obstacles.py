@@ -22,7 +22,14 @@ from torch import Tensor
 
 from safeguard_nn.geometry.plane import safe_norm
 
-__all__ = ["ENTRY_TOLERANCE_M", "clearance", "discs_at", "entered", "min_clearance"]
+__all__ = [
+    "ENTRY_TOLERANCE_M",
+    "clearance",
+    "discs_at",
+    "discs_at_clock",
+    "entered",
+    "min_clearance",
+]
 
 #: A clearance below −ENTRY_TOLERANCE_M [m] counts as an entry into the obstacle.
 ENTRY_TOLERANCE_M = 1e-6
@@ -41,6 +48,19 @@ def discs_at(obstacles: Tensor, velocity: Tensor | None, t: Tensor) -> Tensor:
     tt = t.to(obstacles.dtype)[..., None, None, None]
     centres = obstacles[..., :2] + tt * velocity.to(obstacles.dtype)
     return torch.cat((centres, obstacles[..., 2:].expand_as(centres[..., :1])), dim=-1)
+
+
+def discs_at_clock(obstacles: Tensor, velocity: Tensor, clock: Tensor) -> Tensor:
+    """The discs (..., S, K, 3) of each scenario at its own time: centres c + t_s·w, radii
+    unchanged (the guidance law at a state's clock, the environments' per-slot time).
+
+    Args:
+        obstacles: (S, K, 3) rows (north, east, radius) at t = 0 [m].
+        velocity: (S, K, 2) constant NED velocities w [m/s].
+        clock: times t_s [s] (..., S), one per scenario.
+    """
+    centres = obstacles[..., :2] + clock[..., None, None] * velocity
+    return torch.cat((centres, obstacles[..., 2:].expand_as(centres[..., :1])), -1)
 
 
 def clearance(

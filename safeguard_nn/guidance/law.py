@@ -10,6 +10,7 @@ from typing import TypeVar
 import torch
 from torch import Tensor
 
+from safeguard_nn.geometry.obstacles import discs_at_clock
 from safeguard_nn.geometry.paths import Path
 from safeguard_nn.geometry.plane import S, dot, rotate, rotate_T, safe_norm, where_chain
 from safeguard_nn.guidance.kappa import (
@@ -205,8 +206,7 @@ def safe_guidance(
     if obstacle_velocity is not None:
         if clock is None:
             raise ValueError("moving obstacles need the clock (the time t of each state)")
-        centres = obstacles[..., :2] + clock[..., None, None] * obstacle_velocity
-        obstacles = torch.cat((centres, obstacles[..., 2:].expand_as(centres[..., :1])), -1)
+        obstacles = discs_at_clock(obstacles, obstacle_velocity, clock)
     B, z_o, idx = critical_obstacle(p, obstacles)
     axis = nom.course if body_axis is None else body_axis
     y = torch.cat((rotate_T(axis, z_o), body_velocity), dim=-1)

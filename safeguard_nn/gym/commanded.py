@@ -24,6 +24,7 @@ from dataclasses import replace
 import torch
 from torch import Tensor, nn
 
+from safeguard_nn.geometry.obstacles import discs_at_clock
 from safeguard_nn.geometry.paths import Path
 from safeguard_nn.geometry.plane import rotate, unit
 from safeguard_nn.guidance.kappa import critical_obstacle, safeguard
@@ -71,10 +72,10 @@ def _obstacle_sides(
     if loop.params.side != "colreg" or side_table is None or obstacles is None:
         return None
     discs = obstacles.to(p.dtype)
-    centres, radii = discs[..., :2], discs[..., 2:] + loop.params.safety_margin_m
+    discs = torch.cat((discs[..., :2], discs[..., 2:] + loop.params.safety_margin_m), -1)
     if loop.obstacle_velocity is not None and clock is not None:
-        centres = centres + clock[..., None, None] * loop.obstacle_velocity.to(p.dtype)
-    _, _, idx = critical_obstacle(p, torch.cat((centres, radii.expand_as(centres[..., :1])), -1))
+        discs = discs_at_clock(discs, loop.obstacle_velocity.to(p.dtype), clock)
+    _, _, idx = critical_obstacle(p, discs)
     return select_rows(side_table.to(p.dtype).unsqueeze(-1), idx).squeeze(-1)
 
 

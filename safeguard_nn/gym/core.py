@@ -20,7 +20,7 @@ from torch import Tensor
 
 from safeguard_nn.common.device import HOST
 from safeguard_nn.errors import ConfigError, SimulationError
-from safeguard_nn.geometry.obstacles import clearance, entered
+from safeguard_nn.geometry.obstacles import clearance, discs_at_clock, entered
 from safeguard_nn.geometry.plane import angle, rotate_T, ssa, unit
 from safeguard_nn.guidance.kappa import critical_obstacle
 from safeguard_nn.guidance.law import course_direction, select_rows
@@ -58,7 +58,7 @@ class Control:
     action: str = "offset"
     max_offset_rad: float = math.pi / 2
     reward_on: str = "evasive"
-    entry_penalty: float = 1000.0
+    entry_penalty: float = 1.0e7  # above any measured episode loss: docs/gym.md
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.interval_s) and self.interval_s > 0):
@@ -180,8 +180,7 @@ class EncounterBatch:
         """Clearance (N,) [m] to the discs at each slot's own time t (true radii)."""
         discs = self.obstacles
         if self.obstacle_velocity is not None:
-            centres = discs[..., :2] + t[:, None, None] * self.obstacle_velocity
-            discs = torch.cat((centres, discs[..., 2:]), dim=-1)
+            discs = discs_at_clock(discs, self.obstacle_velocity, t)
         return clearance(self._position(x).unsqueeze(0), discs)[0]
 
     def _deviation(self) -> Tensor:
@@ -284,10 +283,10 @@ class EncounterBatch:
             p = self._position(x)
             discs = self.obstacles
             margin = w.guidance.safety_margin_m
-            centres, radii = discs[..., :2], discs[..., 2:] + margin
+            discs = torch.cat((discs[..., :2], discs[..., 2:] + margin), dim=-1)
             if self.obstacle_velocity is not None:
-                centres = centres + self.time[:, None, None] * self.obstacle_velocity
-            B, z_o, idx = critical_obstacle(p, torch.cat((centres, radii), dim=-1))
+                discs = discs_at_clock(discs, self.obstacle_velocity, self.time)
+            B, z_o, idx = critical_obstacle(p, discs)
             if self.obstacle_velocity is None:
                 w_o = torch.zeros_like(z_o)
             else:

@@ -54,7 +54,7 @@ class EnvOptions:
     action: str = "offset"
     max_offset_rad: float = math.pi / 2
     reward_on: str = "evasive"
-    entry_penalty: float = 1000.0
+    entry_penalty: float = 1.0e7  # above any measured episode loss: docs/gym.md
 
     def control(self) -> Control:
         """The :class:`~safeguard_nn.gym.core.Control` of these options."""

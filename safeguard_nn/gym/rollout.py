@@ -81,6 +81,7 @@ def rollout(
         "entries": int(hit.sum()),
         "min_clearance_m": float(low.min()),
         "mean_return": float(ret.mean()),
+        "min_return": float(ret.min()),
         "filter_acted_episodes": int(acted.sum()),
         "within_1m_episodes": int((low < 1.0).sum()),
     }

@@ -29,7 +29,7 @@ from safeguard_nn.config.build import (
     dtype_of,
 )
 from safeguard_nn.config.composition import compose, to_typed
-from safeguard_nn.config.schema import RunConfig
+from safeguard_nn.config.schema import VEHICLES, RunConfig
 from safeguard_nn.config.validate import validate_config
 from safeguard_nn.errors import ConfigError
 from safeguard_nn.guidance.law import GuidanceParameters
@@ -37,14 +37,12 @@ from safeguard_nn.saturation.laws import Saturation
 from safeguard_nn.scenarios.sets import ScenarioSet
 from safeguard_nn.scoring.loss import LossWeights
 
-__all__ = ["ENCOUNTER_SUFFIXES", "VEHICLE_STEPS_S", "World", "build_world", "world_overrides"]
+__all__ = ["ENCOUNTER_SUFFIXES", "World", "build_world", "world_overrides"]
 
 log = logging.getLogger(__name__)
 
 #: File suffixes that make a ``scenario`` string an encounter file (docs/encounters.md).
 ENCOUNTER_SUFFIXES = (".yaml", ".yml", ".json")
-#: The vehicles' rk4 steps [s] (``vehicle.rk4_step_s``), used when ``sim.step_s`` is null.
-VEHICLE_STEPS_S = {"unicycle": 0.02, "otter": 0.1}
 
 
 @dataclass(frozen=True)
@@ -152,8 +150,8 @@ def build_world(
         ConfigError: an invalid value (the message names the key), or a vehicle other than the
             two.
     """
-    if vehicle not in VEHICLE_STEPS_S:
-        raise ConfigError(f"vehicle must be one of {sorted(VEHICLE_STEPS_S)}, got {vehicle!r}")
+    if vehicle not in VEHICLES:
+        raise ConfigError(f"vehicle must be one of {sorted(VEHICLES)}, got {vehicle!r}")
     given: ScenarioSet | None = None
     name: str | os.PathLike[str] | None = None
     if isinstance(scenario, ScenarioSet):
@@ -165,7 +163,7 @@ def build_world(
     validate_config(cfg)
     setup = build_setup(cfg, given, build_saturation(cfg))
     step = cfg.sim.step_s
-    step_s = float(step) if step is not None else VEHICLE_STEPS_S[vehicle]
+    step_s = float(step) if step is not None else float(cfg.vehicle.rk4_step_s)
     log.info(
         "encounter world: %s on %d encounters of %s, rk4 step %.3g s, horizon %.3g s",
         vehicle,

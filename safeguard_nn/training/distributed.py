@@ -23,6 +23,9 @@ import torch
 import torch.distributed as dist
 from torch import Tensor
 
+from safeguard_nn.common.device import HOST
+from safeguard_nn.errors import ConfigError
+
 __all__ = ["World", "join_world", "shares"]
 
 log = logging.getLogger(__name__)
@@ -49,12 +52,15 @@ class World:
         size: the number of processes (the world size).
         local_rank: the rank on this machine (the GPU it uses with CUDA).
         backend: "gloo" or "nccl" (None for a single process).
+        device: where the reductions' buffers live (the simulation device: nccl reduces only
+            CUDA tensors, gloo CPU ones).
     """
 
     rank: int = 0
     size: int = 1
     local_rank: int = 0
     backend: str | None = None
+    device: torch.device = HOST
 
     @property
     def is_main(self) -> bool:
@@ -79,19 +85,19 @@ class World:
         ]
         return f"world size {self.size}: " + ", ".join(parts)
 
-    def sum(self, values: Sequence[float], like: Tensor) -> list[float]:
-        """The sums over the ranks of ``values`` (one all-reduce, in ``like``'s dtype/device)."""
+    def sum(self, values: Sequence[float]) -> list[float]:
+        """The sums over the ranks of ``values`` (one all-reduce, float64)."""
         if not self.distributed:
             return [float(v) for v in values]
-        buf = torch.tensor([float(v) for v in values], dtype=like.dtype, device=like.device)
+        buf = torch.tensor([float(v) for v in values], dtype=torch.float64, device=self.device)
         dist.all_reduce(buf, op=dist.ReduceOp.SUM)
         return [float(v) for v in buf.tolist()]
 
-    def min(self, value: float, like: Tensor) -> float:
+    def min(self, value: float) -> float:
         """The minimum over the ranks of ``value``."""
         if not self.distributed:
             return float(value)
-        buf = torch.tensor([float(value)], dtype=like.dtype, device=like.device)
+        buf = torch.tensor([float(value)], dtype=torch.float64, device=self.device)
         dist.all_reduce(buf, op=dist.ReduceOp.MIN)
         return float(buf.item())
 
@@ -109,13 +115,13 @@ class World:
             p.grad = flat[lo : lo + n].view_as(g).clone()
             lo += n
 
-    def first_failure(self, message: str | None, like: Tensor) -> str | None:
+    def first_failure(self, message: str | None) -> str | None:
         """Agree on a failure: None if no rank failed, else this rank's message or the lowest
         failing rank's number (every rank stops at the same iteration, none waits forever)."""
         if not self.distributed:
             return message
         flag = float(self.size if message is None else self.rank)
-        lowest = int(self.min(flag, like))
+        lowest = int(self.min(flag))
         if lowest == self.size:
             return None
         return message if message is not None else f"rank {lowest} failed (see its log)"
@@ -130,7 +136,11 @@ def join_world(device: torch.device, env: Mapping[str, str] | None = None) -> Wo
     """The world of this process: from ``torchrun``'s environment (``WORLD_SIZE``, ``RANK``,
     ``LOCAL_RANK``, ``MASTER_ADDR``/``MASTER_PORT``), joining the process group with gloo on the
     CPU or nccl on CUDA (each process then uses GPU ``LOCAL_RANK``); the single-process world
-    without it."""
+    without it.
+
+    Raises:
+        ConfigError: ``device=cuda:N`` with more than one process (each takes its own GPU).
+    """
     env = os.environ if env is None else env
     size = int(env.get("WORLD_SIZE", "1"))
     if size <= 1:
@@ -138,7 +148,13 @@ def join_world(device: torch.device, env: Mapping[str, str] | None = None) -> Wo
     rank, local = int(env.get("RANK", "0")), int(env.get("LOCAL_RANK", "0"))
     backend = "nccl" if device.type == "cuda" else "gloo"
     if device.type == "cuda":
+        if device.index is not None:
+            raise ConfigError(
+                f"device={device} under torchrun: use device=cuda (each process takes GPU "
+                "LOCAL_RANK; CUDA_VISIBLE_DEVICES picks the GPUs)"
+            )
         torch.cuda.set_device(local)
+        device = torch.device(device.type, local)
     if not dist.is_initialized():
         dist.init_process_group(backend=backend)
-    return World(rank, size, local, backend)
+    return World(rank, size, local, backend, device)

@@ -105,7 +105,7 @@ def _guard(
         check(*args, **kw)
     except SimulationError as err:
         message, cause = str(err), err
-    failure = world.first_failure(message, torch.zeros((), dtype=torch.float64))
+    failure = world.first_failure(message)
     if failure is not None:
         raise TrainingError(
             f"iteration {it}: {failure}; the last good checkpoint is {run_dir / 'last.ckpt'}"
@@ -128,10 +128,10 @@ def _loss_parts(world: World, lb: LossBreakdown, fixed: int) -> dict[str, float]
     }
     if not world.distributed:
         return local
-    n = float(per.numel())  # the fractions' weights: samples k ≥ 1 × this rank's scenarios
+    n = float(per.numel())  # the fractions' weights: this rank's scenarios (same N everywhere)
     keys = list(local)
     values = [local[k] * n if k.endswith("_fraction") else local[k] for k in keys]
-    *sums, total_n = world.sum([*values, n], per)
+    *sums, total_n = world.sum([*values, n])
     summed = dict(zip(keys, sums, strict=True))
     for k in keys:
         if k.endswith("_fraction"):
@@ -296,8 +296,8 @@ def _train(
             clear = setup.scenarios.clearance(traj.p.detach(), traj.t).min(dim=0).values
             metrics = {
                 **{k: v for k, v in parts.items() if k != "loss/fixed_part"},
-                "safety/min_clearance_m": world.min(float(clear.min()), clear),
-                "safety/entered": world.sum([float(entered(clear).sum())], clear)[0],
+                "safety/min_clearance_m": world.min(float(clear.min())),
+                "safety/entered": world.sum([float(entered(clear).sum())])[0],
                 "train/grad_norm": grad_norm,
                 "train/lr": lrs[it],
                 "train/iteration_s": time.perf_counter() - t0,
@@ -306,7 +306,7 @@ def _train(
                 speeds = setup.scenarios.current.norm(dim=-1)
                 mean = float(speeds.mean())
                 if world.distributed:
-                    mean = world.sum([float(speeds.sum())], speeds)[0] / batch
+                    mean = world.sum([float(speeds.sum())])[0] / batch
                 metrics["scenario/current_mean_speed_mps"] = mean
             _guard(world, it, run_dir, check_metrics, metrics)
             if schedule is not None:  # a redrawn set: select on the part that stays the same
