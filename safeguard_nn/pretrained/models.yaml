@@ -13,6 +13,7 @@ otter.ckpt:
   wall_s: 259.2
   stale_keys: []
   added_keys:  # did not exist when it was trained; these values are how it was trained
+    device: cpu  # every shipped model was trained on the CPU (issue 20)
     vehicle.actuators: generalized
     vehicle.propellers.*: any  # act only with vehicle.actuators=propellers (issue 18)
     scenario.moving_share: 0.0  # static obstacles (issue 19)
@@ -46,6 +47,7 @@ paper_otter.ckpt:
   wall_s: 256.6
   stale_keys: []
   added_keys:  # did not exist when it was trained; these values are how it was trained
+    device: cpu  # every shipped model was trained on the CPU (issue 20)
     vehicle.actuators: generalized
     vehicle.propellers.*: any  # act only with vehicle.actuators=propellers (issue 18)
     scenario.moving_share: 0.0  # static obstacles (issue 19)
@@ -86,6 +88,7 @@ current_otter.ckpt:
   - sim.engine
   - vehicle.rk4_step_s
   added_keys:  # did not exist when it was trained; these values are how it was trained
+    device: cpu  # every shipped model was trained on the CPU (issue 20)
     vehicle.actuators: generalized
     vehicle.propellers.*: any  # act only with vehicle.actuators=propellers (issue 18)
     scenario.moving_share: 0.0  # static obstacles (issue 19)
@@ -117,6 +120,7 @@ curved_otter.ckpt:
   - sim.engine
   - vehicle.rk4_step_s
   added_keys:  # did not exist when it was trained; these values are how it was trained
+    device: cpu  # every shipped model was trained on the CPU (issue 20)
     vehicle.actuators: generalized
     vehicle.propellers.*: any  # act only with vehicle.actuators=propellers (issue 18)
     scenario.moving_share: 0.0  # static obstacles (issue 19)
@@ -140,6 +144,8 @@ moving_otter.ckpt:
   iteration: 130
   wall_s: 1642.0
   stale_keys: []
+  added_keys:  # did not exist when it was trained; these values are how it was trained
+    device: cpu  # every shipped model was trained on the CPU (issue 20)
   metrics:
     loss/total: 1141486.5984877073
     loss/cross_track: 890160.4882793222
