@@ -230,39 +230,9 @@ def select_loop(
     side = _take(pool.obstacle_side, idx)
     if isinstance(pool, UnicycleClosedLoop):
         speed = pool.speed[idx]
-        if mode is None:
-            return UnicycleClosedLoop(
-                path, speed, saturation, obstacles, pool.params, velocity, side
-            )
-        return CommandedUnicycle(
-            path, speed, saturation, obstacles, pool.params, velocity, side, mode
-        )
+        uni = (path, speed, saturation, obstacles, pool.params, velocity, side)
+        return UnicycleClosedLoop(*uni) if mode is None else CommandedUnicycle(*uni, mode)
     force, current = pool.surge_force[idx], _take(pool.current, idx)
-    if mode is None:
-        return OtterClosedLoop(
-            pool.otter,
-            pool.autopilot,
-            path,
-            force,
-            saturation,
-            obstacles,
-            pool.params,
-            current,
-            pool.actuators,
-            velocity,
-            side,
-        )
-    return CommandedOtter(
-        pool.otter,
-        pool.autopilot,
-        path,
-        force,
-        saturation,
-        obstacles,
-        pool.params,
-        current,
-        pool.actuators,
-        velocity,
-        side,
-        mode,
-    )
+    args = (pool.otter, pool.autopilot, path, force, saturation, obstacles, pool.params)
+    otter = (*args, current, pool.actuators, velocity, side)
+    return OtterClosedLoop(*otter) if mode is None else CommandedOtter(*otter, mode)

@@ -8,7 +8,6 @@ termination: docs/gym.md and :mod:`safeguard_nn.gym.core`.
 
 from __future__ import annotations
 
-import math
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -50,11 +49,11 @@ class EnvOptions:
     count: int | None = None
     seed: int | None = None
     overrides: Sequence[str] = field(default_factory=tuple)
-    control_interval_s: float = 0.5
-    action: str = "offset"
-    max_offset_rad: float = math.pi / 2
-    reward_on: str = "evasive"
-    entry_penalty: float = 1.0e7  # above any measured episode loss: docs/gym.md
+    control_interval_s: float = Control.interval_s  # the defaults are Control's
+    action: str = Control.action
+    max_offset_rad: float = Control.max_offset_rad
+    reward_on: str = Control.reward_on
+    entry_penalty: float = Control.entry_penalty
 
     def control(self) -> Control:
         """The :class:`~safeguard_nn.gym.core.Control` of these options."""

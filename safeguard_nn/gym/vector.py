@@ -150,6 +150,7 @@ class EncounterVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
                 self.core.reset_slots(rows, self._draw(rows))
                 _select(self.core.observe(), rows, result)
             info = _vector_info(result)
+            self._autoreset = result.terminated | result.truncated
         else:
             done = result.terminated | result.truncated
             info = _vector_info(result)
@@ -166,14 +167,6 @@ class EncounterVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
                 for key, value in fresh.info.items():
                     info[key][rows] = value[rows]
             self._autoreset[:] = False
-            return (
-                result.obs.copy(),
-                result.reward.copy(),
-                result.terminated.copy(),
-                result.truncated.copy(),
-                info,
-            )
-        self._autoreset = result.terminated | result.truncated
         return (
             result.obs.copy(),
             result.reward.copy(),
