@@ -68,69 +68,52 @@ paper_otter.ckpt:
     safety/min_clearance_m: -0.09400506448059431
     safety/entered: 2.0
 current_otter.ckpt:
-  command: python train.py experiment=current_training 'optim.phases=[{lr:0.01,iterations:40}]' resume=outputs/beyond_paper/fine_tune_start.ckpt logger.progress=false
+  command: python train.py experiment=current_training 'optim.phases=[{lr:0.01,iterations:40}]' resume=outputs/beyond_paper/fine_tune_start.ckpt logger.progress=false torch_threads=1
   selected: last.ckpt
-  overrides:
+  fine_tuned_from: otter.ckpt  # via `currents_and_bends fine-tune-start` (its weights, fresh Adam)
+  overrides:  # resume= left out: a launch key, not compared (LAUNCH_KEYS, tests/test_pretrained.py)
   - experiment=current_training
   - optim.phases=[{lr:0.01,iterations:40}]
   - logger.progress=false
-  commit: 94e833d
+  - torch_threads=1
+  commit: dc3b2d59bc93ed639a6f15239e0c132945a6c8f7
   seed: 0
   iteration: 40
-  wall_s: 1194.0
-  stale_keys:
-  - guidance.side
-  - guidance.side_tolerance
-  - guidance.tracking_error_deg
-  - saturation.a_min_time_s
-  - scenario.max_obstacles
-  - scenario.min_gap_m
-  - sim.engine
-  - vehicle.rk4_step_s
-  added_keys:  # did not exist when it was trained; these values are how it was trained
-    device: cpu  # every shipped model was trained on the CPU (issue 20)
-    vehicle.actuators: generalized
-    vehicle.propellers.*: any  # act only with vehicle.actuators=propellers (issue 18)
-    scenario.moving_share: 0.0  # static obstacles (issue 19)
-    scenario.moving_speed_mps: [0.3, 1.5]  # acts only with moving_share > 0
-    scenario.cases: null  # scenario=imazu only (this and the next four)
-    scenario.own_speed_mps: 2.0
-    scenario.length_scale: 0.01
-    scenario.target_radius_m: 850.0
-    scenario.target_course: waypoints
-    saturation.inputs: paper  # the paper's 5 inputs
+  wall_s: 243.5
+  stale_keys: []
+  metrics:  # the stored metrics: the evaluation of iteration 39 on that iteration's current draw
+    loss/total: 238883.6149473411
+    loss/cross_track: 206094.04932469167
+    loss/turn_rate: 32789.5656226494
+    loss/entry: 0.0
+    loss/penalised_fraction: 0.05026062950491905
+    loss/evasive_fraction: 0.09666666388511658
+    safety/min_clearance_m: 0.658675721915241
+    safety/entered: 0.0
+    scenario/current_mean_speed_mps: 0.2705995935783791
 curved_otter.ckpt:
-  command: python train.py experiment=curved_training 'optim.phases=[{lr:0.003,iterations:40}]' resume=outputs/beyond_paper/fine_tune_start.ckpt logger.progress=false
+  command: python train.py experiment=curved_training 'optim.phases=[{lr:0.003,iterations:40}]' resume=outputs/beyond_paper/fine_tune_start.ckpt logger.progress=false torch_threads=1
   selected: best.ckpt
-  overrides:
+  fine_tuned_from: otter.ckpt  # via `currents_and_bends fine-tune-start` (its weights, fresh Adam)
+  overrides:  # resume= left out: a launch key, not compared (LAUNCH_KEYS, tests/test_pretrained.py)
   - experiment=curved_training
   - optim.phases=[{lr:0.003,iterations:40}]
   - logger.progress=false
-  commit: 94e833d
+  - torch_threads=1
+  commit: dc3b2d59bc93ed639a6f15239e0c132945a6c8f7
   seed: 0
-  iteration: 24
-  wall_s: 977.0
-  stale_keys:
-  - guidance.side
-  - guidance.side_tolerance
-  - guidance.tracking_error_deg
-  - saturation.a_min_time_s
-  - scenario.max_obstacles
-  - scenario.min_gap_m
-  - sim.engine
-  - vehicle.rk4_step_s
-  added_keys:  # did not exist when it was trained; these values are how it was trained
-    device: cpu  # every shipped model was trained on the CPU (issue 20)
-    vehicle.actuators: generalized
-    vehicle.propellers.*: any  # act only with vehicle.actuators=propellers (issue 18)
-    scenario.moving_share: 0.0  # static obstacles (issue 19)
-    scenario.moving_speed_mps: [0.3, 1.5]  # acts only with moving_share > 0
-    scenario.cases: null  # scenario=imazu only (this and the next four)
-    scenario.own_speed_mps: 2.0
-    scenario.length_scale: 0.01
-    scenario.target_radius_m: 850.0
-    scenario.target_course: waypoints
-    saturation.inputs: paper  # the paper's 5 inputs
+  iteration: 9
+  wall_s: 242.5
+  stale_keys: []
+  metrics:
+    loss/total: 443689.4183500648
+    loss/cross_track: 432382.3877300819
+    loss/turn_rate: 11307.030619982863
+    loss/entry: 0.0
+    loss/penalised_fraction: 0.04470370337367058
+    loss/evasive_fraction: 0.15561111271381378
+    safety/min_clearance_m: 1.0801320110015222
+    safety/entered: 0.0
 moving_otter.ckpt:
   command: python train.py experiment=moving_training seed=0 torch_threads=1 logger.progress=false
   selected: last.ckpt

@@ -3,9 +3,9 @@
 Command line (writes ``<name>.json`` and ``<name>.md`` into ``--out`` and prints the table)::
 
     python -m safeguard_nn.studies.currents_and_bends currents --out docs/beyond_paper \\
-        --model shipped=pretrained/paper_otter.ckpt --model current=pretrained/current_otter.ckpt
+        --model default=pretrained/otter.ckpt --model current-trained=pretrained/current_otter.ckpt
     python -m safeguard_nn.studies.currents_and_bends curved --out docs/beyond_paper \\
-        --model shipped=pretrained/paper_otter.ckpt --model curved=pretrained/curved_otter.ckpt
+        --model default=pretrained/otter.ckpt --model curved-trained=pretrained/curved_otter.ckpt
 
 ``currents``: every model on the current evaluation set ``scenario=paper_eval_current`` (the nine
 evaluation starts, each in eight 0.5 m/s currents towards 0°, 45°, …, 315°) at each ``--speed``
@@ -13,8 +13,10 @@ evaluation starts, each in eight 0.5 m/s currents towards 0°, 45°, …, 315°)
 
 ``curved``: on the bend set ``scenario=bend`` (``conf/encounters/bend.yaml``) the smallest safe a
 of tanh(B/a) by the bisection of :func:`safeguard_nn.studies.paper_comparison.tanh_a_min`, ten
-values a_k = a_min·(1 + 0.25 k), the *best safe tanh* (lowest total loss among the a values that
-never enter), and every model. Rows come from
+values a_k = a_min·(1 + 0.25 k) (under the Otter safeguard's speed floor T_a, with a_min below
+T_a·min U: a_min, then T_a·min U·(1 + 0.25 k), k = 1 … 9, as
+:func:`~safeguard_nn.studies.paper_comparison.tanh_values` says), the *best safe tanh*
+(lowest total loss among the a values that never enter), and every model. Rows come from
 :func:`safeguard_nn.studies.paper_comparison.simulate_variant` (same columns and definitions as
 docs/paper_comparison.md). Further arguments are Hydra overrides of ``conf/evaluate.yaml``
 (e.g. ``sim.horizon_s=60``).
@@ -38,7 +40,7 @@ import torch
 from safeguard_nn.common.files import atomic_write_text
 from safeguard_nn.common.rng import rng_state
 from safeguard_nn.common.tables import fmt, markdown_table
-from safeguard_nn.config.build import build_scenarios, tanh_saturation
+from safeguard_nn.config.build import a_min_time, build_scenarios, tanh_saturation
 from safeguard_nn.config.composition import CONF_DIR, compose, to_typed
 from safeguard_nn.config.schema import EvaluateConfig
 from safeguard_nn.saturation.checkpoint import (
@@ -136,7 +138,11 @@ def bend_comparison(
         "scenarios": len(sc),
         "horizon_s": float(cfg.sim.horizon_s),
         "models": dict(models),
-        "spacing": f"a_k = a_min*(1 + {step:g}*k), k = 0..{count - 1}",
+        "spacing": (  # tanh_values: below the speed floor T_a·min U every a is one law
+            f"a_k = a_min*(1 + {step:g}*k), k = 0..{count - 1}"
+            if a_min_time(cfg) * float(sc.speed.min()) <= a_min
+            else f"a_min, then T_a*min U*(1 + {step:g}*k), k = 1..{count - 1}"
+        ),
     }
     return {
         "meta": meta,
@@ -234,7 +240,7 @@ def _models(specs: Sequence[str]) -> dict[str, str]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     parser.add_argument("table", choices=("currents", "curved", "fine-tune-start"))
-    parser.add_argument("--from", dest="source", default="pretrained/paper_otter.ckpt")
+    parser.add_argument("--from", dest="source", default="pretrained/otter.ckpt")
     parser.add_argument("--model", action="append", default=[], help="NAME=CHECKPOINT (repeatable)")
     parser.add_argument("--speed", type=float, nargs="+", default=[2.2, 3.5], help="currents")
     parser.add_argument("--out", default="outputs/beyond_paper", help="output folder")
@@ -246,7 +252,7 @@ def main(argv: list[str] | None = None) -> int:
         out = fine_tune_start(args.source, Path(args.out) / "fine_tune_start.ckpt")
         sys.stdout.write(f"wrote {out}\n")
         return 0
-    models = _models(args.model) or {"shipped": "pretrained/paper_otter.ckpt"}
+    models = _models(args.model) or {"default": "pretrained/otter.ckpt"}
     if args.table == "currents":
         result = current_comparison(models, args.speed, args.overrides)
     else:
