@@ -92,13 +92,16 @@ def current_comparison(
         for label, base in sets.items():
             cfg = replace(base, scenario=replace(base.scenario, speed_mps=float(speed)))
             sc = build_scenarios(cfg)
-            if label == "currents":
+            if label == "currents":  # one entry per speed (the set's name holds the speed)
                 speeds_mps = sorted({round(float(v), 6) for v in sc.current.norm(dim=-1)})
-                meta["current_set"] = {
-                    "scenario_set": sc.name,
-                    "scenarios": len(sc),
-                    "current_speeds_mps": speeds_mps,
-                }
+                meta.setdefault("current_sets", []).append(
+                    {
+                        "speed_mps": float(speed),
+                        "scenario_set": sc.name,
+                        "scenarios": len(sc),
+                        "current_speeds_mps": speeds_mps,
+                    }
+                )
             for name, ckpt in models.items():
                 row = simulate_variant(cfg, sc, load_saturation(ckpt), name).row
                 rows.append({"set": label, "speed_mps": float(speed), **row})
