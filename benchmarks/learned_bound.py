@@ -11,11 +11,15 @@ when trained on any other set. It is compared with the best tanh(B/a) under the 
     python benchmarks/learned_bound.py --speed 3.5 --init floor --membership-temperature 0.05
 
 ``--init floor``: the output layer's weights × 0.1 and its bias −4, so a_φ starts within 2 % of
-(a_max − floor) above the floor (the floor law, the best tanh at 3.5 m/s). The loss (25)–(28)
+(a_max − floor) above the floor: near the floor law, the best tanh at 3.5 m/s. The loss (25)–(28)
 counts a sample only outside 𝒩 (eq. 19), an indicator whose jumps autograd does not see;
 ``--membership-temperature τ`` trains on the surrogate that weights every sample by
-ς((σ − z_oᵀκ̄)/τ) instead (static obstacles only), and scores with the true loss. The best
-iterate by the true loss is kept. Prints one JSON object.
+ς((σ − z_oᵀκ̄)/τ) instead (static obstacles only), and scores with the true loss. Adam with
+the config's gradient clipping (``optim.grad_clip``, 1e5, on the surrogate's gradient too). The
+best iterate by the true loss is kept (the loss of iterate k is that of the weights before step
+k; ``last_evaluated_loss`` is iterate N − 1's, the final step's weights are not evaluated).
+Prints one JSON object, the tanh scan included. One seed per call (``--seed``); the optimum is
+local, so a result is the best found, not a proof of a bound.
 """
 
 from __future__ import annotations
@@ -42,7 +46,11 @@ from safeguard_nn.saturation.laws import NeuralSaturation, Saturation
 from safeguard_nn.scoring.loss import LossWeights, closed_loop_loss
 from safeguard_nn.sim.setup import SimulationSetup
 from safeguard_nn.sim.solve import run_setup
-from safeguard_nn.studies.paper_comparison import comparison_config, simulate_variant
+from safeguard_nn.studies.paper_comparison import (
+    FLOOR_LAW_A_M,
+    comparison_config,
+    simulate_variant,
+)
 
 
 def surrogate_loss(
@@ -73,9 +81,16 @@ def best_tanh(speed: float, steps: int) -> dict[str, Any]:
     sc = build_scenarios(cfg)
     floor = a_min_time(cfg) * float(sc.speed.min())
     rows = []
-    for a in [1e-3] + [floor * (1.0 + 0.05 * k) for k in range(1, steps + 1)]:
+    for a in [FLOOR_LAW_A_M] + [floor * (1.0 + 0.05 * k) for k in range(1, steps + 1)]:
         row = simulate_variant(cfg, sc, tanh_saturation(cfg, a), f"tanh a={a:.3f}").row
-        rows.append({"a": a, "loss_total": row["loss_total"], "entered": row["entered"]})
+        rows.append(
+            {
+                "a": a,
+                "floor_law": a == FLOOR_LAW_A_M,
+                "loss_total": row["loss_total"],
+                "entered": row["entered"],
+            }
+        )
     safe = [r for r in rows if r["entered"] == 0]
     return {"floor_m": floor, "best": min(safe, key=lambda r: r["loss_total"]), "scan": rows}
 
@@ -104,6 +119,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     assert isinstance(cfg, TrainConfig)
     setup = build_setup(cfg)
+    if setup.scenarios.velocity_if_moving is not None:
+        raise SystemExit("learned_bound: static obstacles only (the surrogate's z_o)")
     sat = setup.saturation
     assert isinstance(sat, NeuralSaturation)
     if args.init == "floor":
@@ -115,13 +132,13 @@ def main(argv: list[str] | None = None) -> int:
     weights = build_loss_weights(cfg)
     optimizer = torch.optim.Adam(sat.parameters(), lr=args.lr)
     clip = cfg.optim.grad_clip
-    best, state, history = math.inf, copy.deepcopy(sat.state_dict()), []
-    for _ in range(args.iterations):
+    best, best_it, state, history = math.inf, 0, copy.deepcopy(sat.state_dict()), []
+    for it in range(args.iterations):
         optimizer.zero_grad(set_to_none=True)
         loss, true_total = surrogate_loss(setup, weights, args.membership_temperature)
         history.append(true_total)
         if true_total < best:
-            best, state = true_total, copy.deepcopy(sat.state_dict())
+            best, best_it, state = true_total, it, copy.deepcopy(sat.state_dict())
         loss.backward()
         if clip is not None:
             torch.nn.utils.clip_grad_norm_(sat.parameters(), float(clip))
@@ -136,11 +153,18 @@ def main(argv: list[str] | None = None) -> int:
         "iterations": args.iterations,
         "seed": args.seed,
         "membership_temperature": args.membership_temperature,
+        "grad_clip": clip,
         "first_loss": history[0],
+        "last_evaluated_loss": history[-1],
+        "best_iterate": best_it,
+        "best_iterate_training_loss": best,
         "learned": learned,
         "best_tanh": tanh["best"],
         "floor_m": tanh["floor_m"],
-        "ratio": learned["loss_total"] / tanh["best"]["loss_total"],
+        "ratio": None  # an entering network is not compared
+        if learned["entered"]
+        else learned["loss_total"] / tanh["best"]["loss_total"],
+        "tanh_scan": tanh["scan"],
         "wall_s": time.perf_counter() - start,
     }
     json.dump(out, sys.stdout)
