@@ -41,9 +41,10 @@ from safeguard_nn.config.build import (
     build_scenarios,
     tanh_saturation,
 )
+from safeguard_nn.geometry.plane import dot
 from safeguard_nn.guidance.kappa import critical_obstacle
 from safeguard_nn.saturation.laws import NeuralSaturation, Saturation
-from safeguard_nn.scoring.loss import LossWeights, closed_loop_loss
+from safeguard_nn.scoring.loss import LossWeights, closed_loop_loss, sample_terms
 from safeguard_nn.sim.setup import SimulationSetup
 from safeguard_nn.sim.solve import run_setup
 from safeguard_nn.studies.paper_comparison import (
@@ -65,13 +66,10 @@ def surrogate_loss(
     obstacles = sc.obstacles.to(traj.p.dtype)
     p = traj.p[1:]
     _, z_o, _ = critical_obstacle(p, obstacles.expand(p.shape[0], *obstacles.shape))
-    slack = traj.sigma[1:] - (z_o * traj.nominal_course[1:]).sum(dim=-1)
+    slack = traj.sigma[1:] - dot(z_o, traj.nominal_course[1:])  # eq. (19): 𝒩 where ≤ 0
     membership = torch.sigmoid(slack / temperature)  # ≈ 1 outside 𝒩
-    eps2 = traj.eps[1:, :, 1]
-    scale = 180.0 / math.pi if weights.turn_rate_unit == "deg_s" else 1.0
-    omega = traj.turn_rate[1:].abs() * scale
-    excess = torch.clamp(omega - weights.c3, min=0.0)
-    per_sample = weights.c1 * eps2 * eps2 + weights.c2 * excess * excess
+    cross_term, turn_term, _ = sample_terms(traj, weights)
+    per_sample = cross_term + turn_term
     return (membership * per_sample).sum() + lb.entry.sum(), float(lb.total.detach())
 
 

@@ -24,7 +24,7 @@ from safeguard_nn.sim.setup import SimulationSetup
 from safeguard_nn.sim.solve import run_setup
 from safeguard_nn.vehicles.trajectory import Trajectory
 
-__all__ = ["LossBreakdown", "LossWeights", "closed_loop_loss", "evaluate_loss"]
+__all__ = ["LossBreakdown", "LossWeights", "closed_loop_loss", "evaluate_loss", "sample_terms"]
 
 _TURN_RATE_SCALE = {"rad_s": 1.0, "deg_s": 180.0 / math.pi}
 
@@ -82,6 +82,16 @@ class LossBreakdown:
     evasive_fraction: Tensor
 
 
+def sample_terms(traj: Trajectory, weights: LossWeights) -> tuple[Tensor, Tensor, Tensor]:
+    """The terms of (26)–(27) at every sample k = 1 … N−1, before the gating by 𝒩: c₁ε₂²,
+    c₂·max(0, |ω| − c₃)² and |ω| in ``turn_rate_unit``, each of shape (N−1, S).
+    :func:`closed_loop_loss` keeps them where the vehicle is outside 𝒩 (and |ω| ≥ c₃)."""
+    eps2 = traj.eps[1:, :, 1]
+    omega = traj.turn_rate[1:].abs() * _TURN_RATE_SCALE[weights.turn_rate_unit]
+    excess = torch.clamp(omega - weights.c3, min=0.0)
+    return weights.c1 * eps2 * eps2, weights.c2 * excess * excess, omega
+
+
 def closed_loop_loss(
     traj: Trajectory,
     weights: LossWeights,
@@ -96,13 +106,11 @@ def closed_loop_loss(
     c_entry·depth²; ``obstacle_velocity`` (S, K, 2) moves the discs (centre + t·velocity).
     """
     evasive = ~traj.nominal[1:]
-    eps2 = traj.eps[1:, :, 1]
-    omega = traj.turn_rate[1:].abs() * _TURN_RATE_SCALE[weights.turn_rate_unit]
-    zero = torch.zeros_like(eps2)
-    l1 = torch.where(evasive, weights.c1 * eps2 * eps2, zero)
-    excess = torch.clamp(omega - weights.c3, min=0.0)
+    cross_term, turn_term, omega = sample_terms(traj, weights)
+    zero = torch.zeros_like(cross_term)
+    l1 = torch.where(evasive, cross_term, zero)
     penalised = evasive & (omega >= weights.c3)
-    l2 = torch.where(penalised, weights.c2 * excess * excess, zero)
+    l2 = torch.where(penalised, turn_term, zero)
     cross = l1.sum(dim=0)
     turn = l2.sum(dim=0)
     entry = torch.zeros_like(cross)
