@@ -111,13 +111,18 @@ def measure(
     (:func:`~safeguard_nn.gym.held.held_filter`), under ``"filtered_once_per_step"``."""
     cls = UnicycleEncounterVectorEnv if vehicle == "unicycle" else OtterEncounterVectorEnv
     start = time.perf_counter()
-    env = cls(
-        num_envs=episodes,
-        count=episodes,
-        seed=seed,
-        overrides=[f"sim.horizon_s={horizon_s}", *overrides],
-        max_offset_rad=max_offset_rad,
-    )
+
+    def build(**options: Any) -> EncounterVectorEnv:
+        """The batch of ``episodes`` encounters, one per slot."""
+        return cls(
+            num_envs=episodes,
+            count=episodes,
+            seed=seed,
+            overrides=[f"sim.horizon_s={horizon_s}", *overrides],
+            **options,
+        )
+
+    env = build(max_offset_rad=max_offset_rad)
 
     def make() -> Callable[[np.ndarray], np.ndarray]:
         return zero_policy if policy == "zero" else uniform_policy(policy_seed)
@@ -129,13 +134,7 @@ def measure(
     if held:
         if vehicle != "unicycle" or checkpoint is not None:
             raise ConfigError("--held compares the unicycle under tanh only")
-        course_env = cls(
-            num_envs=episodes,
-            count=episodes,
-            seed=seed,
-            overrides=[f"sim.horizon_s={horizon_s}", *overrides],
-            action="course",
-        )
+        course_env = build(action="course")
         sat = filter_saturation(core_of(course_env).world, "tanh", a)
         chooser = held_filter(make(), sat, max_offset_rad)
         once = rollout(course_env, chooser, policy_seed, with_info=True)
