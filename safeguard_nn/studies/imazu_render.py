@@ -197,8 +197,8 @@ def markdown_report(p: dict[str, Any]) -> str:
         "CPA: closest distance own ship ↔ target centre (a collision is CPA < the disc "
         f"radius {sc['radius_m']:g} m).\n",
     ]
-    header = ("case", "type", "avoidable", "slower", "disjoint", "situations")
-    header += tuple(v["label"] for v in variants)
+    header: tuple[str, ...] = ("case", "type", "avoidable", "slower", "disjoint", "situations")
+    header += tuple(str(v["label"]) for v in variants)
     default = m["default_variant"]
     case_rows = []
     for c in p["cases"]:
