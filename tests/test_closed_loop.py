@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pytest
 import torch
 
 from safeguard_nn.config.build import build_guidance, build_scenarios, build_setup
 from safeguard_nn.geometry.obstacles import min_clearance
+from safeguard_nn.saturation.checkpoint import load_saturation
 from safeguard_nn.saturation.laws import NeuralSaturation, TanhSaturation
 from safeguard_nn.scenarios.sets import PAPER_OBSTACLE, PAPER_STARTS_EAST_M, PAPER_SURGE_FORCES_N
 from safeguard_nn.sim.solve import run_setup, simulate
@@ -19,6 +21,7 @@ from safeguard_nn.vehicles.otter_closed_loop import OtterClosedLoop, OtterLoopSt
 from tests.hydra_config import compose_config
 
 F64 = torch.float64
+CHECKPOINT = Path(__file__).resolve().parents[1] / "pretrained" / "paper_otter.ckpt"
 #: a of TanhSaturation used to show that no paper scenario enters the obstacle
 SAFE_A = 6.0
 
@@ -91,20 +94,41 @@ def test_tanh_guidance_keeps_every_paper_scenario_outside() -> None:
     assert bool((~traj.nominal).any(dim=0).all())
 
 
-def test_gradient_agrees_with_finite_differences() -> None:
+#: The paper scenarios of tests/test_fused_rk4.py and tests/test_accuracy.py: two exactly head-on
+#: starts and two off-centre ones; the same batch shares their compiled fused-engine package.
+FD_SCENARIOS = (2, 40, 67, 78)
+
+
+@pytest.mark.parametrize(
+    "scenarios",
+    [
+        pytest.param(FD_SCENARIOS, id="4"),
+        pytest.param(tuple(range(81)), id="81", marks=pytest.mark.slow),
+    ],
+)
+def test_gradient_agrees_with_finite_differences(scenarios: tuple[int, ...]) -> None:
+    """The default engine's gradient of a smooth closed-loop loss against central differences
+    (4 paper scenarios by default; the slow tier runs all 81 and scores every tenth).
+
+    The network is the shipped ``paper_otter.ckpt``: on the 4 scenarios the closed loop is the
+    graph of tests/test_fused_rk4.py's engine comparison, so the suite compiles it once."""
     cfg = compose_config(
         "train",
         [
             "sim.horizon_s=4.0",
             "sim.samples=21",
             "sim.step_s=0.1",
-            "saturation.seed=3",
         ],
     )
-    setup = build_setup(cfg)
+    setup = build_setup(
+        cfg,
+        scenarios=build_scenarios(cfg).subset(scenarios),
+        saturation=load_saturation(CHECKPOINT),
+    )
+    assert setup.fused is not None  # the default engine's discrete adjoint is what is checked
     sat = setup.saturation
     assert isinstance(sat, NeuralSaturation)
-    sel = torch.arange(0, 81, 10)
+    sel = torch.arange(len(scenarios)) if len(scenarios) < 10 else torch.arange(0, 81, 10)
 
     def loss() -> torch.Tensor:
         traj = run_setup(setup)

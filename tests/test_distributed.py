@@ -85,7 +85,14 @@ CASES = {
 }
 
 
-@pytest.mark.parametrize("case", list(CASES))
+@pytest.mark.parametrize(
+    "case",
+    [
+        pytest.param("unicycle-paper", marks=pytest.mark.slow),  # the resumed test's loop
+        "otter-mixed",  # the paper set plus a set redrawn every iteration (each rank draws it)
+        pytest.param("otter-random-current", marks=pytest.mark.slow),  # the same path, currents
+    ],
+)
 def test_two_processes_give_the_single_process_loss_and_gradient(case: str, tmp_path: Path) -> None:
     overrides = [*CASES[case], "optim.max_iterations=1"]
     out = _train(tmp_path / "two", overrides, 2)

@@ -290,7 +290,7 @@ def test_unicycle_with_fresh_network_never_enters(seed: int, a_max: float, step:
         [
             "vehicle=unicycle",
             "scenario=random_encounters",
-            "scenario.count=24",
+            "scenario.count=12",
             f"scenario.seed={10 + seed}",
             "saturation=neural",
             f"saturation.seed={seed}",

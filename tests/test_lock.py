@@ -17,6 +17,7 @@ from __future__ import annotations
 import importlib.metadata as md
 import os
 import sys
+import sysconfig
 from pathlib import Path
 
 import pytest
@@ -140,8 +141,11 @@ def test_every_locked_package_is_needed(pyproject: dict, pins: dict[str, Version
     reason="not run through bash .ci/test.sh (SAFEGUARD_LOCKED=1): the environment may be any",
 )
 def test_the_suite_runs_in_the_locked_environment(pins: dict[str, Version]) -> None:
-    installed = {
-        canonicalize_name(d.metadata["Name"]): Version(d.version) for d in md.distributions()
+    site = {Path(sysconfig.get_paths()[k]).resolve() for k in ("purelib", "platlib")}
+    installed = {  # what pip installed: not the copies setuptools vendors (setuptools/_vendor)
+        canonicalize_name(d.metadata["Name"]): Version(d.version)
+        for d in md.distributions()
+        if Path(str(d.locate_file(""))).resolve() in site
     }
     installed.pop(PROJECT, None)
     differ = {

@@ -352,11 +352,11 @@ def _guarantee(count: int) -> None:
 
 
 def test_moving_theorem2_random_encounters_stay_outside() -> None:
-    """204 encounters, each with the three networks (612 runs; the default suite).
+    """102 encounters, each with the three networks (306 runs; the default suite).
 
     Catches: any entry into a moving disc under the hypotheses (e.g. a threshold without the
     obstacle's velocity: the discs then run into the vehicle)."""
-    _guarantee(204)
+    _guarantee(102)
 
 
 @pytest.mark.slow

@@ -6,7 +6,8 @@ on the boundary stays below ē. The test runs the default configuration (``safeg
 random encounters with 1–3 obstacles, currents up to 0.5 m/s and every boundary at least 30 m
 from the start, keeps those the avoidability oracle calls avoidable (an independent check: full
 turns within the yaw-moment limit), and asserts no entry for three fresh networks. The paper's
-law on the same encounters does enter, so the test can fail.
+law on the same encounters does enter, so the test can fail. The default suite runs 150
+avoidable encounters (drawn 160); the slow tier the full 500 (drawn 520).
 """
 
 from __future__ import annotations
@@ -25,7 +26,8 @@ from safeguard_nn.vehicles.otter.model import Otter
 from tests.hydra_config import compose_config
 
 HORIZON_S = 60.0
-COUNT = 520  # drawn; at least 500 must be avoidable
+#: avoidable encounters kept → drawn (the oracle finds ≥ 96 % of these draws avoidable)
+SIZES = {150: 160, 500: 520}
 
 
 def _config(*overrides: str):  # type: ignore[no-untyped-def]
@@ -43,11 +45,15 @@ def _config(*overrides: str):  # type: ignore[no-untyped-def]
     )
 
 
-@pytest.fixture(scope="module")
-def encounters() -> ScenarioSet:
+@pytest.fixture(
+    scope="module",
+    params=[pytest.param(150, id="150"), pytest.param(500, id="500", marks=pytest.mark.slow)],
+)
+def encounters(request: pytest.FixtureRequest) -> ScenarioSet:
+    size: int = request.param
     otter = Otter()
     sc = random_encounter_set(
-        COUNT,
+        SIZES[size],
         20261217,
         0.5,
         lambda f: steady_speed(otter, f),
@@ -58,8 +64,8 @@ def encounters() -> ScenarioSet:
     cfg = _config()
     verdict = avoidability(otter, build_autopilot(cfg, otter), sc, HORIZON_S)
     keep = torch.nonzero(verdict.avoidable).flatten().tolist()
-    assert len(keep) >= 500, f"only {len(keep)} of {COUNT} encounters are avoidable"
-    return sc.subset(keep[:500])
+    assert len(keep) >= size, f"only {len(keep)} of {SIZES[size]} encounters are avoidable"
+    return sc.subset(keep[:size])
 
 
 @pytest.mark.parametrize("seed", [101, 102, 103])
@@ -69,7 +75,7 @@ def test_fresh_networks_never_enter_with_the_otter_safeguard(
     cfg = _config(f"saturation.seed={seed}")
     assert cfg.guidance.side == "course" and cfg.guidance.tracking_error_deg > 0
     sat = build_saturation(cfg)
-    r = simulate_clearance(cfg, encounters, sat, chunk=500)
+    r = simulate_clearance(cfg, encounters, sat, chunk=len(encounters))
     worst = int(np.argmin(r.min_clearance_m))
     assert r.entries == 0, (
         f"{r.entries} entries; worst {encounters.labels[worst]}: {r.min_clearance_m[worst]:.3f} m"
@@ -79,5 +85,5 @@ def test_fresh_networks_never_enter_with_the_otter_safeguard(
 def test_the_papers_law_enters_the_same_encounters(encounters: ScenarioSet) -> None:
     """The contrast that shows the test above can fail: the paper's law with a fresh network."""
     cfg = _config("safeguard=paper", "saturation.seed=101")
-    r = simulate_clearance(cfg, encounters, build_saturation(cfg), chunk=500)
+    r = simulate_clearance(cfg, encounters, build_saturation(cfg), chunk=len(encounters))
     assert r.entries > 0

@@ -302,14 +302,17 @@ def _run_encounters(
     return system, enc, t, xs
 
 
+@pytest.mark.parametrize(
+    "n", [pytest.param(240, id="240"), pytest.param(1200, id="1200", marks=pytest.mark.slow)]
+)
 @pytest.mark.parametrize("kind", ["tanh", "neural"])
-def test_theorem2_random_encounters_stay_outside(kind: str) -> None:
-    """1,200 random encounters per saturation kind (2,400 in all): lines, circles and waypoint
-    paths; obstacle radius 2–20 m; speed 0.5–5 m/s; starts outside, on the boundary and head-on;
-    TanhSaturation with 8 random slopes a ∈ [1, 10] m, NeuralSaturation with 6 random untrained
-    weight seeds and a_max ∈ [2, 20] m. max B over all scenarios and all 2,001 rk4 steps must be
-    ≤ 1e-6 m."""
-    n = 1200
+def test_theorem2_random_encounters_stay_outside(kind: str, n: int) -> None:
+    """n random encounters per saturation kind (240 in the default suite, 1,200 in the slow
+    tier): lines, circles and waypoint paths; obstacle radius 2–20 m; speed 0.5–5 m/s; starts
+    outside, on the boundary (a fifth) and head-on (a fifth); TanhSaturation with 8 random slopes
+    a ∈ [1, 10] m, NeuralSaturation with 6 random untrained weight seeds and a_max ∈ [2, 20] m.
+    max B over all scenarios and all 2,001 rk4 steps must be ≤ 1e-6 m. n is a multiple of both
+    group counts, so every slope and every network gets n/8 or n/6 encounters."""
     system, enc, t, xs = _run_encounters(kind, n, seed=20 if kind == "tanh" else 21)
     assert bool(torch.isfinite(xs).all())
     B = _barrier(xs, enc.obstacles)[..., 0]  # (N, S), independent of the library's B

@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 import io
 import json
+import logging
 import math
 import os
 import sys
@@ -60,6 +61,8 @@ from safeguard_nn.sim.solve import run_setup
 from safeguard_nn.studies.bisection import smallest_safe
 from safeguard_nn.studies.figures import figure_comparison
 from safeguard_nn.studies.results import ComparisonResult, VariantResult
+
+log = logging.getLogger(__name__)
 
 __all__ = [
     "FLOOR_LAW_A_M",
@@ -120,6 +123,13 @@ def simulate_variant(
         "max_abs_turn_rate_deg_s": s["max_abs_turn_rate_deg_s"]["max"],
         "scenarios": s["scenarios"],
     }
+    log.info(
+        "%s: min clearance %.3f m, %d/%d entered",
+        name,
+        row["min_clearance_m"],
+        row["entered"],
+        row["scenarios"],
+    )
     return VariantResult(row, arrays)
 
 

@@ -17,20 +17,30 @@ Anything raised here (a failed compile, a generated package that still differs f
 evaluation) reaches :class:`~safeguard_nn.sim._fused.rk4.FusedRK4`, which logs a warning and
 runs torchdiffeq's eager rk4 instead. A package loaded from the cache passed the check when it
 was written and is not checked again, so calls pay nothing for it.
+
+Processes that need the same package at once (parallel test workers, a torchrun job's ranks)
+take turns through an advisory lock file beside it (POSIX ``flock``): the first compiles and
+caches it, the others wait and load it, instead of each compiling its own copy.
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import logging
 import os
 import tempfile
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import torch
 from torch import Tensor
+
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - not POSIX: no lock, each process compiles its own
+    fcntl = None  # type: ignore[assignment]
 
 from safeguard_nn.sim._fused import torch_internals as internals
 from safeguard_nn.sim._fused import wrapper_rewrite
@@ -114,20 +124,35 @@ def load_or_compile(
     with internals.inductor_options(opts):
         rewrite = internals.rewrite_supported()
         path = cache_dir() / f"{what}-{_key(gm, args, rewrite)}.pt2"
-        if path.exists():
-            log.info("AOTInductor: %s loaded from %s", what, path)
-            return internals.load_runner(path)
-        log.info("AOTInductor: compiling the %s (cached as %s)", what, path)
-        ep = internals.export(gm, args)
-        fd, tmp = tempfile.mkstemp(suffix=".pt2", dir=path.parent)
-        os.close(fd)
+        with _exclusive(path):
+            if path.exists():
+                log.info("AOTInductor: %s loaded from %s", what, path)
+                return internals.load_runner(path)
+            log.info("AOTInductor: compiling the %s (cached as %s)", what, path)
+            ep = internals.export(gm, args)
+            fd, tmp = tempfile.mkstemp(suffix=".pt2", dir=path.parent)
+            os.close(fd)
+            try:
+                run = _compile_checked(ep, gm, check_args, tmp, path.name, rewrite)
+                os.replace(tmp, path)
+            finally:
+                if os.path.exists(tmp):
+                    os.unlink(tmp)
+            return run
+
+
+@contextlib.contextmanager
+def _exclusive(path: Path) -> Iterator[None]:
+    """Hold an advisory lock on ``<path>.lock`` (module docstring); no-op where flock is absent."""
+    if fcntl is None:  # pragma: no cover
+        yield
+        return
+    with open(path.with_suffix(".lock"), "a") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
         try:
-            run = _compile_checked(ep, gm, check_args, tmp, path.name, rewrite)
-            os.replace(tmp, path)
+            yield
         finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-        return run
+            fcntl.flock(handle, fcntl.LOCK_UN)
 
 
 def _compile_checked(
