@@ -6,6 +6,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash .ci/setup.sh
+echo "setup: ${SECONDS} s"
 . .venv/bin/activate
 python - <<'PY'
 import importlib.metadata as md

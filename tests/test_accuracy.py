@@ -78,7 +78,13 @@ def test_default_horizon_and_step() -> None:
     assert float(cfg.sim.step_s) == 0.1
 
 
-@pytest.mark.parametrize("which", ["tanh_a6", "pretrained"])
+@pytest.mark.parametrize(
+    "which",
+    [
+        pytest.param("tanh_a6", marks=pytest.mark.slow),  # a second law, its own compiled stage
+        "pretrained",
+    ],
+)
 def test_default_solver_within_1cm_of_reference(which: str) -> None:
     p, ref = default_and_reference(which)
     err = torch.linalg.vector_norm(p - ref, dim=-1).max(dim=0).values
@@ -87,7 +93,7 @@ def test_default_solver_within_1cm_of_reference(which: str) -> None:
 
 def test_head_on_starts_evade_to_port() -> None:
     """Both solutions of the head-on starts pass the obstacle to port (West, heading North)."""
-    p_all, ref_all = default_and_reference("tanh_a6")
+    p_all, ref_all = default_and_reference("pretrained")
     north_obstacle = 20.0
     for j in (1, 2):
         for traj in (p_all[:, j], ref_all[:, j]):

@@ -277,9 +277,15 @@ def test_random_encounters_config(tmp_path: Path) -> None:
         build_scenarios(compose_config("evaluate", [*base, "scenario.count=0"]))
 
 
+@pytest.mark.parametrize(
+    "count", [pytest.param(12, id="12"), pytest.param(24, id="24", marks=pytest.mark.slow)]
+)
 @pytest.mark.parametrize(("seed", "a_max", "step"), [(0, 10.0, 0.02), (1, 2.0, 0.01)])
-def test_unicycle_with_fresh_network_never_enters(seed: int, a_max: float, step: float) -> None:
-    """Theorem 2 on random encounters: max B ≤ 1e-6 m for freshly initialised weights.
+def test_unicycle_with_fresh_network_never_enters(
+    seed: int, a_max: float, step: float, count: int
+) -> None:
+    """Theorem 2 on random encounters: max B ≤ 1e-6 m for freshly initialised weights
+    (12 encounters per case in the default suite, 24 in the slow tier).
 
     B is recomputed here from the positions and the true radii. A steep σ (small a_max) makes
     rk4 overshoot B at coarse steps: with a_max = 2 m, h = 0.02 s enters by up to 1.2e-4 m,
@@ -290,7 +296,7 @@ def test_unicycle_with_fresh_network_never_enters(seed: int, a_max: float, step:
         [
             "vehicle=unicycle",
             "scenario=random_encounters",
-            "scenario.count=12",
+            f"scenario.count={count}",
             f"scenario.seed={10 + seed}",
             "saturation=neural",
             f"saturation.seed={seed}",

@@ -29,7 +29,7 @@ from safeguard_nn.config.validate import validate_config
 from safeguard_nn.errors import ConfigError
 from safeguard_nn.evaluation.evaluator import evaluate
 from safeguard_nn.geometry import paths
-from safeguard_nn.saturation.laws import TanhSaturation
+from safeguard_nn.saturation.checkpoint import load_saturation
 from safeguard_nn.scenarios.encounter_set import Encounter, encounter_scenario_set
 from safeguard_nn.scenarios.sets import ScenarioSet
 from safeguard_nn.scoring.avoidability import avoidability
@@ -205,13 +205,16 @@ def test_avoidability_uses_the_actuators() -> None:
     assert not bool(stuck.avoidable[0])
 
 
-CHECKPOINT = ROOT / "pretrained" / "otter.ckpt"
+#: The paper's law and its model (tests/test_accuracy.py says why the dopri5 reference needs the
+#: paper's law): both engine tests below then run one closed loop, compiled once.
+CHECKPOINT = ROOT / "pretrained" / "paper_otter.ckpt"
+SAFEGUARD = "safeguard=paper"
 SCENARIOS = (2, 40, 67, 78)  # (100 N, −4 m), (200 N, 0 m), (275 N, 0 m), (300 N, +4 m)
 
 
 @cache
 def _engine(engine: str) -> tuple[Tensor, Tensor, float]:
-    overrides = [PROPELLERS, "logger=none", "sim.horizon_s=20.0", "sim.samples=201"]
+    overrides = [PROPELLERS, SAFEGUARD, "logger=none", "sim.horizon_s=20.0", "sim.samples=201"]
     _, traj, grad, loss = otter_loss_and_gradient(engine, overrides, CHECKPOINT, SCENARIOS)
     assert traj.x.shape[-1] == OtterLoopState.SIZE + 2
     return traj.x.detach(), grad, loss
@@ -232,15 +235,15 @@ def test_fused_engine_matches_torchdiffeq_with_propellers() -> None:
 
 def test_fused_engine_within_1cm_of_dopri5_with_propellers() -> None:
     """The accuracy bar of issue 6 (≤ 1 cm against dopri5 at 1e-9) with propellers, on the
-    paper's law (tests/test_accuracy.py says why) and tanh a = 6 m."""
+    paper's law (tests/test_accuracy.py says why) and its model ``paper_otter.ckpt``."""
 
     def positions(reference: bool) -> Tensor:
-        overrides = [PROPELLERS, "logger=none", "safeguard=paper"]
+        overrides = [PROPELLERS, "logger=none", SAFEGUARD]
         if reference:
             overrides += ["solver=dopri5", "sim.rtol=1e-9", "sim.atol=1e-9", "sim.compile=false"]
         cfg = compose_config("train", overrides)
         sc = build_scenarios(cfg).subset(SCENARIOS)
-        setup = build_setup(cfg, scenarios=sc, saturation=TanhSaturation(6.0))
+        setup = build_setup(cfg, scenarios=sc, saturation=load_saturation(CHECKPOINT))
         assert (setup.fused is None) == reference
         with torch.no_grad():
             return run_setup(setup).p
