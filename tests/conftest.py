@@ -100,3 +100,27 @@ def otter_reference_parameters() -> dict[str, Any]:
     with path.open() as fh:
         data: dict[str, Any] = json.load(fh)
     return data
+
+
+#: Test files that take longest on a cold machine (AOTInductor compiles, dopri5 references,
+#: torchrun): under ``-n 2 --dist loadfile`` (.ci/test.sh) they are handed out first, so that no
+#: long file starts last and runs alone (longest-processing-time-first; measured with
+#: benchmarks/suite_durations.py, docs/benchmarks.md). The order does not change any result.
+LONGEST_FIRST = (
+    "test_fused_rk4.py",
+    "test_propellers.py",
+    "test_distributed.py",
+    "test_moving_obstacles.py",
+    "test_unicycle.py",
+    "test_torch_internals.py",
+    "test_accuracy.py",
+    "test_closed_loop.py",
+    "test_train.py",
+    "test_sweep_engines.py",
+)
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Move the files of :data:`LONGEST_FIRST` to the front, in that order (stable otherwise)."""
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))

@@ -36,6 +36,9 @@ def test_without_a_gpu_it_says_unverified(tmp_path: Path) -> None:
     assert gpu_check.main(["--require-gpu"]) == 3
 
 
+@pytest.mark.slow  # its own compiled graph (81 scenarios): the default suite checks the same
+# agreement (fused CPU against eager torchdiffeq: loss and gradient of one training iteration)
+# in tests/test_fused_rk4.py::test_otter_fused_matches_torchdiffeq_rk4, and main() above
 def test_cpu_side_agrees(tmp_path: Path) -> None:
     gpu_check = _script()
     out = tmp_path / "cpu.json"

@@ -212,19 +212,33 @@ SAFEGUARD = "safeguard=paper"
 SCENARIOS = (2, 40, 67, 78)  # (100 N, −4 m), (200 N, 0 m), (275 N, 0 m), (300 N, +4 m)
 
 
+#: The default safeguard with the default model: the same check, its own compiled graph (slow).
+OTTER_LAW = ("safeguard=otter", ROOT / "pretrained" / "otter.ckpt")
+
+
 @cache
-def _engine(engine: str) -> tuple[Tensor, Tensor, float]:
-    overrides = [PROPELLERS, SAFEGUARD, "logger=none", "sim.horizon_s=20.0", "sim.samples=201"]
-    _, traj, grad, loss = otter_loss_and_gradient(engine, overrides, CHECKPOINT, SCENARIOS)
+def _engine(
+    engine: str, law: tuple[str, Path] = (SAFEGUARD, CHECKPOINT)
+) -> tuple[Tensor, Tensor, float]:
+    safeguard, checkpoint = law
+    overrides = [PROPELLERS, safeguard, "logger=none", "sim.horizon_s=20.0", "sim.samples=201"]
+    _, traj, grad, loss = otter_loss_and_gradient(engine, overrides, checkpoint, SCENARIOS)
     assert traj.x.shape[-1] == OtterLoopState.SIZE + 2
     return traj.x.detach(), grad, loss
 
 
-def test_fused_engine_matches_torchdiffeq_with_propellers() -> None:
+@pytest.mark.parametrize(
+    "law",
+    [
+        pytest.param((SAFEGUARD, CHECKPOINT), id="paper"),
+        pytest.param(OTTER_LAW, id="otter", marks=pytest.mark.slow),
+    ],
+)
+def test_fused_engine_matches_torchdiffeq_with_propellers(law: tuple[str, Path]) -> None:
     """Both engines with propellers: the same solution, loss and finite gradient (the
     allocation's smooth √ near zero thrust; a shaft reverses, so the blend is crossed)."""
-    x_f, g_f, loss_f = _engine("fused")
-    x_t, g_t, loss_t = _engine("torchdiffeq")
+    x_f, g_f, loss_f = _engine("fused", law)
+    x_t, g_t, loss_t = _engine("torchdiffeq", law)
     assert bool(torch.isfinite(g_f).all()) and float(g_f.norm()) > 0
     assert float((x_f - x_t).abs().max()) < 1e-9
     assert abs(loss_f - loss_t) < 1e-9 * abs(loss_t)
