@@ -18,18 +18,20 @@ import torch
 from safeguard_nn.errors import ConfigError
 from safeguard_nn.scenarios.encounter_set import encounter_scenario_set
 from safeguard_nn.scenarios.imazu import (
-    IMAZU_FILE,
     ImazuScale,
     imazu_encounters,
     imazu_horizon_s,
     load_imazu,
+    packaged_imazu,
     parse_imazu,
     scaled_t_end_s,
 )
 
 ROOT = Path(__file__).resolve().parents[1]
 REPO_FILE = ROOT / "benchmarks" / "imazu.json"
-SHARED_FILE = Path("/work/shared/benchmarks/imazu.json")
+#: The shared copy, beside the checkout (../shared); the comparison skips, with this reason, where
+#: it is absent.
+SHARED_FILE = ROOT.parent / "shared" / "benchmarks" / "imazu.json"
 RAW: dict[str, Any] = json.loads(REPO_FILE.read_text(encoding="utf-8"))
 
 
@@ -41,11 +43,15 @@ def angle_close(a: float, b: float, tol: float = 1e-9) -> bool:
     return abs(math.remainder(a - b, 360.0)) < tol
 
 
-def test_repo_copy_is_the_shared_file_and_parses() -> None:
-    assert IMAZU_FILE == REPO_FILE
-    if SHARED_FILE.is_file():
-        assert REPO_FILE.read_bytes() == SHARED_FILE.read_bytes()
+@pytest.mark.skipif(not SHARED_FILE.is_file(), reason=f"no shared Imazu file at {SHARED_FILE}")
+def test_packaged_cases_are_the_shared_file() -> None:
+    assert packaged_imazu().read_bytes() == SHARED_FILE.read_bytes()
+
+
+def test_packaged_cases_are_the_checkout_file_and_parse() -> None:
+    assert packaged_imazu().read_bytes() == REPO_FILE.read_bytes()
     assert "Imazu" in RAW["source"]
+    assert [c.name for c in load_imazu()] == [c.name for c in load_imazu(REPO_FILE)]
     cases = load_imazu(REPO_FILE)
     assert [c.name for c in cases] == [f"imazu{i:02d}" for i in range(1, 23)]
     assert [len(c.target_ships) for c in cases] == [1] * 4 + [2] * 7 + [3] * 11

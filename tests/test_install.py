@@ -12,10 +12,13 @@ setuptools). The package is built from a copy of ``pyproject.toml``, ``README.md
 iterations, short horizons, ``sim.compile=false``) but use every default that matters here: the
 packaged configs, the default output folders under the working directory and, for the evaluation,
 the default checkpoint ``pretrained/paper_otter.ckpt`` (the copy shipped inside the installed
-package: the working directory has no ``pretrained/``), and a packaged encounter file
-(``scenario=bend``). Not covered: dependency resolution and the torch range (the dependencies are
-this environment's), and a ``safeguard-paper-comparison`` run (minutes; only its script is
-checked; ``tests/test_paper_comparison.py`` runs the comparison itself).
+package: the working directory has no ``pretrained/``), a packaged encounter file
+(``scenario=bend``), the packaged Imazu cases (``scenario=imazu``) and every other packaged
+scenario kind (composed and built in one process). The default suite checks the wheel's contents
+without building it: every data file of the package is package data. Not covered: dependency
+resolution and the torch range (the dependencies are this environment's), and a
+``safeguard-paper-comparison`` run (minutes; only its script is checked;
+``tests/test_paper_comparison.py`` runs the comparison itself).
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ import sysconfig
 from pathlib import Path
 
 import pytest
+import tomllib
 
 from safeguard_nn.common.summary import run_summary
 from safeguard_nn.errors import CheckpointError
@@ -39,6 +43,21 @@ ROOT = Path(__file__).resolve().parents[1]
 
 #: Shrinks a run to seconds (compile off: the AOT compilation alone would take minutes).
 SMALL = ["sim.horizon_s=4.0", "sim.samples=41", "sim.compile=false", "logger.figure_every=0"]
+
+
+#: Composes ``evaluate`` with each scenario kind named on the command line and builds its set
+#: (``file`` needs a user's path and is skipped); prints the kinds that built.
+BUILD_EVERY_KIND = """
+import sys
+from safeguard_nn.config.build import build_scenarios
+from safeguard_nn.config.composition import compose, to_typed
+from safeguard_nn.config.schema import EvaluateConfig
+for kind in sys.argv[1:]:
+    if kind != "file":
+        cfg = to_typed(compose("evaluate", [f"scenario={kind}"]), EvaluateConfig)
+        assert build_scenarios(cfg).start.shape[0] > 0, kind
+        print(kind)
+"""
 
 
 def _editable_leftover(name: str) -> bool:
@@ -94,6 +113,22 @@ def test_pretrained_paths_resolve_from_any_directory(
     (tmp_path / "pretrained").mkdir()
     (tmp_path / "pretrained" / "paper_otter.ckpt").write_bytes(b"")
     assert resolve_checkpoint("pretrained/paper_otter.ckpt") == Path("pretrained/paper_otter.ckpt")
+
+
+def test_every_data_file_of_the_package_is_package_data() -> None:
+    """What the package reads at run time (configs, checkpoints, the Imazu cases) is in the
+    wheel: every non-Python file under safeguard_nn/ matches a ``package-data`` glob."""
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
+    globs = project["tool"]["setuptools"]["package-data"]["safeguard_nn"]
+    pkg = ROOT / "safeguard_nn"
+    shipped = {p for g in globs for p in pkg.glob(g) if p.is_file()}
+    data = {
+        p
+        for p in pkg.rglob("*")
+        if p.is_file() and p.suffix not in (".py", ".pyc") and "__pycache__" not in p.parts
+    }
+    assert pkg / "scenarios" / "data" / "imazu.json" in data  # the check sees package data
+    assert not data - shipped, sorted(str(p.relative_to(pkg)) for p in data - shipped)
 
 
 def test_run_summary_names_the_folder_its_files_and_tensorboard(tmp_path: Path) -> None:
@@ -177,6 +212,15 @@ def test_wheel_install_and_console_scripts(tmp_path: Path) -> None:
     # a scenario whose encounter file the packaged configs name (conf/encounters/bend.yaml)
     bend = _run([str(bin_ / "safeguard-evaluate"), "scenario=bend", *SMALL], work, env)
     assert "file_bend" in (_run_dir(bend.stdout + bend.stderr) / "metrics.json").read_text()
+
+    # the packaged Imazu cases (package data, no benchmarks/ here), on the unicycle
+    imazu = ["scenario.cases=[imazu01]", "vehicle=unicycle", "saturation=tanh"]
+    run = _run([str(bin_ / "safeguard-evaluate"), "scenario=imazu", *imazu, *SMALL], work, env)
+    assert "imazu" in (_run_dir(run.stdout + run.stderr) / "metrics.json").read_text()
+    # every packaged scenario kind composes and builds from the installed package
+    kinds = sorted(p.stem for p in (ROOT / "safeguard_nn" / "conf" / "scenario").glob("*.yaml"))
+    built = _run([str(py), "-c", BUILD_EVERY_KIND, *kinds], work, env).stdout.split()
+    assert built == [k for k in kinds if k != "file"], built
 
     report = _run([str(bin_ / "safeguard-safety-report"), "--quick", "--out=safety"], work, env)
     for name in ("report.json", "report.md"):

@@ -26,7 +26,7 @@ from safeguard_nn.config.otter import (
     speed_maps,
 )
 from safeguard_nn.config.scenario_checks import validate_scenarios
-from safeguard_nn.config.schema import SATURATIONS, VEHICLES, RunConfig
+from safeguard_nn.config.schema import SATURATIONS, VEHICLES, RunConfig, ScenarioConfig
 from safeguard_nn.errors import ConfigError
 from safeguard_nn.guidance.law import GuidanceParameters
 from safeguard_nn.saturation.laws import NeuralSaturation, Saturation, TanhSaturation
@@ -38,7 +38,7 @@ from safeguard_nn.scenarios.currents import (
 from safeguard_nn.scenarios.curved import curved_training_set
 from safeguard_nn.scenarios.encounter_set import encounter_scenario_set
 from safeguard_nn.scenarios.files import load_encounters
-from safeguard_nn.scenarios.imazu import ImazuScale, imazu_encounters, load_imazu
+from safeguard_nn.scenarios.imazu import ImazuCase, ImazuScale, imazu_encounters, load_imazu
 from safeguard_nn.scenarios.mixed import MIX_PIECES, concat_sets, iteration_seed
 from safeguard_nn.scenarios.random import random_encounter_set
 from safeguard_nn.scenarios.sets import ScenarioSet, paper_evaluation_set, paper_training_set
@@ -64,6 +64,7 @@ __all__ = [
     "configure_currents",
     "device_of",
     "dtype_of",
+    "imazu_cases",
     "mixed_training_set",
     "otter_initial_state",
     "randomisation",
@@ -188,6 +189,11 @@ def _base_scenarios(cfg: RunConfig) -> ScenarioSet:
     raise ConfigError(f"unknown scenario.name {sc.name!r} (validate_config lists the names)")
 
 
+def imazu_cases(sc: ScenarioConfig) -> list[ImazuCase]:
+    """The Imazu cases ``scenario=imazu`` reads: ``scenario.path`` (null: the packaged cases)."""
+    return load_imazu(None if sc.path is None else resolve_conf_path(str(sc.path)))
+
+
 def _encounter_scenarios(
     cfg: RunConfig,
     steady_speed: Callable[[Tensor], Tensor],
@@ -197,14 +203,19 @@ def _encounter_scenarios(
     ``scenario=imazu`` (the Imazu cases, scaled: docs/imazu.md)."""
     sc, vehicle = cfg.scenario, str(cfg.vehicle.name)
     if sc.name == "imazu":
-        cases = load_imazu(resolve_conf_path(str(sc.path)))
+        cases = imazu_cases(sc)
         scale = ImazuScale(
             float(sc.own_speed_mps), float(sc.length_scale), float(sc.target_radius_m)
         )
         names = None if sc.cases is None else [str(c) for c in sc.cases]
         encounters = imazu_encounters(cases, scale, names, str(sc.target_course))  # type: ignore[arg-type]
         return encounter_scenario_set(
-            encounters, "imazu", steady_speed, force_for_speed, vehicle, source=str(sc.path)
+            encounters,
+            "imazu",
+            steady_speed,
+            force_for_speed,
+            vehicle,
+            source=str(sc.path or "imazu"),
         )
     if sc.name == "random_encounters":
         return random_encounter_set(
@@ -223,7 +234,7 @@ def _encounter_scenarios(
     encounters = load_encounters(str(resolve_conf_path(str(sc.path))))
     name = f"file_{PurePath(str(sc.path)).stem}"
     return encounter_scenario_set(
-        encounters, name, steady_speed, force_for_speed, vehicle, source=str(sc.path)
+        encounters, name, steady_speed, force_for_speed, vehicle, source=str(sc.path or "imazu")
     )
 
 

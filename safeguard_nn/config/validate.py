@@ -207,7 +207,7 @@ def _scenario(sc: ScenarioConfig, vehicle: str) -> None:
         if len(speeds) != 2:
             raise ConfigError(f"scenario.moving_speed_mps must be [lo, hi], got {speeds}")
         MovingDraw(_number(sc.moving_share, "scenario.moving_share"), (speeds[0], speeds[1]))
-    if name == "imazu" and not resolve_conf_path(str(sc.path or "")).is_file():
+    if name == "imazu" and sc.path is not None and not resolve_conf_path(str(sc.path)).is_file():
         raise ConfigError(f"scenario.path: Imazu case file not found: {sc.path}")
     if name == "imazu":
         for key in ("own_speed_mps", "length_scale", "target_radius_m"):

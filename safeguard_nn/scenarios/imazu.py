@@ -1,4 +1,8 @@
-"""The Imazu benchmark (22 standard encounters, ``benchmarks/imazu.json``) as scaled encounters.
+"""The Imazu benchmark (22 standard encounters) as scaled encounters.
+
+The cases ship as package data (``safeguard_nn/scenarios/data/imazu.json``, read with
+:mod:`importlib.resources`, so an installed package finds them; ``benchmarks/imazu.json`` in a
+checkout is a link to the same file).
 
 The cases are full scale (own ship ≈ 10 m/s, targets km away; NED positions relative to the own
 ship's start, ``course_deg`` from North to East); our vehicles are small (Otter: steady 1.4–3.2
@@ -36,6 +40,8 @@ import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from importlib import resources
+from importlib.resources.abc import Traversable
 from pathlib import Path as FilePath
 from typing import Any, Literal
 
@@ -47,11 +53,10 @@ from safeguard_nn.scenarios.encounter_set import Encounter
 
 log = logging.getLogger(__name__)
 
-__all__ = ["IMAZU_FILE", "ImazuCase", "ImazuScale", "ImazuShip", "imazu_encounters"]
-__all__ += ["imazu_horizon_s", "load_imazu", "parse_imazu", "scaled_t_end_s", "select_cases"]
+__all__ = ["ImazuCase", "ImazuScale", "ImazuShip", "imazu_encounters"]
+__all__ += ["imazu_horizon_s", "load_imazu", "packaged_imazu", "parse_imazu", "scaled_t_end_s"]
+__all__ += ["select_cases"]
 
-#: The benchmark's file in a repository checkout.
-IMAZU_FILE = FilePath(__file__).resolve().parents[2] / "benchmarks" / "imazu.json"
 #: Largest difference [deg] between a target's course and its first leg before a warning.
 COURSE_TOLERANCE_DEG = 1.0
 #: Known keys of a case and of a ship: True where required.
@@ -205,14 +210,20 @@ def parse_imazu(data: Any, source: str = "<imazu>") -> list[ImazuCase]:
     return out
 
 
-def load_imazu(path: str | FilePath = IMAZU_FILE) -> list[ImazuCase]:
-    """Read (``.json``: JSON, else YAML) and validate an Imazu file; ConfigError if bad."""
-    p = FilePath(path)
+def packaged_imazu() -> Traversable:
+    """The 22 Imazu cases shipped with the package (package data, ``importlib.resources``)."""
+    return resources.files("safeguard_nn.scenarios").joinpath("data", "imazu.json")
+
+
+def load_imazu(path: str | FilePath | None = None) -> list[ImazuCase]:
+    """Read (``.json``: JSON, else YAML) and validate an Imazu file (None: the packaged cases,
+    :func:`packaged_imazu`); ConfigError if bad."""
+    p: FilePath | Traversable = packaged_imazu() if path is None else FilePath(path)
     if not p.is_file():
         raise ConfigError(f"scenario.path: Imazu file not found: {p}")
     try:
         text = p.read_text(encoding="utf-8")
-        data = json.loads(text) if p.suffix.lower() == ".json" else yaml.safe_load(text)
+        data = json.loads(text) if p.name.lower().endswith(".json") else yaml.safe_load(text)
     except json.JSONDecodeError as err:
         raise ConfigError(f"{p}:{err.lineno}: invalid JSON: {err.msg}") from err
     except yaml.YAMLError as err:

@@ -31,17 +31,15 @@ import torch
 
 from safeguard_nn.common.device import HOST
 from safeguard_nn.common.summary import files_summary
-from safeguard_nn.config.build import a_min_time, build_scenarios, build_setup
+from safeguard_nn.config.build import a_min_time, build_scenarios, build_setup, imazu_cases
 from safeguard_nn.config.composition import compose, to_typed
 from safeguard_nn.config.schema import EvaluateConfig
 from safeguard_nn.evaluation.evaluator import build_variant, trajectory_arrays
 from safeguard_nn.geometry.obstacles import ENTRY_TOLERANCE_M, entered
 from safeguard_nn.guidance.colreg import RULES, SITUATIONS, classify, compliance
 from safeguard_nn.scenarios.imazu import (
-    IMAZU_FILE,
     ImazuScale,
     imazu_horizon_s,
-    load_imazu,
     scaled_t_end_s,
     select_cases,
 )
@@ -265,11 +263,11 @@ def _best_tanh(ctx: _Context, s: ImazuSettings, v: Variant) -> dict[str, Any]:
 
 def _setup(s: ImazuSettings) -> tuple[list[str], dict[str, Any]]:
     """Base overrides of every run and the scaling / horizon / cases meta."""
-    base = [f"vehicle={s.vehicle}", "scenario=imazu", f"scenario.path={IMAZU_FILE}"]
+    base = [f"vehicle={s.vehicle}", "scenario=imazu"]
     probe = to_typed(compose("evaluate", [*base, *s.overrides]), EvaluateConfig)
     sc = probe.scenario
     scale = ImazuScale(float(sc.own_speed_mps), float(sc.length_scale), float(sc.target_radius_m))
-    cases = select_cases(load_imazu(IMAZU_FILE), None if s.cases is None else list(s.cases))
+    cases = select_cases(imazu_cases(sc), None if s.cases is None else list(s.cases))
     horizon = imazu_horizon_s(cases, scale)
     step = float(s.step_s if s.step_s is not None else probe.vehicle.rk4_step_s)
     samples = round(horizon / step) + 1

@@ -1,4 +1,4 @@
-# The Imazu benchmark's 22 encounters (benchmarks/imazu.json; safeguard_nn/scenarios/imazu.py),
+# The Imazu benchmark's 22 encounters (packaged; safeguard_nn/scenarios/imazu.py),
 # scaled to the vehicle: distances x length_scale, speeds x own_speed_mps / own ship's speed
 # (targets by the same factor), times x length_scale / that factor. Targets are discs of
 # target_radius_m x length_scale (850 m -> 8.5 m) moving at constant velocity along their
@@ -9,7 +9,7 @@
 # case's scaled t_end_s is t_end_s x time_scale: with these defaults imazu01 35 s, the other
 # 21 cases 50 s, so sim.horizon_s=50 covers the largest scaled t_end_s of any selection.
 name: imazu
-path: benchmarks/imazu.json  # relative to the working directory, like scenario=file's path
+path: null  # null: the packaged cases (benchmarks/imazu.json); a file in that schema, relative to the working directory
 cases: null  # list of case names (e.g. [imazu01, imazu12]); null: all, in file order
 own_speed_mps: 2.0  # the own ship's speed on the vehicle [m/s] (Otter: 0.2 .. 4.8)
 length_scale: 0.01  # model metres per full-scale metre [-]
