@@ -2,8 +2,8 @@
 
 A :class:`EncounterBatch` holds N slots; each slot simulates one encounter of a
 :class:`~safeguard_nn.gym.world.World` at a time. :meth:`EncounterBatch.step` applies one action
-per slot for one control interval Δt (zero-order hold), integrated with the 3/8-rule rk4 of the
-package's solvers (torchdiffeq's ``rk4``, :mod:`safeguard_nn.sim._fused.rk4`) at the vehicle's
+per slot for one control interval Δt (zero-order hold), integrated with the simulator's integrator
+(:func:`safeguard_nn.sim.solve.integrate`: torchdiffeq's 3/8-rule ``rk4``) at the vehicle's
 step h (unicycle 0.02 s, Otter 0.1 s), without gradients. The course command enters the
 dynamics through :mod:`safeguard_nn.gym.commanded`, so the safety filter's κ acts at every rk4
 stage. The single environment is the case N = 1 of the same core.
@@ -29,6 +29,7 @@ from safeguard_nn.gym.observation import observation_bounds, observation_vector
 from safeguard_nn.gym.world import World
 from safeguard_nn.saturation.laws import Saturation
 from safeguard_nn.scoring.loss import closed_loop_loss
+from safeguard_nn.sim.solve import integrate
 from safeguard_nn.vehicles.otter.model import Otter, OtterState
 from safeguard_nn.vehicles.otter_closed_loop import OtterLoopState
 from safeguard_nn.vehicles.trajectory import Trajectory
@@ -206,21 +207,20 @@ class EncounterBatch:
         previous = angle(self._frame(self.x)[1])
         h, f = self.world.step_s, self.dynamics
         x, t = self.x, self.time
-        zero = torch.zeros((), dtype=x.dtype, device=x.device)
         low = torch.full_like(t, math.inf)
         filtered = torch.zeros_like(t)
+        grid = torch.arange(self.substeps + 1, dtype=x.dtype, device=x.device) * h
         with torch.no_grad():
-            for _ in range(self.substeps):
-                k1 = f(zero, x)
+            # the simulator's integrator (sim.solve.integrate: rk4 at the vehicle's step) over
+            # the interval; the loops are autonomous (moving obstacles' clock is a state)
+            xs = integrate(f, x, grid, "rk4", {"step_size": h})
+            for k in range(self.substeps + 1):
+                f.guide(xs[k])  # the applied course at each step's start and the interval's end
                 filtered = torch.maximum(filtered, self._deviation())
-                k2 = f(zero, x + h * k1 * (1.0 / 3.0))
-                k3 = f(zero, x + h * (k2 - k1 * (1.0 / 3.0)))
-                k4 = f(zero, x + h * (k1 - k2 + k3))
-                x = x + (k1 + 3 * (k2 + k3) + k4) * h * 0.125
-                t = t + h
-                low = torch.minimum(low, self._clearance(x, t))
-            f.guide(x)  # the applied course at the end of the interval
-            filtered = torch.maximum(filtered, self._deviation())
+                if k > 0:
+                    t = t + h
+                    low = torch.minimum(low, self._clearance(xs[k], t))
+            x = xs[-1]
         if not bool(torch.isfinite(x).all()):
             bad = (~torch.isfinite(x)).any(dim=-1).nonzero().flatten().tolist()
             raise SimulationError(f"non-finite state in slots {bad} at t = {float(t.max()):.3f} s")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 from torch import Tensor
@@ -11,7 +12,22 @@ from safeguard_nn.sim.setup import SimulationSetup
 from safeguard_nn.vehicles.closed_loop import ClosedLoop
 from safeguard_nn.vehicles.trajectory import Trajectory
 
-__all__ = ["run_setup", "simulate"]
+__all__ = ["integrate", "run_setup", "simulate"]
+
+
+def integrate(
+    system: Callable[[Tensor, Tensor], Tensor],
+    x0: Tensor,
+    t: Tensor,
+    method: str = "rk4",
+    options: dict[str, Any] | None = None,
+    rtol: float = 1e-7,
+    atol: float = 1e-9,
+) -> Tensor:
+    """The states (N, S, n_x) of ``system`` at times ``t`` from ``x0``: torchdiffeq's ``odeint``,
+    the one integrator of :func:`simulate` and of the Gymnasium environments (arguments as
+    :func:`simulate`'s)."""
+    return odeint(system, x0, t, rtol=rtol, atol=atol, method=method, options=options)
 
 
 def simulate(
@@ -49,7 +65,7 @@ def simulate(
             adjoint_params=params,
         )
     else:
-        xs = odeint(system, x0, t, rtol=rtol, atol=atol, method=method, options=options)
+        xs = integrate(system, x0, t, method, options, rtol, atol)
     return system.trajectory(t, xs)
 
 
