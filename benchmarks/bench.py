@@ -55,8 +55,7 @@ from safeguard_nn.config.build import build_loss_weights, build_setup, uses_fuse
 from safeguard_nn.config.composition import CONF_DIR, compose, to_typed
 from safeguard_nn.config.schema import RunConfig, TrainConfig
 from safeguard_nn.scoring.loss import evaluate_loss
-from safeguard_nn.sim._fused.aoti import cache_dir
-from safeguard_nn.sim.setup import SimulationSetup
+from safeguard_nn.sim.setup import SimulationSetup, fused_cache_dir
 from safeguard_nn.sim.solve import run_setup
 
 log = logging.getLogger("bench")
@@ -285,7 +284,7 @@ def full_training(overrides: list[str], threads: int | None) -> dict[str, Any]:
     machine is slower by the compile time (``first_iteration_s`` of a cold process).
     """
     extra = [f"torch_threads={threads}"] if threads else []
-    aoti_before = len(list(cache_dir().glob("*.pt2")))
+    aoti_before = len(list(fused_cache_dir().glob("*.pt2")))
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [
             sys.executable,
@@ -306,7 +305,7 @@ def full_training(overrides: list[str], threads: int | None) -> dict[str, Any]:
         "full_training_measured_s": wall,
         "full_training_command": " ".join(cmd[1:-1]),
         "full_training_cache": "warm" if cache.exists() else "cold",
-        "full_training_aoti_cache": f"{aoti_before} packages in {cache_dir()} before the run",
+        "full_training_aoti_cache": f"{aoti_before} packages in {fused_cache_dir()} before the run",
     }
 
 

@@ -6,11 +6,11 @@ encounters over 60 s, medians of ``--repeats`` after a warm-up, for:
 
 * ``default``: the project's defaults (neural σ, float64);
 * ``tanh``: ``saturation=tanh`` (eq. 20, no network), so default − tanh is the network's cost;
-* ``net_float32``: the network's weights in float32, everything else float64;
-* ``all_float32``: ``sim.dtype=float32``. The fused engine refuses a float32 time grid (its
-  ``linspace`` is off the step grid by more than its 1e-6 tolerance), so this variant relaxes
-  that check inside this process only. It is a measurement of the arithmetic, not a
-  supported configuration, and runs last.
+* ``net_float32``: the network's weights in float32, everything else float64.
+
+The public API only: the all-float32 variant that docs/benchmarks.md records (2.8–2.9 s) relaxed
+the fused engine's private grid check in-process and is no longer run (the engine refuses a
+float32 time grid; ``sim.dtype=float32`` runs with torchdiffeq).
 
 Usage::
 
@@ -28,10 +28,7 @@ import time
 from pathlib import Path
 
 import torch
-from torch import Tensor
 
-import safeguard_nn.sim._fused.rk4 as fused_module
-import safeguard_nn.sim.setup as setup_module
 from safeguard_nn.config.build import build_setup
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -58,10 +55,6 @@ def solve_time(overrides: list[str], repeats: int, net_float32: bool = False) ->
     return statistics.median(times)
 
 
-def _grid_unchecked(t: Tensor, step: float) -> list[int]:
-    return [round(r) for r in ((t.double() - t.double()[0]) / step).tolist()]
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--count", type=int, default=10_000)
@@ -77,9 +70,6 @@ def main(argv: list[str] | None = None) -> int:
         "tanh_s": solve_time([*base, "saturation=tanh"], args.repeats),
         "net_float32_s": solve_time(base, args.repeats, net_float32=True),
     }
-    fused_module.step_indices = _grid_unchecked
-    setup_module.step_indices = _grid_unchecked  # on_step_grid, behind config.build.uses_fused
-    res["all_float32_s"] = solve_time([*base, "sim.dtype=float32"], args.repeats)
     res["network_s"] = res["default_s"] - res["tanh_s"]
     if args.json:
         print(json.dumps(res))

@@ -550,3 +550,54 @@ def test_modules_are_short() -> None:
             problems.append(f"{rel}: in LINE_ALLOWANCE ({n}) but now within {MAX_LINES}: drop it")
     if problems:
         pytest.fail("modules over the line limit:\n" + "\n".join(problems), pytrace=False)
+
+
+def outside_private_imports(paths: Iterable[Path]) -> list[str]:
+    """Imports of a ``_private`` part of the package from scripts outside it (benchmarks)."""
+    found = []
+    for path in paths:
+        visitor = _Imports(path.stem, False, PACKAGE)
+        visitor.visit(ast.parse(path.read_text(encoding="utf-8"), filename=str(path)))
+        for source, name, line, _ in visitor.found:
+            dotted = source.split(".") + ([name] if name else [])
+            if any(p.startswith("_") and not p.startswith("__") for p in dotted):
+                found.append(f"{path.name}:{line}: {'.'.join(dotted)}")
+    return found
+
+
+def test_benchmarks_use_the_public_api(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.py"
+    bad.write_text("import safeguard_nn.sim._fused.rk4 as m\nfrom safeguard_nn.sim import _x\n")
+    assert len(outside_private_imports([bad])) == 2  # the checker sees both forms
+    found = outside_private_imports(sorted((ROOT / "benchmarks").glob("*.py")))
+    if found:
+        pytest.fail("benchmarks import private modules:\n" + "\n".join(found), pytrace=False)
+
+
+def tree_entries(text: str) -> set[str]:
+    """Paths (relative to safeguard_nn/) that the folder tree of docs/architecture.md lists."""
+    lines = text.splitlines()
+    start = lines.index("safeguard_nn/")
+    listed: set[str] = set()
+    stack: list[str] = []
+    for line in itertools.takewhile(lambda s: not s.startswith("```"), lines[start + 1 :]):
+        m = re.search(r"(?:├── |└── )(\S+)", line)
+        if m:
+            stack = [*stack[: m.start(1) // 4 - 1], m.group(1).rstrip("/")]
+            listed.add("/".join(stack))
+    return listed
+
+
+def test_the_folder_tree_lists_every_module() -> None:
+    sample = "safeguard_nn/\n├── a/\n│   └── b.py   x\n└── c.py\n```"
+    assert tree_entries(sample) == {"a", "a/b.py", "c.py"}  # nesting read from the indent
+    listed = tree_entries(DOC.read_text(encoding="utf-8"))
+    modules = {
+        path.relative_to(ROOT / PACKAGE).as_posix()
+        for path, is_pkg in discover(ROOT / PACKAGE).values()
+        if not is_pkg
+    }
+    assert not modules - listed, f"modules missing from the tree: {sorted(modules - listed)}"
+    files = {p.relative_to(ROOT / PACKAGE).as_posix() for p in (ROOT / PACKAGE).rglob("*.py")}
+    stale = {e for e in listed if e.endswith(".py")} - files
+    assert not stale, f"the tree lists modules that do not exist: {sorted(stale)}"

@@ -1,10 +1,12 @@
 """A ready-to-simulate closed loop (what :func:`safeguard_nn.sim.solve.run_setup` runs), and the
-public door to the private fused engine: :func:`fused_engine` and :func:`on_step_grid`."""
+public door to the private fused engine: :func:`fused_engine`, :func:`on_step_grid` and
+:func:`fused_cache_dir`."""
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Any
 
 import torch
@@ -13,16 +15,24 @@ from torch import Tensor, nn
 from safeguard_nn.saturation.laws import Saturation
 from safeguard_nn.scenarios.currents import relative_steady_velocity
 from safeguard_nn.scenarios.sets import ScenarioSet
+from safeguard_nn.sim._fused.packages import cache_dir
 from safeguard_nn.sim._fused.rk4 import FusedRK4, step_indices
 from safeguard_nn.vehicles.otter.model import OtterState
 from safeguard_nn.vehicles.otter_closed_loop import OtterLoopState
 
-__all__ = ["SimulationSetup", "apply_current", "apply_scenarios", "fused_engine", "on_step_grid"]
+__all__ = ["SimulationSetup", "apply_current", "apply_scenarios", "fused_cache_dir", "fused_engine"]
+__all__ += ["on_step_grid"]
 
 
 def fused_engine(system: nn.Module, step_s: float) -> FusedRK4:
     """The fused rk4 engine (AOT-compiled stages, discrete adjoint) for ``system`` at step h."""
     return FusedRK4(system, step_s)
+
+
+def fused_cache_dir() -> Path:
+    """Where the fused engine keeps its compiled packages (``$SAFEGUARD_NN_CACHE_DIR``, else
+    ``~/.cache/safeguard_nn/aoti``, else a folder in the temp directory)."""
+    return cache_dir()
 
 
 def on_step_grid(t: Tensor, step_s: float) -> bool:
