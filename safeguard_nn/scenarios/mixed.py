@@ -13,7 +13,6 @@ reused; see docs/training.md.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import replace
 
 import torch
 from torch import Tensor
@@ -22,7 +21,7 @@ from safeguard_nn.geometry import paths
 from safeguard_nn.geometry.paths import Path
 from safeguard_nn.scenarios.sets import ScenarioSet
 
-__all__ = ["MIX_PIECES", "SEED_OFFSET", "concat_sets", "iteration_seed", "pad_set"]
+__all__ = ["MIX_PIECES", "SEED_OFFSET", "concat_sets", "iteration_seed"]
 
 #: Path pieces every mixed set is padded to: a 5-waypoint path has 10 (4 legs, 4 arcs, 2 ends).
 MIX_PIECES = 10
@@ -48,18 +47,6 @@ def _pad_obstacles(obstacles: Tensor, k: int) -> Tensor:
     if have > k:
         raise ValueError(f"a scenario has {have} obstacles, more than the {k} of the mix")
     return torch.cat((obstacles, obstacles[:, -1:, :].expand(-1, k - have, -1)), 1)
-
-
-def pad_set(sc: ScenarioSet, pieces: int, obstacles: int) -> ScenarioSet:
-    """``sc`` with its path tables padded to ``pieces`` and its obstacles to ``obstacles``."""
-    _check_pieces(sc.path, pieces)
-    path = paths.concat([sc.path], pieces)
-    return replace(
-        sc,
-        path=path,
-        obstacles=_pad_obstacles(sc.obstacles, obstacles),
-        obstacle_velocity=_pad_obstacles(sc.obstacle_velocity, obstacles),
-    )
 
 
 def _check_pieces(p: Path, pieces: int) -> None:
