@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 
 import torch
 from torch import Tensor
@@ -31,10 +31,12 @@ from safeguard_nn.vehicles.otter.propellers import Propellers
 from safeguard_nn.vehicles.otter_closed_loop import OtterClosedLoop
 
 __all__ = [
+    "OtterParts",
     "build_actuators",
     "build_autopilot",
     "otter_initial_state",
     "otter_model",
+    "otter_parts",
     "otter_setup",
     "speed_maps",
 ]
@@ -42,22 +44,45 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 
+@dataclass(frozen=True)
+class OtterParts:
+    """The configured Otter's plant, course autopilot and actuators, built once per setup
+    (:func:`otter_parts`) and handed to everything that needs them: the scenario sets' force ↔
+    speed maps, the saturation's speed floor and the closed loop."""
+
+    otter: Otter
+    autopilot: CourseAutopilot
+    actuators: Actuators
+
+
+def otter_parts(cfg: RunConfig, dtype: torch.dtype = torch.float64) -> OtterParts:
+    """The plant of ``vehicle.parameters`` in ``dtype``, its autopilot and its actuators (the
+    propellers, when configured, built once for both)."""
+    otter = otter_model(cfg, dtype)
+    propellers = _propellers(cfg, otter) if cfg.vehicle.actuators == "propellers" else None
+    return OtterParts(
+        otter, build_autopilot(cfg, otter, propellers), build_actuators(cfg, otter, propellers)
+    )
+
+
 def otter_model(cfg: RunConfig, dtype: torch.dtype) -> Otter:
     """The plant of ``vehicle.parameters``."""
     return Otter(otter_parameters(cfg.vehicle), dtype=dtype)
 
 
-def build_autopilot(cfg: RunConfig, otter: Otter) -> CourseAutopilot:
+def build_autopilot(
+    cfg: RunConfig, otter: Otter, propellers: Propellers | None = None
+) -> CourseAutopilot:
     """The Otter's course autopilot of ``vehicle.autopilot`` (null gains: pole placement).
 
     A null ``u6_max`` is the bollard-pull limit
     :func:`~safeguard_nn.vehicles.otter.autopilot.max_yaw_moment`; with propellers it is the
-    largest yaw moment of the configured propellers (the same 73.6 N m unless
-    ``vehicle.propellers`` changes the limits or the lever arms).
+    largest yaw moment of the configured propellers (``propellers``, else built from
+    ``vehicle.propellers``; the same 73.6 N m unless it changes the limits or the lever arms).
     """
     ap_cfg = {k: v for k, v in asdict(cfg.vehicle.autopilot).items() if v is not None}
     if "u6_max" not in ap_cfg and cfg.vehicle.actuators == "propellers":
-        ap_cfg["u6_max"] = _propellers(cfg, otter).max_yaw_moment
+        ap_cfg["u6_max"] = (propellers or _propellers(cfg, otter)).max_yaw_moment
     return CourseAutopilot(otter, **{k: float(v) for k, v in ap_cfg.items()})
 
 
@@ -69,8 +94,11 @@ def _propellers(cfg: RunConfig, otter: Otter) -> Propellers:
         raise ConfigError(f"vehicle.propellers: {err}") from err
 
 
-def build_actuators(cfg: RunConfig, otter: Otter) -> Actuators:
-    """The actuators of ``vehicle.actuators`` (``propellers``: ``vehicle.propellers``)."""
+def build_actuators(
+    cfg: RunConfig, otter: Otter, propellers: Propellers | None = None
+) -> Actuators:
+    """The actuators of ``vehicle.actuators`` (``propellers``: ``propellers``, else built from
+    ``vehicle.propellers``)."""
     v = cfg.vehicle
     if v.actuators == "generalized":
         return GeneralizedForces()
@@ -78,7 +106,7 @@ def build_actuators(cfg: RunConfig, otter: Otter) -> Actuators:
         raise ConfigError(
             f"vehicle.actuators must be generalized or propellers, got {v.actuators!r}"
         )
-    propellers = _propellers(cfg, otter)
+    propellers = propellers or _propellers(cfg, otter)
     try:
         allocation = ThrustAllocation(
             propellers, str(v.propellers.allocation), float(v.propellers.thrust_blend_newtons)
@@ -88,10 +116,8 @@ def build_actuators(cfg: RunConfig, otter: Otter) -> Actuators:
     return PropellerActuators(propellers, allocation)
 
 
-def speed_maps(
-    cfg: RunConfig, otter: Otter
-) -> tuple[Callable[[Tensor], Tensor], Callable[[Tensor], Tensor]]:
-    """``(steady_speed, force_for_speed)`` of the configured Otter and actuators: surge force
+def speed_maps(parts: OtterParts) -> tuple[Callable[[Tensor], Tensor], Callable[[Tensor], Tensor]]:
+    """``(steady_speed, force_for_speed)`` of the Otter and actuators of ``parts``: surge force
     [N] → steady surge speed [m/s] and back.
 
     With propellers the steady speed is that of the force the propellers deliver (a demand above
@@ -99,7 +125,7 @@ def speed_maps(
     reach maps to that largest force: the scenario runs slower than asked (the set records the
     speed reached), and :func:`otter_setup` warns.
     """
-    actuators = build_actuators(cfg, otter)
+    otter, actuators = parts.otter, parts.actuators
     if isinstance(actuators, GeneralizedForces):
         return (lambda f: steady_speed(otter, f)), (lambda v: surge_force_for_speed(otter, v))
     limit = actuators.max_surge_force
@@ -125,24 +151,21 @@ def otter_initial_state(loop: OtterClosedLoop, sc: ScenarioSet) -> Tensor:
 
 
 def otter_setup(
-    cfg: RunConfig,
+    parts: OtterParts,
     sc: ScenarioSet,
     sat: Saturation,
     guidance: GuidanceParameters,
-    dtype: torch.dtype,
     obstacle_velocity: Tensor | None = None,
     obstacle_side: Tensor | None = None,
 ) -> tuple[OtterClosedLoop, Tensor]:
-    """The Otter closed loop on ``sc`` and its initial state (moving obstacles: the velocities
-    and COLREG sides of :func:`safeguard_nn.config.moving.obstacle_motion`).
+    """The Otter closed loop of ``parts`` on ``sc`` and its initial state (moving obstacles: the
+    velocities and COLREG sides of :func:`safeguard_nn.config.moving.obstacle_motion`).
 
     With propellers, scenarios that ask for the propellers' largest surge force or more (a
     surge force above it, or a speed above the top speed, which :func:`speed_maps` maps to it)
     run at the saturated thrust: logged as a warning (count, the force and the speed reached).
     """
-    otter = otter_model(cfg, dtype)
-    autopilot = build_autopilot(cfg, otter)
-    actuators = build_actuators(cfg, otter)
+    otter, autopilot, actuators = parts.otter, parts.autopilot, parts.actuators
     if isinstance(actuators, PropellerActuators) and actuators.allocation.mode == "pvs":
         log.warning(
             "vehicle.propellers.allocation=pvs: Fossen's allocation (forward map for both signs, "

@@ -6,7 +6,12 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from safeguard_nn.config.build import PAPER_SET_SIZE, mixed_training_set, otter_initial_state
+from safeguard_nn.config.build import (
+    PAPER_SET_SIZE,
+    mixed_training_set,
+    otter_initial_state,
+    otter_parts,
+)
 from safeguard_nn.config.moving import colreg_sides
 from safeguard_nn.config.schema import RunConfig
 from safeguard_nn.scenarios.sets import ScenarioSet
@@ -36,7 +41,10 @@ def scenario_schedule(cfg: RunConfig) -> ScenarioSchedule | None:
     :func:`build_scenarios` every iteration)."""
     if cfg.scenario.name != "mixed_train":
         return None
-    return ScenarioSchedule(lambda iteration: mixed_training_set(cfg, iteration), PAPER_SET_SIZE)
+    parts = otter_parts(cfg)  # the speed maps of every draw
+    return ScenarioSchedule(
+        lambda iteration: mixed_training_set(cfg, iteration, parts), PAPER_SET_SIZE
+    )
 
 
 def redraw(setup: SimulationSetup, sc: ScenarioSet) -> None:

@@ -254,22 +254,23 @@ def propeller_parameters(v: VehicleConfig) -> PropellerParameters:
     keys = ("T_n", "k_pos", "k_neg", "n_max", "n_min", "l1", "l2")
     try:
         given = {k: getattr(v.propellers, k) for k in keys}
-        params = PropellerParameters.from_dict({k: x for k, x in given.items() if x is not None})
-        Propellers(otter_parameters(v), params)  # the resolved lever arms and limits
-        return params
+        return PropellerParameters.from_dict({k: x for k, x in given.items() if x is not None})
     except ValueError as err:
         raise ConfigError(f"vehicle.propellers: {err}") from err
 
 
 def _vehicle(v: VehicleConfig) -> None:
     _choice(v.name, "vehicle.name", VEHICLES)
-    otter_parameters(v)
+    otter = otter_parameters(v)
     _choice(v.actuators, "vehicle.actuators", ACTUATORS)
     if v.actuators == "propellers" and v.name != "otter":
         raise ConfigError(
             "vehicle.actuators=propellers is a model of the Otter (the unicycle: generalized)"
         )
-    propeller_parameters(v)
+    try:  # the resolved lever arms and limits
+        Propellers(otter, propeller_parameters(v))
+    except ValueError as err:
+        raise ConfigError(f"vehicle.propellers: {err}") from err
     _choice(v.propellers.allocation, "vehicle.propellers.allocation", ALLOCATIONS)
     _non_negative(v.propellers.thrust_blend_newtons, "vehicle.propellers.thrust_blend_newtons")
     ap = v.autopilot

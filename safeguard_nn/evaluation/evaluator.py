@@ -40,7 +40,14 @@ from matplotlib.patches import Circle
 
 from safeguard_nn.common.device import HOST
 from safeguard_nn.common.files import atomic_replace_dir, atomic_write_bytes, atomic_write_text
-from safeguard_nn.config.build import build_loss_weights, build_saturation, build_setup, dtype_of
+from safeguard_nn.config.build import (
+    OtterParts,
+    build_loss_weights,
+    build_saturation,
+    build_setup,
+    dtype_of,
+    otter_parts,
+)
 from safeguard_nn.config.schema import EvaluateConfig
 from safeguard_nn.config.validate import validate_config
 from safeguard_nn.errors import ConfigError
@@ -87,7 +94,7 @@ class EvaluationResult:
     wall_s: float = 0.0
 
 
-def build_variant(cfg: EvaluateConfig) -> tuple[Saturation, str]:
+def build_variant(cfg: EvaluateConfig, parts: OtterParts | None = None) -> tuple[Saturation, str]:
     """The σ to evaluate and a one-line description of it.
 
     Raises:
@@ -109,7 +116,7 @@ def build_variant(cfg: EvaluateConfig) -> tuple[Saturation, str]:
         }
         trained = load_saturation(str(ckpt), expect=expect)
         return trained.to(dtype_of(cfg)), f"checkpoint {ckpt}"
-    sat = build_saturation(cfg)
+    sat = build_saturation(cfg, parts)
     if kind == "tanh":
         return sat, f"tanh a={float(cfg.saturation.a):g} m"
     return sat, (
@@ -280,11 +287,12 @@ def evaluate(cfg: EvaluateConfig, run_dir: str | Path) -> EvaluationResult:
     weights = build_loss_weights(cfg)
     torch.manual_seed(int(cfg.seed))
     random.seed(int(cfg.seed))
-    sat, variant = build_variant(cfg)
+    parts = otter_parts(cfg)  # one Otter for the speeds, the floor and the closed loop
+    sat, variant = build_variant(cfg, parts)
     vehicle = str(cfg.vehicle.name)
     writing = False
     try:
-        setup = build_setup(cfg, saturation=sat)
+        setup = build_setup(cfg, saturation=sat, parts=parts)
         log.info(
             "simulating %s on %d scenarios (%s, vehicle %s)",
             variant,

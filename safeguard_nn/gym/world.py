@@ -27,6 +27,7 @@ from safeguard_nn.config.build import (
     build_saturation,
     build_setup,
     dtype_of,
+    otter_parts,
 )
 from safeguard_nn.config.composition import compose, to_typed
 from safeguard_nn.config.schema import VEHICLES, RunConfig
@@ -161,7 +162,8 @@ def build_world(
     ov = world_overrides(vehicle, name, count, seed, overrides)
     cfg = to_typed(compose("train", ov))
     validate_config(cfg)
-    setup = build_setup(cfg, given, build_saturation(cfg))
+    parts = otter_parts(cfg)
+    setup = build_setup(cfg, given, build_saturation(cfg, parts), parts)
     step = cfg.sim.step_s
     step_s = float(step) if step is not None else float(cfg.vehicle.rk4_step_s)
     log.info(

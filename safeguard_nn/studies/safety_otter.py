@@ -27,11 +27,9 @@ from dataclasses import asdict, dataclass
 from typing import Any, Protocol
 
 import numpy as np
-import torch
 from numpy.typing import NDArray
 
-from safeguard_nn.config.build import a_min_time, build_actuators, build_autopilot, tanh_saturation
-from safeguard_nn.config.otter import otter_model
+from safeguard_nn.config.build import a_min_time, otter_parts, tanh_saturation
 from safeguard_nn.config.schema import RunConfig
 from safeguard_nn.geometry.obstacles import entered
 from safeguard_nn.saturation.laws import Saturation
@@ -88,14 +86,14 @@ def avoidability_section(
     cfg: RunConfig, sc: ScenarioSet, step_s: float = 0.1
 ) -> tuple[dict[str, Any], Avoidability]:
     """The oracle's verdict on ``sc`` over the report's horizon, with the unavoidable listed."""
-    otter = otter_model(cfg, torch.float64)
+    parts = otter_parts(cfg)
     verdict = avoidability(
-        otter,
-        build_autopilot(cfg, otter),
+        parts.otter,
+        parts.autopilot,
         sc,
         float(cfg.sim.horizon_s),
         step_s,
-        actuators=build_actuators(cfg, otter),
+        actuators=parts.actuators,
     )
     listed = [
         {"index": i, "label": sc.labels[i], "best_clearance_m": float(verdict.clearance_m[i])}

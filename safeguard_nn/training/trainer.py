@@ -24,6 +24,7 @@ from safeguard_nn.config.build import (
     build_scenarios,
     build_setup,
     device_of,
+    otter_parts,
     randomisation,
 )
 from safeguard_nn.config.composition import to_yaml
@@ -144,13 +145,14 @@ def _sharded_setup(cfg: TrainConfig, world: World) -> tuple[Any, range, int]:
     if not world.distributed:
         setup = build_setup(cfg)
         return setup, range(len(setup.scenarios)), len(setup.scenarios)
-    full = build_scenarios(cfg)
+    parts = otter_parts(cfg)
+    full = build_scenarios(cfg, parts)
     share = world.share(len(full))
     if not len(share):
         raise ConfigError(
             f"{world.size} processes for {len(full)} scenarios: every rank needs one at least"
         )
-    return build_setup(cfg, scenarios=full.subset(list(share))), share, len(full)
+    return build_setup(cfg, scenarios=full.subset(list(share)), parts=parts), share, len(full)
 
 
 def train(cfg: TrainConfig, run_dir: str | Path) -> TrainResult:

@@ -1,0 +1,74 @@
+"""One setup builds the Otter once (issue 29): the scenario set's force ↔ speed maps, the
+saturation's speed floor and the closed loop share one plant, one autopilot, one set of
+actuators (and one validation of ``vehicle.parameters``). Counted by wrapping the constructors;
+before the change ``build_setup`` on the default configuration built the Otter three times."""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Callable
+from typing import Any
+
+import pytest
+
+from safeguard_nn.config import otter as config_otter
+from safeguard_nn.config.build import build_setup, otter_parts
+from safeguard_nn.config.schedule import scenario_schedule
+from safeguard_nn.evaluation.evaluator import build_variant
+from safeguard_nn.vehicles.otter.autopilot import CourseAutopilot
+from safeguard_nn.vehicles.otter.model import Otter
+from safeguard_nn.vehicles.otter.propellers import Propellers
+from tests.hydra_config import SHRINK, compose_config
+
+
+@pytest.fixture
+def built(monkeypatch: pytest.MonkeyPatch) -> Counter[str]:
+    """Counts of constructions of the Otter's parts and of the parameter validation."""
+    counts: Counter[str] = Counter()
+
+    def counting(name: str, init: Callable[..., Any]) -> Callable[..., Any]:
+        def wrapped(*args: Any, **kwargs: Any) -> Any:
+            counts[name] += 1
+            return init(*args, **kwargs)
+
+        return wrapped
+
+    for cls in (Otter, CourseAutopilot, Propellers):
+        monkeypatch.setattr(cls, "__init__", counting(cls.__name__, cls.__init__))
+    validate = config_otter.otter_parameters
+    monkeypatch.setattr(config_otter, "otter_parameters", counting("otter_parameters", validate))
+    return counts
+
+
+@pytest.mark.parametrize(
+    ("overrides", "expected"),
+    [
+        # the default Otter: generalised forces, the neural σ_φ with its speed floor
+        ([], {"Otter": 1, "CourseAutopilot": 1, "otter_parameters": 1}),
+        (
+            ["vehicle.actuators=propellers", "saturation=tanh"],
+            {"Otter": 1, "CourseAutopilot": 1, "Propellers": 1, "otter_parameters": 1},
+        ),
+        # the unicycle's sets use the Otter's steady speeds (the same speeds on the same set)
+        (["vehicle=unicycle"], {"Otter": 1, "CourseAutopilot": 1, "otter_parameters": 1}),
+    ],
+)
+def test_one_setup_builds_the_otter_once(
+    built: Counter[str], overrides: list[str], expected: dict[str, int]
+) -> None:
+    cfg = compose_config("train", [*SHRINK, *overrides])
+    build_setup(cfg)
+    assert dict(built) == expected
+
+
+def test_the_evaluation_and_the_mixed_schedule_share_one_otter(built: Counter[str]) -> None:
+    cfg = compose_config("evaluate", [*SHRINK, "checkpoint=null"])
+    parts = otter_parts(cfg)
+    sat, _ = build_variant(cfg, parts)
+    build_setup(cfg, saturation=sat, parts=parts)
+    assert built["Otter"] == 1
+    mixed = compose_config("train", [*SHRINK, "scenario=mixed_train", "scenario.count=2"])
+    schedule = scenario_schedule(mixed)
+    assert schedule is not None and built["Otter"] == 2
+    schedule.draw(0), schedule.draw(1)
+    assert built["Otter"] == 2  # every draw reuses the schedule's Otter
