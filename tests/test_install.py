@@ -2,7 +2,8 @@
 
 Two fast checks (shipped checkpoints resolve from any directory; the closing block of a run), then
 the install test, marked slow (2 to 3 minutes on the shared 2-core CI machine, most of it the
-``--quick`` safety report): ``bash .ci/test.sh -m slow``. Nothing is downloaded: the new venv sees
+``quick=true`` safety report): ``bash .ci/test.sh -m slow``.
+Nothing is downloaded: the new venv sees
 this environment's dependencies through a ``.pth`` file that names a folder of links to this
 environment's site-packages *without* the editable safeguard_nn (its finder and dist-info); the
 venv is made ``--without-pip`` and pip, run by the venv's interpreter, comes from that folder too,
@@ -222,7 +223,7 @@ def test_wheel_install_and_console_scripts(tmp_path: Path) -> None:
     built = _run([str(py), "-c", BUILD_EVERY_KIND, *kinds], work, env).stdout.split()
     assert built == [k for k in kinds if k != "file"], built
 
-    report = _run([str(bin_ / "safeguard-safety-report"), "--quick", "--out=safety"], work, env)
+    report = _run([str(bin_ / "safeguard-safety-report"), "quick=true", "out=safety"], work, env)
     for name in ("report.json", "report.md"):
         assert (work / "safety" / name).is_file(), name
     assert f"Output folder: {work / 'safety'}" in report.stdout

@@ -16,8 +16,8 @@ def test_ppo_trains_inside_the_filter_and_enters_nothing(tmp_path: Path) -> None
     import stable_baselines3  # noqa: F401 - in the dev install (extra rl): a missing one fails
 
     out = tmp_path / "ppo.json"
-    argv = ["--timesteps", "2048", "--envs", "32", "--n-steps", "64", "--count", "64"]
-    argv += ["--eval-episodes", "32", "--horizon-s", "15", "--out", str(out)]
+    argv = ["timesteps=2048", "envs=32", "n_steps=64", "count=64"]
+    argv += ["eval_episodes=32", "horizon_s=15", f"out={out}"]
     assert ppo.main(argv) == 0
     report = json.loads(out.read_text())
     assert report["timesteps"] >= 2048  # PPO ran the steps (one rollout of 32 x 64)

@@ -213,7 +213,7 @@ def test_small_report_files_and_numbers(tmp_path: Path) -> None:
 @pytest.mark.slow
 def test_full_safety_report(tmp_path: Path) -> None:
     """The documented full report (docs/safety.md): about an hour on 2 cores."""
-    assert main(["--out", str(tmp_path)]) == 0
+    assert main([f"out={tmp_path}"]) == 0
     data = json.loads((tmp_path / "report.json").read_text())
     assert data["unicycle"][0]["encounters"] >= 10_000
     assert data["avoidability"]["encounters"] >= 1_000

@@ -1,4 +1,4 @@
-"""Console scripts of the argparse / ``key=value`` command lines (``[project.scripts]``).
+"""Console scripts of the ``key=value`` command lines (``[project.scripts]``).
 
 Each calls the command's ``main(argv)`` with ``sys.argv[1:]`` and exits with its status; the
 imports are deferred so that ``--help`` of one does not import the others.

@@ -17,9 +17,9 @@ it, and its speed floor travels in the network's ``saturation`` spec), and ``mov
 the moving-obstacle law with an eighth input ``obstacle_velocity`` (B, K, 2) [m/s], the discs
 being those at the current time (docs/moving_obstacles.md). ``side=colreg`` exports the
 vehicle's default side: the COLREG classification is made once per encounter, outside the law.
-Next to the model a JSON sidecar ``<out>.json`` records the input/output specification, the
-baked parameters and the checkpoint's SHA-256. Bad arguments or checkpoints print one ``ERROR``
-line and exit with status 2.
+``--help`` prints this text. Next to the model a JSON sidecar ``<out>.json`` records the
+input/output specification, the baked parameters and the checkpoint's SHA-256. Bad arguments or
+checkpoints print one ``ERROR`` line and exit with status 2.
 """
 
 from __future__ import annotations
@@ -300,9 +300,14 @@ def run(argv: Sequence[str]) -> Path:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Command-line entry point: export, print the written path; errors → ``ERROR`` and exit 2."""
+    """Command-line entry point: export, print the written path; errors → ``ERROR`` and exit 2;
+    ``--help`` prints the module's description of the keys."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    if "--help" in args or "-h" in args:
+        sys.stdout.write("usage: safeguard-export [key=value ...]\n\n" + (__doc__ or ""))
+        return 0
     try:
-        path = run(list(sys.argv[1:] if argv is None else argv))
+        path = run(args)
     except (ExportError, CheckpointError, OnnxUnavailableError) as err:
         if os.environ.get("HYDRA_FULL_ERROR") == "1":
             raise

@@ -5,7 +5,7 @@
 step's first state, from the observation and the info, it turns the policy's offset δ into the
 course z = R(δ)κ̄, applies κ(z, z_o, σ(B)) **once** and commands the result as an absolute course
 (``action="course"``, unfiltered env) held for the whole interval. It is for comparison only
-(``python -m safeguard_nn.gym.rollout --held``): it enters obstacles where the filter does not.
+(``python -m safeguard_nn.gym.rollout held=true``): it enters obstacles where the filter does not.
 """
 
 from __future__ import annotations

@@ -1,21 +1,21 @@
 """Example: stable-baselines3 PPO trained inside the safety filter on the unicycle.
 
-``python -m safeguard_nn.gym.ppo --timesteps 4096 --out outputs/gym/ppo.json`` trains PPO
-(``MlpPolicy``) for ``--timesteps`` steps on ``--envs`` unicycle encounters stepped as one torch
+``python -m safeguard_nn.gym.ppo timesteps=4096 out=outputs/gym/ppo.json`` trains PPO
+(``MlpPolicy``) for ``timesteps`` steps on ``envs`` unicycle encounters stepped as one torch
 batch (:class:`~safeguard_nn.gym.vector.UnicycleEncounterVectorEnv` under
 :class:`~safeguard_nn.gym.safety.VectorSafetyFilter`, adapted to stable-baselines3's ``VecEnv``),
 then runs the deterministic policy for one episode on each of ``--eval-episodes`` encounters of
 another random draw, still filtered, and reports the entries (logged, and a JSON file at
-``--out``). Needs the optional extra ``rl``: ``pip install "safeguard-nn[rl]"``.
+``out``). Needs the optional extra ``rl``: ``pip install "safeguard-nn[rl]"``.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import logging
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +24,7 @@ import torch
 
 from safeguard_nn.common.device import HOST
 from safeguard_nn.common.files import atomic_write_text
+from safeguard_nn.common.options import option, parse_options
 from safeguard_nn.gym.rollout import rollout
 from safeguard_nn.gym.safety import VectorSafetyFilter
 from safeguard_nn.gym.vector import EncounterVectorEnv, UnicycleEncounterVectorEnv
@@ -190,24 +191,35 @@ def run_ppo(
     return report
 
 
+@dataclass
+class PPOOptions:
+    """The command line's options (``key=value``; ``--help``)."""
+
+    timesteps: int = option(4096, "PPO steps to train")
+    envs: int = option(32, "encounters per batch")
+    n_steps: int = option(64, "PPO rollout steps per env")
+    seed: int = option(0, "the seed of the encounters and of PPO")
+    count: int = option(200, "training encounters")
+    eval_episodes: int = option(100, "evaluation encounters")
+    horizon_s: float = option(20.0, "episode horizon [s]")
+    a: float | None = option(None, "tanh's a [m] (null: 3)")
+    checkpoint: str | None = option(None, "a checkpoint's sigma_phi instead")
+    threads: int = option(1, "torch threads")
+    baseline: bool = option(False, "also evaluate the zero offset (the LOS law)")
+    out: str = option("outputs/gym/ppo.json", "the JSON report")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Command line of the example (``--help``)."""
-    parser = argparse.ArgumentParser(prog="python -m safeguard_nn.gym.ppo", description=__doc__)
-    parser.add_argument("--timesteps", type=int, default=4096, help="PPO steps to train")
-    parser.add_argument("--envs", type=int, default=32, help="encounters per batch")
-    parser.add_argument("--n-steps", type=int, default=64, help="PPO rollout steps per env")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--count", type=int, default=200, help="training encounters")
-    parser.add_argument("--eval-episodes", type=int, default=100)
-    parser.add_argument("--horizon-s", type=float, default=20.0, help="episode horizon [s]")
-    parser.add_argument("--a", type=float, default=None, help="tanh's a [m] (default: 3)")
-    parser.add_argument("--checkpoint", default=None, help="a checkpoint's sigma_phi instead")
-    parser.add_argument("--threads", type=int, default=1, help="torch threads")
-    parser.add_argument(
-        "--baseline", action="store_true", help="also evaluate the zero offset (the LOS law)"
+    args, overrides = parse_options(
+        PPOOptions,
+        argv,
+        "python -m safeguard_nn.gym.ppo",
+        (__doc__ or "").splitlines()[0],
+        "nothing (the example takes no configuration overrides)",
     )
-    parser.add_argument("--out", default="outputs/gym/ppo.json", help="the JSON report")
-    args = parser.parse_args(argv)
+    if overrides:
+        raise SystemExit(f"unknown options {overrides} (see python -m safeguard_nn.gym.ppo --help)")
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     torch.set_num_threads(max(1, args.threads))
     report = run_ppo(

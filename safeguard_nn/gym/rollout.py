@@ -3,29 +3,30 @@
 Used by the PPO example (:mod:`safeguard_nn.gym.ppo`) and by the safety filter's test of a
 random policy (tests/test_safety_filter.py). As a command, the measurement of docs/gym.md:
 
-    python -m safeguard_nn.gym.rollout --vehicle unicycle --episodes 1000 --horizon-s 20
+    python -m safeguard_nn.gym.rollout vehicle=unicycle episodes=1000 horizon_s=20
 
-runs the uniformly random policy on ``--episodes`` random encounters (``scenario.seed``
+runs the uniformly random policy on ``episodes`` random encounters (``scenario.seed``
 ``--seed``) in one batch, without and with the safety filter, and writes both reports as JSON
-(``--out``, default: standard output). ``--held`` adds the comparison with κ applied once per
+(``out``, default: standard output). ``held=true`` adds the comparison with κ applied once per
 control step and held (:mod:`safeguard_nn.gym.held`).
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import logging
 import math
 import sys
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import torch
 
 from safeguard_nn.common.files import atomic_write_text
+from safeguard_nn.common.options import option, parse_options
 from safeguard_nn.errors import ConfigError
 from safeguard_nn.gym.held import held_filter
 from safeguard_nn.gym.safety import VectorSafetyFilter, core_of, filter_saturation
@@ -133,7 +134,7 @@ def measure(
     once: dict[str, Any] | None = None
     if held:
         if vehicle != "unicycle" or checkpoint is not None:
-            raise ConfigError("--held compares the unicycle under tanh only")
+            raise ConfigError("held=true compares the unicycle under tanh only")
         course_env = build(action="course")
         sat = filter_saturation(core_of(course_env).world, "tanh", a)
         chooser = held_filter(make(), sat, max_offset_rad)
@@ -154,27 +155,33 @@ def measure(
     }
 
 
+@dataclass
+class RolloutOptions:
+    """The command line's options (``key=value``; ``--help``)."""
+
+    vehicle: str = option("unicycle", "the own ship", ("unicycle", "otter"))
+    episodes: int = option(1000, "encounters")
+    seed: int = option(1, "scenario.seed of the encounters")
+    policy: str = option("uniform", "the offset policy", ("uniform", "zero"))
+    policy_seed: int = option(0, "the policy's seed")
+    horizon_s: float = option(20.0, "episode horizon [s]")
+    max_offset_deg: float = option(90.0, "largest offset [deg]")
+    a: float | None = option(None, "tanh's a [m] (null: 3)")
+    checkpoint: str | None = option(None, "a checkpoint's sigma_phi instead")
+    held: bool = option(False, "also: kappa once per control step, held")
+    threads: int = option(1, "torch threads")
+    out: str | None = option(None, "JSON report (null: standard output)")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Command line of :func:`measure` (``--help``)."""
-    parser = argparse.ArgumentParser(prog="python -m safeguard_nn.gym.rollout")
-    parser.add_argument("--vehicle", choices=("unicycle", "otter"), default="unicycle")
-    parser.add_argument("--episodes", type=int, default=1000)
-    parser.add_argument("--seed", type=int, default=1, help="scenario.seed of the encounters")
-    parser.add_argument("--policy", choices=("uniform", "zero"), default="uniform")
-    parser.add_argument("--policy-seed", type=int, default=0)
-    parser.add_argument("--horizon-s", type=float, default=20.0)
-    parser.add_argument("--max-offset-deg", type=float, default=90.0, help="largest offset")
-    parser.add_argument("--a", type=float, default=None, help="tanh's a [m] (default: 3)")
-    parser.add_argument("--checkpoint", default=None, help="a checkpoint's sigma_phi instead")
-    parser.add_argument(
-        "--override", action="append", default=[], help="a Hydra override (repeatable)"
+    args, overrides = parse_options(
+        RolloutOptions,
+        argv,
+        "python -m safeguard_nn.gym.rollout",
+        "The safety filter measured on random encounters (docs/gym.md).",
+        "the environments' conf/train.yaml",
     )
-    parser.add_argument(
-        "--held", action="store_true", help="also: kappa once per control step, held"
-    )
-    parser.add_argument("--threads", type=int, default=1, help="torch threads")
-    parser.add_argument("--out", default=None, help="JSON report (default: standard output)")
-    args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     torch.set_num_threads(max(1, args.threads))
     report = measure(
@@ -187,7 +194,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.checkpoint,
         math.radians(args.max_offset_deg),
         args.policy,
-        args.override,
+        overrides,
         args.held,
     )
     text = json.dumps(report, indent=2) + "\n"

@@ -1,11 +1,11 @@
 """Beyond the paper (issue 8, points 3–4): tables under ocean currents and on curved routes.
 
-Command line (writes ``<name>.json`` and ``<name>.md`` into ``--out`` and prints the table)::
+Command line (writes ``<name>.json`` and ``<name>.md`` into ``out`` and prints the table)::
 
-    python -m safeguard_nn.studies.currents_and_bends currents --out docs/beyond_paper \\
-        --model default=pretrained/otter.ckpt --model current-trained=pretrained/current_otter.ckpt
-    python -m safeguard_nn.studies.currents_and_bends curved --out docs/beyond_paper \\
-        --model default=pretrained/otter.ckpt --model curved-trained=pretrained/curved_otter.ckpt
+    python -m safeguard_nn.studies.currents_and_bends table=currents out=docs/beyond_paper \\
+        models=[default=pretrained/otter.ckpt,current-trained=pretrained/current_otter.ckpt]
+    python -m safeguard_nn.studies.currents_and_bends table=curved out=docs/beyond_paper \\
+        models=[default=pretrained/otter.ckpt,curved-trained=pretrained/curved_otter.ckpt]
 
 ``currents``: every model on the current evaluation set ``scenario=paper_eval_current`` (the nine
 evaluation starts, each in eight 0.5 m/s currents towards 0°, 45°, …, 315°) at each ``--speed``
@@ -24,20 +24,20 @@ docs/paper_comparison.md). Further arguments are Hydra overrides of ``conf/evalu
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
 import random
 import sys
 from collections.abc import Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import torch
 
 from safeguard_nn.common.files import atomic_write_text
+from safeguard_nn.common.options import option, parse_options, required
 from safeguard_nn.common.rng import rng_state
 from safeguard_nn.common.tables import fmt, markdown_table
 from safeguard_nn.config.build import a_min_time, build_scenarios, tanh_saturation
@@ -235,31 +235,40 @@ def _models(specs: Sequence[str]) -> dict[str, str]:
     for spec in specs:
         name, sep, path = spec.partition("=")
         if not sep or not name or not path:
-            raise SystemExit(f"--model must be NAME=CHECKPOINT, got {spec!r}")
+            raise SystemExit(f"models: each entry must be NAME=CHECKPOINT, got {spec!r}")
         out[name] = path
     return out
 
 
+@dataclass
+class TablesOptions:
+    """The command line's options (``key=value``; ``--help``)."""
+
+    table: str = required("the table to write", ("currents", "curved", "fine-tune-start"))
+    source: str = option("pretrained/otter.ckpt", "fine-tune-start: the network it starts from")
+    models: list[str] = option([], "the networks, e.g. [a=pretrained/otter.ckpt] (NAME=CHECKPOINT)")
+    speed: list[float] = option([2.2, 3.5], "currents: the surge speeds [m/s]")
+    out: str = option("outputs/beyond_paper", "output folder")
+    threads: int = option(0, "torch threads (0: up to 4)")
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
-    parser.add_argument("table", choices=("currents", "curved", "fine-tune-start"))
-    parser.add_argument("--from", dest="source", default="pretrained/otter.ckpt")
-    parser.add_argument("--model", action="append", default=[], help="NAME=CHECKPOINT (repeatable)")
-    parser.add_argument("--speed", type=float, nargs="+", default=[2.2, 3.5], help="currents")
-    parser.add_argument("--out", default="outputs/beyond_paper", help="output folder")
-    parser.add_argument("--threads", type=int, default=0, help="torch threads (0: up to 4)")
-    parser.add_argument("overrides", nargs="*", help="Hydra overrides of conf/evaluate.yaml")
-    args = parser.parse_args(argv)
+    args, overrides = parse_options(
+        TablesOptions,
+        argv,
+        "python -m safeguard_nn.studies.currents_and_bends",
+        (__doc__ or "").splitlines()[0],
+    )
     torch.set_num_threads(args.threads or max(1, min(4, os.cpu_count() or 1)))
     if args.table == "fine-tune-start":
         out = fine_tune_start(args.source, Path(args.out) / "fine_tune_start.ckpt")
         sys.stdout.write(f"wrote {out}\n")
         return 0
-    models = _models(args.model) or {"default": "pretrained/otter.ckpt"}
+    models = _models(args.models) or {"default": "pretrained/otter.ckpt"}
     if args.table == "currents":
-        result = current_comparison(models, args.speed, args.overrides)
+        result = current_comparison(models, args.speed, overrides)
     else:
-        result = bend_comparison(models, args.overrides)
+        result = bend_comparison(models, overrides)
         sys.stdout.write(f"a_min = {result['a_min']:.4f} m\n")
     files = save_table(result, args.out, args.table)
     sys.stdout.write(markdown(result))

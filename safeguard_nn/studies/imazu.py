@@ -1,6 +1,6 @@
 """The Imazu benchmark study: the guidance variants on the 22 scaled Imazu encounters.
 
-``python -m safeguard_nn.studies.imazu --vehicle otter --out docs/imazu`` (docs/imazu.md)
+``python -m safeguard_nn.studies.imazu vehicle=otter out=docs/imazu`` (docs/imazu.md)
 simulates, on the selected cases (``scenario=imazu``, :mod:`safeguard_nn.scenarios.imazu`; one
 horizon for all: the largest scaled ``t_end_s``, 50 s; one output sample per rk4 step), the
 variants of :func:`variant_list` (the paper's law, the Otter safeguard, the COLREG side, the
@@ -11,12 +11,11 @@ COLREG situation, rule and compliance of each target; totals per variant (:func:
 the hypotheses of the guarantee per case (:mod:`safeguard_nn.scoring.existence`) and, for the
 Otter, the avoidability oracle's verdict per case (:mod:`safeguard_nn.scoring.avoidability`).
 :mod:`safeguard_nn.studies.imazu_render` writes ``report.json``, ``report.md`` and
-``imazu.png``. ``--quick``: imazu01, imazu02 and imazu05, bisection tolerance 1 m.
+``imazu.png``. ``quick=true``: imazu01, imazu02 and imazu05, bisection tolerance 1 m.
 """
 
 from __future__ import annotations
 
-import argparse
 import logging
 import math
 import sys
@@ -30,10 +29,11 @@ import numpy as np
 import torch
 
 from safeguard_nn.common.device import HOST
+from safeguard_nn.common.options import option, parse_options
 from safeguard_nn.common.summary import files_summary
 from safeguard_nn.config.build import a_min_time, build_scenarios, build_setup, imazu_cases
 from safeguard_nn.config.composition import compose, to_typed
-from safeguard_nn.config.schema import EvaluateConfig
+from safeguard_nn.config.schema import VEHICLES, EvaluateConfig
 from safeguard_nn.evaluation.evaluator import build_variant, trajectory_arrays
 from safeguard_nn.geometry.obstacles import ENTRY_TOLERANCE_M, entered
 from safeguard_nn.guidance.colreg import RULES, SITUATIONS, classify, compliance
@@ -55,7 +55,7 @@ __all__ = ["QUICK_CASES", "ImazuResult", "ImazuSettings", "Variant", "case_rows"
 __all__ += ["search_tanh", "variant_list", "without_targets"]
 
 Arrays = dict[str, np.ndarray]
-#: ``--quick``: head-on, crossing (give way) and the first multi-ship case.
+#: ``quick=true``: head-on, crossing (give way) and the first multi-ship case.
 QUICK_CASES = ("imazu01", "imazu02", "imazu05")
 #: The learned network with moving inputs, used for the Otter when the file exists.
 MOVING_CHECKPOINT = "pretrained/moving_otter.ckpt"
@@ -295,7 +295,7 @@ def imazu_study(s: ImazuSettings) -> ImazuResult:
     ckpt = s.checkpoint_moving or (MOVING_CHECKPOINT if s.vehicle == "otter" else None)
     notes = []
     if not ckpt or not Path(ckpt).is_file():
-        why = f"{ckpt} does not exist" if ckpt else "no --checkpoint-moving given"
+        why = f"{ckpt} does not exist" if ckpt else "no checkpoint_moving given"
         notes.append(f"learned (moving): skipped, {why}")
         ckpt = None
     variants = variant_list(s.vehicle, ckpt)
@@ -343,19 +343,27 @@ def imazu_study(s: ImazuSettings) -> ImazuResult:
     return ImazuResult(payload, arrays, reference, sc)
 
 
+@dataclass
+class ImazuOptions:
+    """The command line's options (``key=value``; ``--help``)."""
+
+    vehicle: str = option("otter", "the own ship", VEHICLES)
+    out: str = option("outputs/imazu", "output folder")
+    checkpoint_moving: str | None = option(None, f"moving-input network ({MOVING_CHECKPOINT})")
+    cases: list[str] | None = option(
+        None, "Imazu case names, e.g. [imazu01,imazu05] (null: all 22)"
+    )
+    quick: bool = option(False, f"{', '.join(QUICK_CASES)}, bisection tolerance 1 m")
+    step: float | None = option(None, "rk4 step [s] (null: the vehicle's)")
+    compile: bool = option(True, "sim.compile")
+    threads: int = option(1, "torch threads")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Command line: see the module docstring and docs/imazu.md."""
-    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
-    ap.add_argument("--vehicle", choices=("otter", "unicycle"), default="otter")
-    ap.add_argument("--out", default="outputs/imazu", help="output folder")
-    ap.add_argument("--checkpoint-moving", help=f"moving-input network ({MOVING_CHECKPOINT})")
-    ap.add_argument("--cases", nargs="+", help="Imazu case names (default: all 22)")
-    ap.add_argument("--quick", action="store_true", help=f"{', '.join(QUICK_CASES)}, a tol 1 m")
-    ap.add_argument("--step", type=float, help="rk4 step [s] (default: the vehicle's)")
-    ap.add_argument("--no-compile", action="store_true", help="sim.compile=false")
-    ap.add_argument("--threads", type=int, default=1, help="torch threads")
-    ap.add_argument("overrides", nargs="*", help="Hydra overrides of conf/evaluate.yaml")
-    args = ap.parse_args(argv)
+    args, overrides = parse_options(
+        ImazuOptions, argv, "python -m safeguard_nn.studies.imazu", (__doc__ or "").splitlines()[0]
+    )
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
     torch.set_num_threads(max(1, args.threads))
     s = ImazuSettings(
@@ -364,8 +372,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         checkpoint_moving=args.checkpoint_moving,
         a_tol_m=1.0 if args.quick else 0.05,
         step_s=args.step,
-        compile=not args.no_compile,
-        overrides=tuple(args.overrides),
+        compile=args.compile,
+        overrides=tuple(overrides),
     )
     result = imazu_study(s)
     given = sys.argv[1:] if argv is None else list(argv)

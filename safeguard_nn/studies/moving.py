@@ -1,12 +1,12 @@
 """The moving-obstacle safety study: Theorem 2 with moving obstacles on the unicycle, and the Otter.
 
-``python -m safeguard_nn.studies.moving --out docs/moving`` (docs/moving_obstacles.md) writes
+``python -m safeguard_nn.studies.moving out=docs/moving`` (docs/moving_obstacles.md) writes
 ``report.json`` and ``report.md`` (atomically) with:
 
 1. **Unicycle**: ``--unicycle-count`` (5,000) random encounters, every obstacle moving
    (``scenario.moving_share=1``) at U(``--unicycle-speeds``) = U(0.3, 3.0) m/s, so that a share
    of them is faster than the vehicle (1.4–4.0 m/s). One row per freshly initialised network
-   (``--fresh-seeds``, the moving-obstacle network ``saturation.inputs=moving``; plus the
+   (``fresh_seeds``, the moving-obstacle network ``saturation.inputs=moving``; plus the
    paper's 5-input network and the COLREG side for the first seed). Each row splits the
    encounters by the hypotheses of the theorem (:mod:`safeguard_nn.scoring.existence`):
    **(M1)** every obstacle slower than the vehicle and **(M2)** the discs pairwise disjoint
@@ -27,7 +27,6 @@ Every simulation goes through :func:`safeguard_nn.config.build.build_setup` on
 
 from __future__ import annotations
 
-import argparse
 import json
 import logging
 import math
@@ -45,6 +44,7 @@ import torch
 from numpy.typing import NDArray
 
 from safeguard_nn.common.files import atomic_write_text
+from safeguard_nn.common.options import option, parse_options
 from safeguard_nn.common.tables import fmt, table_lines
 from safeguard_nn.config.build import build_scenarios, tanh_saturation
 from safeguard_nn.saturation.checkpoint import load_saturation
@@ -119,7 +119,7 @@ class MovingSettings:
         )
 
 
-#: ``--quick``: small sets and short horizons (for tests and a first look).
+#: ``quick=true``: small sets and short horizons (for tests and a first look).
 QUICK = MovingSettings(
     unicycle_count=200,
     fresh_seeds=(0,),
@@ -277,7 +277,7 @@ def markdown(payload: dict[str, Any]) -> str:
     """The report as Markdown."""
     out = ["# Moving obstacles: measured safety", "", f"Machine: {payload['meta']['machine']}; "]
     out[-1] += f"wall time {payload['meta']['wall_s']:.0f} s"
-    for part in ("unicycle", "otter"):  # a part kept from an earlier run (--parts)
+    for part in ("unicycle", "otter"):  # a part kept from an earlier run (parts=[...])
         earlier = payload["meta"].get(f"{part}_from", {}).get("wall_s")
         if earlier is not None:
             out[-1] += f" (the {part} part: an earlier run, {earlier:.0f} s)"
@@ -319,22 +319,29 @@ def _finite(x: Any) -> Any:
     return x
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Command line: ``python -m safeguard_nn.studies.moving --out DIR [--quick] ...``."""
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--out", default="docs/moving")
-    p.add_argument("--quick", action="store_true", help="small sets (QUICK)")
-    p.add_argument(
-        "--parts",
-        nargs="+",
-        choices=("unicycle", "otter"),
-        help="run these parts only; the other part's section of an existing report is kept",
+@dataclass
+class MovingOptions:
+    """The command line's options (``key=value``; ``--help``)."""
+
+    out: str = option("docs/moving", "output folder")
+    quick: bool = option(False, "small sets (QUICK)")
+    parts: list[str] | None = option(
+        None,
+        "run these parts only, e.g. [otter]; the other part's section of an existing report is "
+        "kept",
+        ("unicycle", "otter"),
     )
-    p.add_argument("--unicycle-count", type=int)
-    p.add_argument("--otter-count", type=int)
-    p.add_argument("--fresh-seeds", type=int, nargs="+")
-    p.add_argument("--threads", type=int, default=None)
-    a = p.parse_args(argv)
+    unicycle_count: int | None = option(None, "unicycle encounters (null: the settings')")
+    otter_count: int | None = option(None, "Otter encounters (null: the settings')")
+    fresh_seeds: list[int] | None = option(None, "seeds of the fresh networks")
+    threads: int | None = option(None, "torch threads (null: torch's default)")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command line: ``python -m safeguard_nn.studies.moving out=DIR [quick=true] ...``."""
+    a, _ = parse_options(
+        MovingOptions, argv, "python -m safeguard_nn.studies.moving", __doc__.split("\n")[0]
+    )
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
     if a.threads:
         torch.set_num_threads(int(a.threads))

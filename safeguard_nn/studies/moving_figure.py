@@ -1,6 +1,6 @@
 """The unicycle's moving encounters *outside* the theorem's hypotheses, shown.
 
-``python -m safeguard_nn.studies.moving_figure --out docs/moving`` simulates, with the first
+``python -m safeguard_nn.studies.moving_figure out=docs/moving`` simulates, with the first
 fresh network of :class:`~safeguard_nn.studies.moving.MovingSettings` (7 inputs), the encounters
 of the moving study's unicycle set where (M1) or (M2) fails (docs/moving_obstacles.md), and
 writes ``outside.png`` (up to ``--count`` entering ones, one panel each: the path, the
@@ -12,12 +12,12 @@ the law met no feasible threshold).
 
 from __future__ import annotations
 
-import argparse
 import io
 import json
 import logging
 import sys
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +29,7 @@ from matplotlib.patches import Circle
 
 from safeguard_nn.common.device import HOST
 from safeguard_nn.common.files import atomic_write_bytes, atomic_write_text
+from safeguard_nn.common.options import option, parse_options
 from safeguard_nn.config.build import build_scenarios, build_setup
 from safeguard_nn.geometry.obstacles import entered
 from safeguard_nn.saturation.laws import NeuralSaturation
@@ -124,13 +125,23 @@ def outside_encounters(s: MovingSettings, count: int = 8) -> tuple[dict[str, Any
     return summary, fig
 
 
+@dataclass
+class MovingFigureOptions:
+    """The command line's options (``key=value``; ``--help``)."""
+
+    out: str = option("docs/moving", "output folder")
+    count: int = option(8, "entering encounters shown")
+    threads: int = option(1, "torch threads")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Command line: ``python -m safeguard_nn.studies.moving_figure --out DIR``."""
-    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
-    ap.add_argument("--out", default="docs/moving")
-    ap.add_argument("--count", type=int, default=8, help="entering encounters shown")
-    ap.add_argument("--threads", type=int, default=1)
-    a = ap.parse_args(argv)
+    """Command line: ``python -m safeguard_nn.studies.moving_figure out=DIR``."""
+    a, _ = parse_options(
+        MovingFigureOptions,
+        argv,
+        "python -m safeguard_nn.studies.moving_figure",
+        (__doc__ or "").splitlines()[0],
+    )
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
     torch.set_num_threads(max(1, a.threads))
     summary, fig = outside_encounters(MovingSettings(), a.count)

@@ -17,16 +17,15 @@ nine training starts at that speed, Otter):
 3. Every tanh variant and the learned σ are simulated on the same scenarios and scored with
    :mod:`safeguard_nn.scoring.metrics`.
 
-Command line (writes ``comparison_<speed>.json``, ``.md``, ``.png``, ``.pdf`` into ``--out``)::
+Command line (writes ``comparison_<speed>.json``, ``.md``, ``.png``, ``.pdf`` into ``out``)::
 
-    python -m safeguard_nn.studies.paper_comparison --speed 3.5 --out docs/figures
+    python -m safeguard_nn.studies.paper_comparison speed=3.5 out=docs/figures
 
 Extra Hydra overrides of ``conf/evaluate.yaml`` may follow (``sim.horizon_s=60`` ...).
 """
 
 from __future__ import annotations
 
-import argparse
 import io
 import json
 import logging
@@ -34,6 +33,7 @@ import math
 import os
 import sys
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -41,6 +41,7 @@ import torch
 
 from safeguard_nn.common.device import HOST
 from safeguard_nn.common.files import atomic_write_bytes, atomic_write_text
+from safeguard_nn.common.options import option, parse_options
 from safeguard_nn.common.summary import files_summary
 from safeguard_nn.common.tables import fmt, markdown_table
 from safeguard_nn.config.build import (
@@ -326,19 +327,25 @@ def save_comparison(result: ComparisonResult, out_dir: str | Path) -> dict[str, 
     return files
 
 
+@dataclass
+class ComparisonOptions:
+    """The command line's options (``key=value``; ``--help``)."""
+
+    speed: float = option(3.5, "steady surge speed [m/s]")
+    checkpoint: str = option("pretrained/otter.ckpt", "the learned network")
+    out: str = option("outputs/paper_comparison", "output folder")
+    count: int = option(10, "number of a values")
+    step: float = option(0.25, "a_k = a_min*(1 + step*k)")
+    threads: int = option(0, "torch threads (0: up to 4)")
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
-    parser.add_argument("--speed", type=float, default=3.5, help="steady surge speed [m/s]")
-    parser.add_argument("--checkpoint", default="pretrained/otter.ckpt")
-    parser.add_argument("--out", default="outputs/paper_comparison", help="output folder")
-    parser.add_argument("--count", type=int, default=10, help="number of a values")
-    parser.add_argument("--step", type=float, default=0.25, help="a_k = a_min*(1 + step*k)")
-    parser.add_argument("--threads", type=int, default=0, help="torch threads (0: up to 4)")
-    parser.add_argument("overrides", nargs="*", help="Hydra overrides of conf/evaluate.yaml")
-    args = parser.parse_args(argv)
+    args, overrides = parse_options(
+        ComparisonOptions, argv, "safeguard-paper-comparison", (__doc__ or "").splitlines()[0]
+    )
     torch.set_num_threads(args.threads or max(1, min(4, os.cpu_count() or 1)))
     result = paper_comparison(
-        args.speed, args.checkpoint, args.overrides, count=args.count, step=args.step
+        args.speed, args.checkpoint, overrides, count=args.count, step=args.step
     )
     files = save_comparison(result, args.out)
     sys.stdout.write(f"speed {args.speed:g} m/s: a_min = {result.a_min:.4f} m\n")

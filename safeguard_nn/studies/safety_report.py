@@ -1,11 +1,11 @@
 """The safety report: random-encounter entries of the unicycle and the Otter, and the margin needed.
 
-``python -m safeguard_nn.studies.safety_report --out docs/safety`` (docs/safety.md) writes
+``python -m safeguard_nn.studies.safety_report out=docs/safety`` (docs/safety.md) writes
 ``report.json``, ``report.md`` and ``clearance_histogram.png`` (each atomically) with:
 
 1. **Unicycle**: ``--unicycle-count`` (10,000) random encounters (``scenario=random_encounters``)
-   with the shipped network (``--checkpoint``) and with freshly initialised networks
-   (``--fresh-seeds``): entries (Theorem 2: none expected), minimum clearance. The up to
+   with the shipped network (``checkpoint``) and with freshly initialised networks
+   (``fresh_seeds``): entries (Theorem 2: none expected), minimum clearance. The up to
    ``--refine`` deepest sub-zero clearances are re-simulated at half the step to show that they
    are rk4 error (it shrinks as h⁴).
 2. **Otter**: ``--otter-count`` (1,000) random encounters with currents up to ``--current``
@@ -29,7 +29,6 @@ integrator step (``sim.samples = T/h + 1``), so clearances are evaluated at ever
 
 from __future__ import annotations
 
-import argparse
 import logging
 import os
 import platform
@@ -42,6 +41,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from safeguard_nn.common.options import option, parse_options
 from safeguard_nn.common.summary import files_summary
 from safeguard_nn.config.build import build_scenarios
 from safeguard_nn.config.composition import compose, to_typed
@@ -113,7 +113,7 @@ class ReportSettings:
     overrides: tuple[str, ...] = ()
 
 
-#: ``--quick``: small sets and short horizons (seconds to a minute, for tests and a first look).
+#: ``quick=true``: small sets and short horizons (seconds to a minute, for tests and a first look).
 QUICK = ReportSettings(
     unicycle_count=200,
     otter_count=24,
@@ -315,31 +315,37 @@ def safety_report(
     return payload, results
 
 
+@dataclass
+class ReportOptions:
+    """The command line's options (``key=value``; ``--help``); null: the settings' value."""
+
+    out: str = option("docs/safety", "output folder")
+    quick: bool = option(False, "small sets, short horizons, eager")
+    unicycle_count: int | None = option(None, "unicycle encounters")
+    otter_count: int | None = option(None, "Otter encounters")
+    fresh_seeds: list[int] | None = option(None, "seeds of the fresh networks, e.g. [0,1,2]")
+    seed: int | None = option(None, "random-encounter seed (the Otter uses seed + 1)")
+    current: float | None = option(None, "Otter current speed max [m/s]")
+    checkpoint: str | None = option(None, "the trained network of the report")
+    refine: int | None = option(None, "unicycle sub-zero cases re-run at h/2")
+    candidate: float | None = option(None, "margin-search candidates: clearance < m")
+    compile: bool = option(True, "sim.compile")
+    margin: bool = option(True, "the margin search (step 3)")
+    threads: int = option(1, "torch threads")
+    parts: list[str] | None = option(
+        None, "sections, e.g. [otter] (null: both)", ("otter", "unicycle")
+    )
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Command line: see the module docstring and docs/safety.md."""
-    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
-    ap.add_argument("--out", default="docs/safety", help="output folder")
-    ap.add_argument("--quick", action="store_true", help="small sets, short horizons, eager")
-    ap.add_argument("--unicycle-count", type=int)
-    ap.add_argument("--otter-count", type=int)
-    ap.add_argument("--fresh-seeds", type=int, nargs="*", help="seeds of the fresh networks")
-    ap.add_argument("--seed", type=int, help="random-encounter seed (the Otter uses seed + 1)")
-    ap.add_argument("--current", type=float, help="Otter current speed max [m/s]")
-    ap.add_argument("--checkpoint")
-    ap.add_argument("--refine", type=int, help="unicycle sub-zero cases re-run at h/2")
-    ap.add_argument("--candidate", type=float, help="margin-search candidates: clearance < m")
-    ap.add_argument("--no-compile", action="store_true", help="sim.compile=false")
-    ap.add_argument("--no-margin", action="store_true", help="skip the margin search (step 3)")
-    ap.add_argument("--threads", type=int, default=1, help="torch threads")
-    ap.add_argument(
-        "--parts", nargs="+", choices=("otter", "unicycle"), help="sections (default: both)"
+    args, overrides = parse_options(
+        ReportOptions, argv, "safeguard-safety-report", (__doc__ or "").splitlines()[0]
     )
-    ap.add_argument("overrides", nargs="*", help="Hydra overrides of conf/evaluate.yaml")
-    args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
     torch.set_num_threads(max(1, args.threads))
     s = QUICK if args.quick else ReportSettings()
-    given = {
+    given: dict[str, Any] = {
         "unicycle_count": args.unicycle_count,
         "otter_count": args.otter_count,
         "fresh_seeds": None if args.fresh_seeds is None else tuple(args.fresh_seeds),
@@ -348,9 +354,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         "checkpoint": args.checkpoint,
         "refine": args.refine,
         "candidate_m": args.candidate,
-        "compile": False if args.no_compile else None,
-        "margin": False if args.no_margin else None,
-        "overrides": tuple(args.overrides) or None,
+        "compile": None if args.compile else False,
+        "margin": None if args.margin else False,
+        "overrides": tuple(overrides) or None,
         "parts": None if args.parts is None else tuple(args.parts),
     }
     s = replace(s, **{k: v for k, v in given.items() if v is not None})

@@ -1,9 +1,9 @@
 """Compare a trained σ_φ with tanh(B/a) on a grid of a, on the same scenarios and loss.
 
-Command line (prints a table, writes JSON with ``--json``)::
+Command line (prints a table, or JSON with ``json=true``; ``--help`` lists the options)::
 
-    python -m safeguard_nn.studies.tanh_grid --checkpoint pretrained/otter.ckpt \\
-        --a 2 3 4 5 6 7 8 9 10 12 [hydra overrides...]
+    python -m safeguard_nn.studies.tanh_grid checkpoint=pretrained/otter.ckpt \\
+        a=[2,3,4,5,6,7,8,9,10,12] [hydra overrides...]
 
 The overrides select the scenario set, vehicle, loss etc. exactly as for ``train.py``
 (default: the paper's training set with the default loss).
@@ -11,14 +11,15 @@ The overrides select the scenario set, vehicle, loss etc. exactly as for ``train
 
 from __future__ import annotations
 
-import argparse
 import json
 import logging
 import sys
+from dataclasses import dataclass
 from typing import Any
 
 import torch
 
+from safeguard_nn.common.options import option, parse_options
 from safeguard_nn.config.build import build_loss_weights, build_setup, tanh_saturation
 from safeguard_nn.config.composition import CONF_DIR, compose, to_typed
 from safeguard_nn.config.schema import RunConfig
@@ -56,15 +57,25 @@ def compare(cfg: RunConfig, checkpoint: str, a_values: list[float]) -> list[dict
     return rows
 
 
+@dataclass
+class TanhGridOptions:
+    """The command line's options (``key=value``; ``--help``)."""
+
+    checkpoint: str = option("pretrained/otter.ckpt", "the learned network")
+    a: list[float] = option([2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 12.0], "tanh's a [m]")
+    config_dir: str = option(str(CONF_DIR), "the Hydra config folder")
+    json: bool = option(False, "print one JSON list instead")
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
-    parser.add_argument("--checkpoint", default="pretrained/otter.ckpt")
-    parser.add_argument("--a", type=float, nargs="+", default=[2, 3, 4, 5, 6, 7, 8, 9, 10, 12])
-    parser.add_argument("--config-dir", default=str(CONF_DIR))
-    parser.add_argument("--json", action="store_true", help="print one JSON list instead")
-    parser.add_argument("overrides", nargs="*")
-    args = parser.parse_args(argv)
-    cfg = to_typed(compose("train", args.overrides, args.config_dir))
+    args, overrides = parse_options(
+        TanhGridOptions,
+        argv,
+        "python -m safeguard_nn.studies.tanh_grid",
+        (__doc__ or "").splitlines()[0],
+        "conf/train.yaml",
+    )
+    cfg = to_typed(compose("train", overrides, args.config_dir))
     rows = compare(cfg, args.checkpoint, args.a)
     if args.json:
         sys.stdout.write(json.dumps(rows, indent=1) + "\n")
