@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from safeguard_nn.errors import SimulationError
+from safeguard_nn.errors import SimulationError, TrainingError
 from safeguard_nn.evaluation import evaluator as evaluation
 from safeguard_nn.scoring import loss as loss_module
 from safeguard_nn.sim import solve
@@ -184,6 +184,6 @@ def test_training_stops_on_non_finite_states(
     _patched(monkeypatch, loss_module, _nan_state)  # the trainer simulates via evaluate_loss
     cfg = compose_config("train", [*FAST, "optim.max_iterations=2", "vehicle=unicycle"])
     expected = r"iteration 0: scenario 2 at t = 0\.800 s \(.*\): first non-finite"
-    with pytest.raises(training.TrainingError, match=expected):
+    with pytest.raises(TrainingError, match=expected):
         training.train(cfg, tmp_path)
     assert not (tmp_path / "last.ckpt").exists()

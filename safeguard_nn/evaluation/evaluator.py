@@ -260,6 +260,58 @@ def _remove_outputs(run_dir: Path) -> None:
     shutil.rmtree(run_dir / "tensorboard", ignore_errors=True)
 
 
+def _meta(
+    cfg: EvaluateConfig,
+    variant: str,
+    scenario_set: str,
+    arrays: dict[str, Array],
+    warnings: list[Any],
+) -> dict[str, Any]:
+    """The ``meta`` block of ``metrics.json``."""
+    vehicle = str(cfg.vehicle.name)
+    return {
+        "variant": variant,
+        "vehicle": vehicle,
+        "actuators": str(cfg.vehicle.actuators) if vehicle == "otter" else None,
+        "scenario_set": scenario_set,
+        "samples": int(arrays["t"].shape[0]),
+        "horizon_s": float(arrays["t"][-1]),
+        "sample_spacing_s": sample_spacing_s(arrays["t"]),
+        "return_threshold_m": RETURN_THRESHOLD_M,
+        "loss_weights": asdict(cfg.loss),
+        "warnings": [w.as_dict() for w in warnings],
+    }
+
+
+def _write_outputs(
+    cfg: EvaluateConfig,
+    run_dir: Path,
+    payload: dict[str, bytes],
+    text: str,
+    fig: Figure,
+    summary: dict[str, Any],
+    variant: str,
+    title: str,
+    arrays: dict[str, Array],
+) -> dict[str, Path]:
+    """Replace the outputs in ``run_dir`` by this run's: stale files removed, TensorBoard, the
+    trajectory files, the animations (``animate``) and ``metrics.json`` last; the animations'
+    paths. A failure leaves a partial set, which :func:`evaluate` removes."""
+    _remove_outputs(run_dir)  # stale outputs of an earlier run in this folder
+    if bool(cfg.logger.tensorboard):
+        _write_tensorboard(run_dir, _scalars(summary), fig, f"{variant}\n\n{title}")
+    plt.close(fig)
+    for name, data in payload.items():
+        atomic_write_bytes(run_dir / name, data)
+    animated: dict[str, Path] = {}
+    if cfg.animate:  # docs/animation.md
+        from safeguard_nn.evaluation.animation import animate_evaluation
+
+        animated = animate_evaluation(cfg, arrays, run_dir, variant)
+    atomic_write_text(run_dir / "metrics.json", text)
+    return animated
+
+
 def evaluate(cfg: EvaluateConfig, run_dir: str | Path) -> EvaluationResult:
     """Simulate the configured variant on the configured scenarios and write the outputs.
 
@@ -310,20 +362,9 @@ def evaluate(cfg: EvaluateConfig, run_dir: str | Path) -> EvaluationResult:
         rows = scenario_metrics(arrays, weights)
         check_metric_rows(rows)
         summary = summarize(rows)
-        meta = {
-            "variant": variant,
-            "vehicle": vehicle,
-            "actuators": str(cfg.vehicle.actuators) if vehicle == "otter" else None,
-            "scenario_set": setup.scenarios.name,
-            "samples": int(arrays["t"].shape[0]),
-            "horizon_s": float(arrays["t"][-1]),
-            "sample_spacing_s": sample_spacing_s(arrays["t"]),
-            "return_threshold_m": RETURN_THRESHOLD_M,
-            "loss_weights": asdict(cfg.loss),
-            "warnings": [w.as_dict() for w in warnings],
-        }
+        meta = _meta(cfg, variant, sc.name, arrays, warnings)
         metrics = {"meta": meta, "scenarios": rows, "summary": summary}
-        title = f"{variant} — {setup.scenarios.name} ({vehicle})"
+        title = f"{variant} — {sc.name} ({vehicle})"
         fig = plot_evaluation(arrays, title)
         payload = {
             "trajectories.npz": _npz_bytes(arrays),
@@ -332,18 +373,7 @@ def evaluate(cfg: EvaluateConfig, run_dir: str | Path) -> EvaluationResult:
         }
         text = json.dumps(metrics, indent=1, allow_nan=False) + "\n"
         writing = True
-        _remove_outputs(run_dir)  # stale outputs of an earlier run in this folder
-        if bool(cfg.logger.tensorboard):
-            _write_tensorboard(run_dir, _scalars(summary), fig, f"{variant}\n\n{title}")
-        plt.close(fig)
-        for name, data in payload.items():
-            atomic_write_bytes(run_dir / name, data)
-        animated: dict[str, Path] = {}
-        if cfg.animate:  # docs/animation.md
-            from safeguard_nn.evaluation.animation import animate_evaluation
-
-            animated = animate_evaluation(cfg, arrays, run_dir, variant)
-        atomic_write_text(run_dir / "metrics.json", text)
+        animated = _write_outputs(cfg, run_dir, payload, text, fig, summary, variant, title, arrays)
     except BaseException as err:
         if writing:  # the outputs are complete or absent: remove this run's partial set
             _remove_outputs(run_dir)

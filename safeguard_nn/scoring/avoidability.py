@@ -124,6 +124,11 @@ def _tile(x: Tensor, m: int) -> Tensor:
     return x.repeat((m,) + (1,) * (x.dim() - 1))
 
 
+#: The sides of the loiter and turn manoeuvres (−1: port, +1: starboard) and their names.
+_SIDES = (-1.0, 1.0)
+_SIDE_NAMES = {-1.0: "port", 1.0: "starboard"}
+
+
 def avoidability(
     otter: Otter,
     autopilot: CourseAutopilot,
@@ -150,16 +155,9 @@ def avoidability(
     cur = sc.current if bool((sc.current != 0).any()) else None
     act = actuators if actuators is not None else GeneralizedForces()
     plant = (otter, act)
-    delivered = act.delivered_surge_force(sc.surge_force)
-    x_otter = steady_state(otter, delivered, heading=sc.heading, position_ne=sc.start)
-    if cur is not None:
-        x_otter = start_in_current(x_otter, cur, sc.heading)
-    a0 = act.initial_state(sc.surge_force).to(x_otter.dtype)
-    x0 = torch.cat((x_otter, a0, torch.zeros(s, 1, dtype=x_otter.dtype)), dim=-1)
+    x0 = _initial_state(otter, act, sc, cur)
     best = torch.full((s,), -math.inf, dtype=x0.dtype)
     witness = [""] * s
-    sides = (-1.0, 1.0)
-    names = {-1.0: "port", 1.0: "starboard"}
 
     def offer(idx: Tensor, c: Tensor, labels: list[str]) -> None:
         """c (M, len(idx)): candidates' clearances; keep each encounter's best."""
@@ -174,59 +172,92 @@ def avoidability(
         return torch.nonzero(entered(best)).flatten()
 
     # stage 1: loiter to either side
-    m = len(sides)
-    side = torch.tensor(sides, dtype=x0.dtype).repeat_interleave(s)
+    m = len(_SIDES)
+    side = torch.tensor(_SIDES, dtype=x0.dtype).repeat_interleave(s)
     loop = _Manoeuvre(
         plant, autopilot, _tile(sc.surge_force, m), None if cur is None else _tile(cur, m), side
     )
     moving = sc.velocity_if_moving
     ts, xs = _run(loop, _tile(x0, m), horizon_s, step_s)
     c = _clearance(ts, xs, sc.obstacles, moving, m)
-    offer(torch.arange(s), c.view(m, s), [f"loiter {names[v]}" for v in sides])
+    offer(torch.arange(s), c.view(m, s), [f"loiter {_SIDE_NAMES[v]}" for v in _SIDES])
 
     # stage 2: turn for T1, then hold the course reached
     for t1 in sorted(float(v) for v in turn_s):
         idx = undecided()
         if idx.numel() == 0 or t1 >= horizon_s:
             break
-        n = idx.numel()
-        sub_x0, sub_u1 = x0[idx], sc.surge_force[idx]
-        sub_cur = None if cur is None else cur[idx]
-        sub_obs = sc.obstacles[idx]
-        sub_w = None if moving is None else moving[idx]
-        labels: list[str] = []
-        t_hold = 0.0
-        if t1 > 0:
-            side = torch.tensor(sides, dtype=x0.dtype).repeat_interleave(n)
-            turn = _Manoeuvre(
-                plant,
-                autopilot,
-                _tile(sub_u1, m),
-                None if sub_cur is None else _tile(sub_cur, m),
-                side,
-            )
-            ts1, xs1 = _run(turn, _tile(sub_x0, m), t1, step_s)
-            c1 = _clearance(ts1, xs1, sub_obs, sub_w, m)
-            start, t_hold = xs1[-1], float(ts1[-1])
-            labels = [f"turn {names[v]} {t1:g} s, hold" for v in sides]
-            reps = m
-        else:
-            start = sub_x0
-            c1 = torch.full((n,), math.inf, dtype=x0.dtype)
-            labels = ["straight"]
-            reps = 1
-        vel = Otter.velocity_ned(start[..., : OtterState.SIZE])[..., :2]
-        hold = vel / safe_norm(vel).clamp(min=1e-9).unsqueeze(-1)
-        start = start.clone()
-        start[..., -1] = 0.0
-        keep = _Manoeuvre(
-            plant,
-            autopilot,
-            _tile(sub_u1, reps),
-            None if sub_cur is None else _tile(sub_cur, reps),
-            hold=hold,
+        sub = _Encounters(
+            x0[idx],
+            sc.surge_force[idx],
+            None if cur is None else cur[idx],
+            sc.obstacles[idx],
+            None if moving is None else moving[idx],
         )
-        ts2, xs2 = _run(keep, start, horizon_s - t_hold, step_s)
-        c2 = _clearance(ts2 + t_hold, xs2, sub_obs, sub_w, reps)
-        offer(idx, torch.minimum(c1, c2).view(reps, n), labels)
+        c, labels = _turn_then_hold(plant, autopilot, sub, t1, horizon_s, step_s)
+        offer(idx, c, labels)
     return Avoidability(~entered(best), best, tuple(witness))
+
+
+def _initial_state(otter: Otter, act: Actuators, sc: ScenarioSet, current: Tensor | None) -> Tensor:
+    """x₀ (S, n) of the manoeuvres: the Otter's steady state at the start (in the current),
+    the actuators' steady state, the integrator of the course loop at 0."""
+    delivered = act.delivered_surge_force(sc.surge_force)
+    x_otter = steady_state(otter, delivered, heading=sc.heading, position_ne=sc.start)
+    if current is not None:
+        x_otter = start_in_current(x_otter, current, sc.heading)
+    a0 = act.initial_state(sc.surge_force).to(x_otter.dtype)
+    return torch.cat((x_otter, a0, torch.zeros(len(sc), 1, dtype=x_otter.dtype)), dim=-1)
+
+
+@dataclass(frozen=True)
+class _Encounters:
+    """The undecided encounters of a stage: x₀, surge force, current, discs, disc velocities."""
+
+    x0: Tensor
+    surge_force: Tensor
+    current: Tensor | None
+    obstacles: Tensor
+    velocity: Tensor | None
+
+
+def _turn_then_hold(
+    plant: tuple[Otter, Actuators],
+    autopilot: CourseAutopilot,
+    sub: _Encounters,
+    t1: float,
+    horizon_s: float,
+    step_s: float,
+) -> tuple[Tensor, list[str]]:
+    """Turn at full yaw moment to each side for ``t1`` s (none when ``t1`` = 0: straight on),
+    then hold the course reached to the horizon: the candidates' clearances (M, n) and labels."""
+    n = sub.x0.shape[0]
+
+    def tiled(x: Tensor | None, reps: int) -> Tensor | None:
+        return None if x is None else _tile(x, reps)
+
+    t_hold = 0.0
+    if t1 > 0:
+        m = len(_SIDES)
+        side = torch.tensor(_SIDES, dtype=sub.x0.dtype).repeat_interleave(n)
+        turn = _Manoeuvre(plant, autopilot, _tile(sub.surge_force, m), tiled(sub.current, m), side)
+        ts1, xs1 = _run(turn, _tile(sub.x0, m), t1, step_s)
+        c1 = _clearance(ts1, xs1, sub.obstacles, sub.velocity, m)
+        start, t_hold = xs1[-1], float(ts1[-1])
+        labels = [f"turn {_SIDE_NAMES[v]} {t1:g} s, hold" for v in _SIDES]
+        reps = m
+    else:
+        start = sub.x0
+        c1 = torch.full((n,), math.inf, dtype=sub.x0.dtype)
+        labels = ["straight"]
+        reps = 1
+    vel = Otter.velocity_ned(start[..., : OtterState.SIZE])[..., :2]
+    hold = vel / safe_norm(vel).clamp(min=1e-9).unsqueeze(-1)
+    start = start.clone()
+    start[..., -1] = 0.0
+    keep = _Manoeuvre(
+        plant, autopilot, _tile(sub.surge_force, reps), tiled(sub.current, reps), hold=hold
+    )
+    ts2, xs2 = _run(keep, start, horizon_s - t_hold, step_s)
+    c2 = _clearance(ts2 + t_hold, xs2, sub.obstacles, sub.velocity, reps)
+    return torch.minimum(c1, c2).view(reps, n), labels

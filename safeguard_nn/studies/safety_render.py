@@ -108,7 +108,21 @@ def _otter_lines(p: dict[str, Any]) -> list[str]:
         + ".\n",
     ]
     rows = p.get("otter_variants", [])
-    out += table_lines(
+    out += _otter_variant_table(rows)
+    search = p.get("tanh_search")
+    if search is not None:
+        out.append(_tanh_search_line(search))
+    worst = next((r["worst"] for r in rows if "worst" in r), None)
+    if worst is not None:
+        out += ["\nThe five smallest clearances of the default variant:\n"]
+        out += _worst_table(worst)
+    m = p.get("margin")
+    return out if m is None else out + _margin_lines(m, int(av["avoidable"]))
+
+
+def _otter_variant_table(rows: list[dict[str, Any]]) -> list[str]:
+    """The Otter variants: a, entries (avoidable, unavoidable), clearances, loss, course error."""
+    return table_lines(
         VARIANT_COLUMNS,
         "lrrrrrrr",
         (
@@ -125,51 +139,54 @@ def _otter_lines(p: dict[str, Any]) -> list[str]:
             for r in rows
         ),
     )
-    search = p.get("tanh_search")
-    if search is not None:
-        grid = ", ".join(
-            f"{g['a_m']:.3f} m: {g['entries']} entries, loss {g['loss_avoidable']:.4g}"
-            for g in search["grid"]
+
+
+def _tanh_search_line(search: dict[str, Any]) -> str:
+    """The best safe tanh: the smallest safe a of the bisection, or that none was found."""
+    grid = ", ".join(
+        f"{g['a_m']:.3f} m: {g['entries']} entries, loss {g['loss_avoidable']:.4g}"
+        for g in search["grid"]
+    )
+    if search["a_min_m"] is None:
+        return (
+            f"\nBest safe tanh: **no a up to {search['no_safe_a_up_to_m']:g} m is safe** on "
+            f"the avoidable encounters ({len(search['bisection'])} evaluations); the row shows "
+            "the a with the largest clearance.\n"
         )
-        if search["a_min_m"] is None:
-            out.append(
-                f"\nBest safe tanh: **no a up to {search['no_safe_a_up_to_m']:g} m is safe** on "
-                f"the avoidable encounters ({len(search['bisection'])} evaluations); the row shows "
-                "the a with the largest clearance.\n"
-            )
-        else:
-            out.append(
-                f"\nBest safe tanh: smallest safe a = {search['a_min_m']:.3f} m (bisection on "
-                f"the avoidable encounters, {len(search['bisection'])} evaluations); grid {grid}.\n"
-            )
-    worst = next((r["worst"] for r in rows if "worst" in r), None)
-    if worst is not None:
-        out += ["\nThe five smallest clearances of the default variant:\n"]
-        out += table_lines(
-            WORST_COLUMNS,
-            "llrl" + "r" * 8,
-            (
-                [
-                    w["label"],
-                    w["path"],
-                    w["obstacles"],
-                    ", ".join(f"{x:.2f}" for x in w["radii_m"]),
-                    f"{w['start_offset_m']:.2f}",
-                    f"{w['heading_offset_deg']:.1f}",
-                    f"{w['speed_mps']:.2f}",
-                    f"{w['surge_force_n']:.1f}",
-                    f"{w['current_mps']:.2f}",
-                    f"{w['current_direction_deg']:.0f}",
-                    f"{w['min_clearance_m']:.3f}",
-                    f"{w['time_s']:.1f}",
-                ]
-                for w in worst
-            ),
-        )
-    m = p.get("margin")
-    if m is None:
-        return out
-    out += [
+    return (
+        f"\nBest safe tanh: smallest safe a = {search['a_min_m']:.3f} m (bisection on "
+        f"the avoidable encounters, {len(search['bisection'])} evaluations); grid {grid}.\n"
+    )
+
+
+def _worst_table(worst: list[dict[str, Any]]) -> list[str]:
+    """The encounters with the smallest clearances: geometry, speed, current, clearance."""
+    return table_lines(
+        WORST_COLUMNS,
+        "llrl" + "r" * 8,
+        (
+            [
+                w["label"],
+                w["path"],
+                w["obstacles"],
+                ", ".join(f"{x:.2f}" for x in w["radii_m"]),
+                f"{w['start_offset_m']:.2f}",
+                f"{w['heading_offset_deg']:.1f}",
+                f"{w['speed_mps']:.2f}",
+                f"{w['surge_force_n']:.1f}",
+                f"{w['current_mps']:.2f}",
+                f"{w['current_direction_deg']:.0f}",
+                f"{w['min_clearance_m']:.3f}",
+                f"{w['time_s']:.1f}",
+            ]
+            for w in worst
+        ),
+    )
+
+
+def _margin_lines(m: dict[str, Any], avoidable: int) -> list[str]:
+    """The guidance-margin search: its result and every evaluation."""
+    out = [
         f"\n## Guidance margin for {m.get('variant', 'the first variant')} "
         "(`guidance.safety_margin_m`, guidance radius only, avoidable encounters)\n"
     ]
@@ -177,7 +194,7 @@ def _otter_lines(p: dict[str, Any]) -> list[str]:
         out.append(
             f"Smallest margin with zero entries: **{m['margin_m']:.3f} m** (entries at "
             f"{fmt(m['largest_unsafe_m'], '.3f')} m); min clearance with it "
-            f"{m['min_clearance_m']:.3f} m (true radius), verified on all {av['avoidable']} "
+            f"{m['min_clearance_m']:.3f} m (true radius), verified on all {avoidable} "
             "avoidable encounters.\n"
         )
     else:

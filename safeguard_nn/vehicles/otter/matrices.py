@@ -20,6 +20,7 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import torch
 from torch import Tensor
@@ -146,13 +147,29 @@ class OtterMatrices:
     payload_weight: float
 
 
-def otter_matrices(p: OtterParameters) -> OtterMatrices:
-    """Derive M, D, G, the inertia dyadic and the cross-flow constants from ``p`` (float64)."""
+class _RigidBody(NamedTuple):
+    m_total: float
+    r_g: Tensor
+    r_payload: Tensor
+    Ig: Tensor
+    H_rg: Tensor
+    MRB: Tensor
+
+
+class _Hydrostatics(NamedTuple):
+    nabla: float
+    draft: float
+    GM_T: float
+    GM_L: float
+    stiffness: tuple[float, float, float]  # G33, G44, G55
+    G: Tensor
+
+
+def _rigid_body(p: OtterParameters) -> _RigidBody:
+    """Mass properties of hull + payload (Fossen 2021, Ch. 3): CG, inertia dyadic, M_RB."""
     m, mp = p.m_hull, p.m_payload
     m_total = m + mp
     L = p.length
-
-    # Mass properties (Fossen 2021, Ch. 3).
     rg_hull = torch.tensor(p.r_cg_hull, dtype=_F64)
     rp = torch.tensor(p.r_payload, dtype=_F64)
     r_g = (m * rg_hull + mp * rp) / m_total
@@ -164,10 +181,13 @@ def otter_matrices(p: OtterParameters) -> OtterMatrices:
     MRB_cg = torch.zeros(6, 6, dtype=_F64)
     MRB_cg[0:3, 0:3] = m_total * torch.eye(3, dtype=_F64)
     MRB_cg[3:6, 3:6] = Ig
-    MRB = H_rg.T @ MRB_cg @ H_rg
+    return _RigidBody(m_total, r_g, rp, Ig, H_rg, H_rg.T @ MRB_cg @ H_rg)
 
-    # Added mass, "best practice" ratios (Fossen 2021, Ch. 6).
-    MA = torch.diag(
+
+def _added_mass(p: OtterParameters, Ig: Tensor) -> Tensor:
+    """M_A from the "best practice" ratios (Fossen 2021, Ch. 6)."""
+    m = p.m_hull
+    return torch.diag(
         torch.tensor(
             [
                 p.added_mass_surge * m,
@@ -180,10 +200,12 @@ def otter_matrices(p: OtterParameters) -> OtterMatrices:
             dtype=_F64,
         )
     )
-    M = MRB + MA
-    M_inv = torch.linalg.inv(M)
 
-    # Hydrostatics of the two pontoons (Fossen 2021, Ch. 4).
+
+def _hydrostatics(p: OtterParameters, m_total: float, r_g: Tensor) -> _Hydrostatics:
+    """Hydrostatics of the two pontoons (Fossen 2021, Ch. 4): displacement, draft, metacentric
+    heights and the restoring matrix G about the centre of flotation."""
+    L = p.length
     Bp, Cw, yp = p.pontoon_beam, p.pontoon_waterplane_coeff, p.pontoon_y
     nabla = m_total / p.rho
     draft = nabla / (2.0 * p.pontoon_block_coeff * Bp * L)
@@ -202,13 +224,18 @@ def otter_matrices(p: OtterParameters) -> OtterMatrices:
     G55 = p.rho * p.g * nabla * GM_L
     G_cf = torch.diag(torch.tensor([0.0, 0.0, G33, G44, G55, 0.0], dtype=_F64))
     H_lcf = Hmtrx(torch.tensor([p.lcf, 0.0, 0.0], dtype=_F64))
-    G = H_lcf.T @ G_cf @ H_lcf
+    return _Hydrostatics(nabla, draft, GM_T, GM_L, (G33, G44, G55), H_lcf.T @ G_cf @ H_lcf)
 
-    # Linear damping (Fossen 2021, Ch. 6): surge from full thrust at u_max, sway/yaw from time
-    # constants, heave/roll/pitch from relative damping ratios of the natural modes.
-    for name, value in (("heave", G33), ("roll", G44), ("pitch", G55)):
+
+def _linear_damping(
+    p: OtterParameters, M: Tensor, stiffness: tuple[float, float, float]
+) -> tuple[Tensor, tuple[float, float, float]]:
+    """D (Fossen 2021, Ch. 6): surge from full thrust at u_max, sway/yaw from time constants,
+    heave/roll/pitch from relative damping ratios of the natural modes (ω3, ω4, ω5)."""
+    for name, value in zip(("heave", "roll", "pitch"), stiffness, strict=True):
         if value <= 0.0:
             raise ValueError(f"non-positive hydrostatic stiffness in {name}: {value:.6g}")
+    G33, G44, G55 = stiffness
     w3 = math.sqrt(G33 / float(M[2, 2]))
     w4 = math.sqrt(G44 / float(M[3, 3]))
     w5 = math.sqrt(G55 / float(M[4, 4]))
@@ -218,32 +245,38 @@ def otter_matrices(p: OtterParameters) -> OtterMatrices:
     Kp = -2.0 * p.damping_ratio_roll * w4 * float(M[3, 3])
     Mq = -2.0 * p.damping_ratio_pitch * w5 * float(M[4, 4])
     Nr = -float(M[5, 5]) / p.time_constant_yaw
-    D = -torch.diag(torch.tensor([Xu, Yv, Zw, Kp, Mq, Nr], dtype=_F64))
+    return -torch.diag(torch.tensor([Xu, Yv, Zw, Kp, Mq, Nr], dtype=_F64)), (w3, w4, w5)
 
+
+def otter_matrices(p: OtterParameters) -> OtterMatrices:
+    """Derive M, D, G, the inertia dyadic and the cross-flow constants from ``p`` (float64)."""
+    body = _rigid_body(p)
+    MA = _added_mass(p, body.Ig)
+    M = body.MRB + MA
+    hydro = _hydrostatics(p, body.m_total, body.r_g)
+    D, natural = _linear_damping(p, M, hydro.stiffness)
     # Cross-flow drag strips over the pontoon length (Fossen 2021, Ch. 6).
     n = p.crossflow_strips
-    dx = L / (n - 1)
-    crossflow_x = -L / 2.0 + dx * torch.arange(n, dtype=_F64)
-
+    dx = p.length / (n - 1)
     return OtterMatrices(
-        m_total=m_total,
-        r_g=r_g,
-        r_payload=rp,
-        Ig=Ig,
-        H_rg=H_rg,
-        MRB=MRB,
+        m_total=body.m_total,
+        r_g=body.r_g,
+        r_payload=body.r_payload,
+        Ig=body.Ig,
+        H_rg=body.H_rg,
+        MRB=body.MRB,
         MA=MA,
         M=M,
-        M_inv=M_inv,
+        M_inv=torch.linalg.inv(M),
         D=D,
-        G=G,
-        nabla=nabla,
-        draft=draft,
-        GM_T=GM_T,
-        GM_L=GM_L,
-        natural_frequencies=(w3, w4, w5),
-        Cd_2D=hoerner_cd(Bp, draft),
-        crossflow_x=crossflow_x,
+        G=hydro.G,
+        nabla=hydro.nabla,
+        draft=hydro.draft,
+        GM_T=hydro.GM_T,
+        GM_L=hydro.GM_L,
+        natural_frequencies=natural,
+        Cd_2D=hoerner_cd(p.pontoon_beam, hydro.draft),
+        crossflow_x=-p.length / 2.0 + dx * torch.arange(n, dtype=_F64),
         crossflow_dx=dx,
-        payload_weight=mp * p.g,
+        payload_weight=p.m_payload * p.g,
     )
