@@ -215,7 +215,7 @@ def test_wheel_install_and_console_scripts(tmp_path: Path) -> None:
     assert "file_bend" in (_run_dir(bend.stdout + bend.stderr) / "metrics.json").read_text()
 
     # the packaged Imazu cases (package data, no benchmarks/ here), on the unicycle
-    imazu = ["scenario.cases=[imazu01]", "vehicle=unicycle", "saturation=tanh"]
+    imazu = ["scenario.cases=[imazu01]", "vehicle=unicycle", "saturation=tanh", "checkpoint=null"]
     run = _run([str(bin_ / "safeguard-evaluate"), "scenario=imazu", *imazu, *SMALL], work, env)
     assert "imazu" in (_run_dir(run.stdout + run.stderr) / "metrics.json").read_text()
     # every packaged scenario kind composes and builds from the installed package
