@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from collections import Counter
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -15,6 +16,7 @@ from safeguard_nn.config import otter as config_otter
 from safeguard_nn.config.build import build_setup, otter_parts
 from safeguard_nn.config.schedule import scenario_schedule
 from safeguard_nn.evaluation.evaluator import build_variant
+from safeguard_nn.training.trainer import train
 from safeguard_nn.vehicles.otter.autopilot import CourseAutopilot
 from safeguard_nn.vehicles.otter.model import Otter
 from safeguard_nn.vehicles.otter.propellers import Propellers
@@ -72,3 +74,11 @@ def test_the_evaluation_and_the_mixed_schedule_share_one_otter(built: Counter[st
     assert schedule is not None and built["Otter"] == 2
     schedule.draw(0), schedule.draw(1)
     assert built["Otter"] == 2  # every draw reuses the schedule's Otter
+
+
+def test_a_mixed_training_run_builds_one_otter(built: Counter[str], tmp_path: Path) -> None:
+    """The setup and every redrawn set of a run share the run's Otter (two iterations: one
+    redraw after the first)."""
+    mix = ["scenario=mixed_train", "scenario.count=2", "optim.max_iterations=2"]
+    train(compose_config("train", [*SHRINK, *mix, "logger=none"]), tmp_path)
+    assert built["Otter"] == 1 and built["CourseAutopilot"] == 1

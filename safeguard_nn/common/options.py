@@ -32,10 +32,14 @@ __all__ = ["option", "options_help", "parse_options", "required"]
 T = TypeVar("T")
 
 
+def _metadata(help: str, choices: Sequence[str] | None) -> dict[str, Any]:
+    return {"help": help, "choices": tuple(choices) if choices else None}
+
+
 def option(default: Any, help: str, choices: Sequence[str] | None = None) -> Any:
     """A dataclass field with ``default`` (a list default is copied per instance), its help and,
     for a string (or a list of strings), the values it may take."""
-    meta = {"help": help, "choices": tuple(choices) if choices else None}
+    meta = _metadata(help, choices)
     if isinstance(default, list):
         return dataclasses.field(default_factory=lambda: list(default), metadata=meta)
     return dataclasses.field(default=default, metadata=meta)
@@ -43,9 +47,7 @@ def option(default: Any, help: str, choices: Sequence[str] | None = None) -> Any
 
 def required(help: str, choices: Sequence[str] | None = None) -> Any:
     """A dataclass field without a default: the command line must give it."""
-    return dataclasses.field(
-        metadata={"help": help, "choices": tuple(choices) if choices else None}
-    )
+    return dataclasses.field(metadata=_metadata(help, choices))
 
 
 def _type_name(tp: Any) -> str:

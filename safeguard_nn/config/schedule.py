@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 from safeguard_nn.config.build import (
     PAPER_SET_SIZE,
+    OtterParts,
     mixed_training_set,
     otter_initial_state,
     otter_parts,
@@ -36,12 +37,13 @@ class ScenarioSchedule:
     fixed: int
 
 
-def scenario_schedule(cfg: RunConfig) -> ScenarioSchedule | None:
+def scenario_schedule(cfg: RunConfig, parts: OtterParts | None = None) -> ScenarioSchedule | None:
     """The schedule of a redrawn training set (``scenario=mixed_train``), else None (the set of
-    :func:`build_scenarios` every iteration)."""
+    :func:`build_scenarios` every iteration); every draw takes its speed maps from ``parts``
+    (the run's Otter; built from ``cfg`` when None)."""
     if cfg.scenario.name != "mixed_train":
         return None
-    parts = otter_parts(cfg)  # the speed maps of every draw
+    parts = parts or otter_parts(cfg)
     return ScenarioSchedule(
         lambda iteration: mixed_training_set(cfg, iteration, parts), PAPER_SET_SIZE
     )

@@ -18,6 +18,7 @@ from typing import Any
 import torch
 
 from safeguard_nn.config.build import (
+    OtterParts,
     build_loss_weights,
     build_scenarios,
     build_setup,
@@ -84,19 +85,18 @@ def learning_rates(cfg: TrainConfig) -> list[float]:
     return lrs
 
 
-def _sharded_setup(cfg: TrainConfig, world: World) -> tuple[Any, range, int]:
+def _sharded_setup(cfg: TrainConfig, world: World, otter: OtterParts) -> tuple[Any, range, int]:
     """The setup of this rank's share of the scenarios, the share, and the batch size."""
     if not world.distributed:
-        setup = build_setup(cfg)
+        setup = build_setup(cfg, parts=otter)
         return setup, range(len(setup.scenarios)), len(setup.scenarios)
-    parts = otter_parts(cfg)
-    full = build_scenarios(cfg, parts)
+    full = build_scenarios(cfg, otter)
     share = world.share(len(full))
     if not len(share):
         raise ConfigError(
             f"{world.size} processes for {len(full)} scenarios: every rank needs one at least"
         )
-    return build_setup(cfg, scenarios=full.subset(list(share)), parts=parts), share, len(full)
+    return build_setup(cfg, scenarios=full.subset(list(share)), parts=otter), share, len(full)
 
 
 def train(cfg: TrainConfig, run_dir: str | Path) -> TrainResult:
@@ -142,11 +142,13 @@ def _train(
     lrs: list[float],
     weights: Any,
 ) -> TrainResult:
-    setup, share, batch = _sharded_setup(cfg, world)
+    otter = otter_parts(cfg)  # one Otter for the run: the setup and every redrawn set
+    setup, share, batch = _sharded_setup(cfg, world, otter)
     if world.distributed:
         log.info("%s (this is rank %d)", world.describe(batch), world.rank)
     randomised = randomisation(cfg)  # scenario.randomise_current: new currents every iteration
-    schedule = scenario_schedule(cfg)  # scenario=mixed_train: new random encounters every iteration
+    # scenario=mixed_train: new random encounters every iteration
+    schedule = scenario_schedule(cfg, otter)
     sat = setup.saturation
     assert isinstance(sat, NeuralSaturation)
     optimizer = torch.optim.Adam(sat.parameters(), lr=lrs[0] if lrs else 1e-3)
