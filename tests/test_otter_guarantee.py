@@ -1,12 +1,13 @@
-"""The Otter safeguard keeps freshly initialised networks out of every obstacle (issue 17).
+"""The Otter safeguard keeps freshly initialised networks out of every obstacle (issues 17, 30).
 
-Proposition 1 of docs/otter_safety.md: with σ = sin ē on the true boundary (for any weights),
-the side from the vessel's course and a_φ ≥ T_a·U, no obstacle is entered while the course error
-on the boundary stays below ē. The test runs the default configuration (``safeguard=otter``) on
-random encounters with 1–3 obstacles, currents up to 0.5 m/s and every boundary at least 30 m
-from the start, keeps those the avoidability oracle calls avoidable (an independent check: full
-turns within the yaw-moment limit), and asserts no entry for three fresh networks. The paper's
-law on the same encounters does enter, so the test can fail. The default suite runs 150
+Proposition 1 of docs/otter_safety.md: with σ = sin ē on the true boundary (for any weights), the
+side from the vessel's course and a_φ ≥ T_a·max(Ḃ, 0) (the approach floor, the default since issue
+30), no obstacle is entered while the course error on the boundary stays below ē. The test runs the
+default configuration (``safeguard=otter``) on random encounters with 1–3 obstacles, currents up to
+0.5 m/s and every boundary at least 30 m from the start, keeps those the avoidability oracle calls
+avoidable (an independent check: full turns within the yaw-moment limit), and asserts no entry for
+three fresh networks, one of them with its weights ×10 (the slow tier adds one ×30). The paper's law
+on the same encounters does enter, so the test can fail. The default suite runs 150
 avoidable encounters (drawn 160); the slow tier the full 500 (drawn 520).
 """
 
@@ -68,13 +69,27 @@ def encounters(request: pytest.FixtureRequest) -> ScenarioSet:
     return sc.subset(keep[:size])
 
 
-@pytest.mark.parametrize("seed", [101, 102, 103])
+@pytest.mark.parametrize(
+    ("seed", "scale"),
+    [
+        (101, 1.0),
+        (102, 1.0),
+        pytest.param(103, 10.0, id="103-weights-x10"),
+        pytest.param(104, 30.0, id="104-weights-x30", marks=pytest.mark.slow),
+    ],
+)
 def test_fresh_networks_never_enter_with_the_otter_safeguard(
-    encounters: ScenarioSet, seed: int
+    encounters: ScenarioSet, seed: int, scale: float
 ) -> None:
+    """Fresh networks, and fresh networks whose weights are scaled up (their a_φ then jumps
+    between its floor and a_max across the state space), under the default safeguard."""
     cfg = _config(f"saturation.seed={seed}")
     assert cfg.guidance.side == "course" and cfg.guidance.tracking_error_deg > 0
+    assert cfg.saturation.floor == "approach"
     sat = build_saturation(cfg)
+    with torch.no_grad():
+        for p in sat.parameters():
+            p.mul_(scale)
     r = simulate_clearance(cfg, encounters, sat, chunk=len(encounters))
     worst = int(np.argmin(r.min_clearance_m))
     assert r.entries == 0, (

@@ -313,7 +313,7 @@ def test_optuna_experiment_composes_with_the_default_loss_as_reference() -> None
     callback = instantiate(cfg.hydra.callbacks.job_return)
     assert isinstance(callback, ReferenceObjective)
     assert callback.checkpoint == "best.ckpt"
-    # the reference weights are conf/loss/default.yaml's (and the schema's defaults)
+    # the reference weights are conf/loss/paper.yaml's (and the schema's defaults)
     assert asdict(callback.weights) == asdict(compose_config("train").loss)
     assert asdict(callback.weights) == asdict(LossConfig())
     # any launcher: the experiment sets nothing launcher-specific

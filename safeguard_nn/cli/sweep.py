@@ -160,7 +160,7 @@ class ReferenceObjective(ReturnRecorder):
     ``hydra.callbacks.job_return`` (conf/experiment/sweep_loss_weights_optuna.yaml), replaces the
     value the job returns to the sweeper, after the training and in the job's own process, by
     𝓛 of the checkpoint's weights with the weights ``loss`` (missing keys: the defaults of
-    ``conf/loss/default.yaml``), simulated with the job's own scenario set and ``sim`` settings
+    ``conf/loss/paper.yaml``), simulated with the job's own scenario set and ``sim`` settings
     (keep those fixed across the sweep). The scenario set is the one the config builds: the
     training set itself for fixed sets; for ``scenario=mixed_train`` and
     ``scenario.randomise_current`` the set without the per-iteration redraws.
@@ -175,7 +175,10 @@ class ReferenceObjective(ReturnRecorder):
         self, loss: Mapping[str, Any] | None = None, checkpoint: str = "best.ckpt"
     ) -> None:
         fields = {**asdict(LossConfig()), **dict(loss or {})}
-        self.weights = LossWeights(**fields)  # ValueError for a bad weight, before any job
+        paper = ("c1", "c2", "c3", "turn_rate_unit", "c_entry")  # the reference is (25)-(28)
+        self.weights = LossWeights(
+            **{k: fields[k] for k in paper}
+        )  # ValueError for a bad weight, before any job
         self.checkpoint = str(checkpoint)
 
     def on_job_end(self, config: DictConfig, job_return: JobReturn, **kwargs: Any) -> None:

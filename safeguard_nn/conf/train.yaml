@@ -6,7 +6,7 @@ defaults:
   - saturation: neural
   - guidance: default
   - solver: rk4
-  - loss: default
+  - loss: encounter
   - optim: paper
   - logger: tensorboard
   - safeguard: ${vehicle}  # otter: docs/otter_safety.md; unicycle (or safeguard=paper): eq. (14)

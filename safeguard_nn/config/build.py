@@ -36,6 +36,7 @@ from safeguard_nn.errors import ConfigError
 from safeguard_nn.guidance.law import GuidanceParameters
 from safeguard_nn.saturation.laws import NeuralSaturation, Saturation, TanhSaturation
 from safeguard_nn.scenarios.sets import ScenarioSet
+from safeguard_nn.scoring.encounter import EncounterWeights
 from safeguard_nn.scoring.loss import LossWeights
 from safeguard_nn.sim.setup import SimulationSetup, fused_engine, on_step_grid
 from safeguard_nn.vehicles.unicycle import UnicycleClosedLoop
@@ -99,6 +100,9 @@ def build_saturation(cfg: RunConfig, parts: OtterParts | None = None) -> Saturat
                 seed=int(sat.seed),
                 a_min_time_s=a_min_time(cfg, parts),
                 inputs=str(sat.inputs),
+                floor=str(sat.floor),
+                output=str(sat.output),
+                init_a_m=float(sat.init_a_m),
             ).to(dtype_of(cfg))
     except ValueError as err:
         raise ConfigError(str(err)) from err
@@ -130,7 +134,7 @@ def a_min_time(cfg: RunConfig, parts: OtterParts | None = None) -> float:
 
 def tanh_saturation(cfg: RunConfig, a: float, parts: OtterParts | None = None) -> TanhSaturation:
     """tanh(B/a) under the configured safeguard (its speed floor :func:`a_min_time`)."""
-    return TanhSaturation(a, a_min_time(cfg, parts))
+    return TanhSaturation(a, a_min_time(cfg, parts), str(cfg.saturation.floor))
 
 
 def build_guidance(cfg: RunConfig) -> GuidanceParameters:
@@ -244,14 +248,31 @@ def _compiled(system: nn.Module) -> Callable[[Tensor, Tensor], Tensor]:
 
 
 def build_loss_weights(cfg: RunConfig) -> LossWeights:
-    """The loss weights of the ``loss`` group."""
+    """The loss weights of the ``loss`` group (with ``loss.kind=encounter`` the objective's
+    weights in :attr:`LossWeights.objective`)."""
     try:
+        loss = cfg.loss
+        objective = None
+        if str(loss.kind) == "encounter":
+            objective = EncounterWeights(
+                float(loss.w_xt),
+                float(loss.w_turn),
+                float(loss.w_cpa),
+                float(loss.d_cpa_m),
+                float(loss.w_apparent),
+                float(loss.apparent_deg),
+                float(loss.apparent_range_m),
+                float(loss.c_entry),
+            )
+        elif str(loss.kind) != "paper":
+            raise ConfigError(f"loss.kind must be paper or encounter, got {loss.kind!r}")
         return LossWeights(
-            float(cfg.loss.c1),
-            float(cfg.loss.c2),
-            float(cfg.loss.c3),
-            str(cfg.loss.turn_rate_unit),
-            float(cfg.loss.c_entry),
+            float(loss.c1),
+            float(loss.c2),
+            float(loss.c3),
+            str(loss.turn_rate_unit),
+            float(loss.c_entry),
+            objective,
         )
     except ValueError as err:
         raise ConfigError(str(err)) from err

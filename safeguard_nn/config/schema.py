@@ -154,6 +154,12 @@ class SaturationConfig:
     # neural: paper (B, z_o body, nu1, nu2: 5 inputs) | moving (+ the obstacle's relative
     # velocity in the frame of z_o: 7 inputs), docs/moving_obstacles.md
     inputs: str = "paper"
+    # the slope floor a_lo(y): speed (T_a·U, issue 17) | approach (T_a·max(Bdot, 0), at least
+    # 0.3 m), docs/otter_safety.md
+    floor: str = "speed"
+    # neural: algebraic (gradient decays only algebraically) | logistic (the paper's, clamped)
+    output: str = "logistic"
+    init_a_m: float = 2.0  # neural, algebraic: about a_phi - a_lo of a fresh network [m]
 
 
 @dataclass
@@ -187,13 +193,23 @@ class SimConfig:
 
 @dataclass
 class LossConfig:
-    """Loss (25)–(27) weights; ``turn_rate_unit`` is the unit of ω in (27)."""
+    """Loss (25)–(27) weights; ``turn_rate_unit`` is the unit of ω in (27). ``kind``: what
+    training minimises, ``paper`` (25)–(28) or ``encounter`` (safeguard_nn.scoring.encounter,
+    whose weights follow; c1–c3 then only score the paper's loss beside it)."""
 
+    kind: str = "paper"  # paper | encounter
     c1: float = 1.0
     c2: float = 0.3046
     c3: float = 10.0
     turn_rate_unit: str = "deg_s"  # rad_s | deg_s
     c_entry: float = 10000.0  # squared penetration depth into obstacles [1/m²]; 0 = paper
+    w_xt: float = 1.0  # encounter: integral of cross-track² [1/(m² s)]
+    w_turn: float = 0.1  # encounter: integral of turn rate² (deg/s) [1/((deg/s)² s)]
+    w_cpa: float = 100.0  # encounter: squared shortfall of the CPA below d_cpa_m [1/m²]
+    d_cpa_m: float = 2.0  # encounter: passing distance [m] (one Otter hull length)
+    w_apparent: float = 1.0  # encounter: squared shortfall of the course change [1/deg²]
+    apparent_deg: float = 20.0  # encounter: smallest readily apparent course change [deg]
+    apparent_range_m: float = 10.0  # encounter: clearance within which it is measured [m]
 
 
 @dataclass

@@ -41,7 +41,7 @@ from safeguard_nn.config.schema import (
 from safeguard_nn.errors import CheckpointError, ConfigError
 from safeguard_nn.guidance.law import SIDES
 from safeguard_nn.saturation.checkpoint import resolve_checkpoint
-from safeguard_nn.saturation.laws import INPUTS, NeuralSaturation
+from safeguard_nn.saturation.laws import FLOORS, INPUTS, OUTPUTS, NeuralSaturation
 from safeguard_nn.scenarios.random import MovingDraw
 from safeguard_nn.vehicles.otter.actuators import ACTUATORS
 from safeguard_nn.vehicles.otter.allocation import ALLOCATIONS
@@ -155,6 +155,8 @@ def _guidance(g: GuidanceConfig) -> None:
 def _saturation(s: SaturationConfig) -> None:
     _choice(s.kind, "saturation.kind", SATURATIONS)
     _choice(s.inputs, "saturation.inputs", tuple(INPUTS))
+    _choice(s.floor, "saturation.floor", FLOORS)
+    _choice(s.output, "saturation.output", OUTPUTS)
     _positive(s.a, "saturation.a")
     _positive(s.a_max, "saturation.a_max")
     if s.a_min_time_s is not None:
@@ -287,7 +289,10 @@ def _vehicle(v: VehicleConfig) -> None:
 
 
 def _loss(loss: LossConfig) -> None:
-    for weight in ("c1", "c2", "c3", "c_entry"):
+    _choice(loss.kind, "loss.kind", ("paper", "encounter"))
+    for weight in ("c1", "c2", "c3", "c_entry", "w_xt", "w_turn", "w_cpa", "d_cpa_m"):
+        _non_negative(getattr(loss, weight), f"loss.{weight}")
+    for weight in ("w_apparent", "apparent_deg", "apparent_range_m"):
         _non_negative(getattr(loss, weight), f"loss.{weight}")
     _choice(loss.turn_rate_unit, "loss.turn_rate_unit", TURN_RATE_UNITS)
 

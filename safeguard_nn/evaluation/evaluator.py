@@ -134,8 +134,9 @@ def trajectory_arrays(traj: Trajectory, scenarios: ScenarioSet, vehicle: str) ->
     """The arrays of ``trajectories.npz``: scenario-first (S, N, ...), float64, SI, radians.
 
     Keys: ``t`` (N,) s; ``p`` (S, N, 2) NED m; ``p_ref`` (S, N, 2) the path point p_r(θ) m;
-    ``theta`` (S, N) m; ``heading``, ``course`` (S, N) rad; ``course_cmd`` (S, N, 2) the
-    safeguarded course command as unit vectors (NED); ``nominal`` (S, N) bool (membership of
+    ``path_course`` (S, N) rad, the path's direction there; ``theta`` (S, N) m; ``heading``,
+    ``course`` (S, N) rad; ``course_cmd`` (S, N, 2) the safeguarded course command as unit vectors
+    (NED); ``nominal`` (S, N) bool (membership of
     𝒩); ``B`` (S, N) m (guidance radius); ``sigma`` (S, N); ``eps`` (S, N, 2) m
     (along-track, cross-track); ``turn_rate`` (S, N) rad/s; ``speed`` (S, N) m/s; ``u``
     (S, N, 2) the inputs — Otter: (u₁ N, u₆ N·m); unicycle: (speed over ground m/s, course rate
@@ -154,12 +155,13 @@ def trajectory_arrays(traj: Trajectory, scenarios: ScenarioSet, vehicle: str) ->
         u = traj.inputs
     else:  # the unicycle's inputs: its speed and its course rate
         u = torch.stack((traj.speed, traj.turn_rate), dim=-1)
-    p_ref, _ = scenarios.path.to(traj.theta.dtype).evaluate(traj.theta.detach())
+    p_ref, tangent = scenarios.path.to(traj.theta.dtype).evaluate(traj.theta.detach())
     sc = scenarios.to(torch.float64)
     arrays = {
         "t": traj.t.detach().to(torch.float64).cpu().numpy(),
         "p": _sf(traj.p),
         "p_ref": _sf(p_ref),
+        "path_course": _sf(torch.atan2(tangent[..., 1], tangent[..., 0])),
         "theta": _sf(traj.theta),
         "heading": _sf(traj.heading),
         "course": _sf(traj.course),

@@ -8,11 +8,12 @@ Command line (``key=value`` arguments)::
 Keys: ``format`` (``onnx`` | ``torchscript``, default ``torchscript``), ``out`` (default
 ``guidance.onnx`` / ``guidance.pt``), ``checkpoint`` (a trained σ_φ; default the shipped
 ``pretrained/otter.ckpt`` unless ``saturation=tanh``), ``saturation`` (``neural`` with a
-checkpoint, or ``tanh`` with ``a`` [m] and ``a_min_time_s`` [s], default 0), ``lookahead_m``,
+checkpoint, or ``tanh`` with ``a`` [m], ``a_min_time_s`` [s], default 0, and ``floor``,
+``approach`` (default) or ``speed``), ``lookahead_m``,
 ``mu``, ``safety_margin_m``, ``side_tolerance``, ``side`` (``nominal`` | ``course``) and
 ``tracking_error_deg`` (default: the checkpoint's ``guidance`` config, else the library
 defaults; the Otter safeguard of a checkpoint trained with ``safeguard=otter`` is exported with
-it, and its speed floor travels in the network's ``saturation`` spec), and ``moving``
+it, and its floor (speed or approach) travels in the network's ``saturation`` spec), and ``moving``
 (``true`` | ``false``; default ``true`` exactly for a network with ``saturation.inputs=moving``):
 the moving-obstacle law with an eighth input ``obstacle_velocity`` (B, K, 2) [m/s], the discs
 being those at the current time (docs/moving_obstacles.md). ``side=colreg`` exports the
@@ -77,6 +78,7 @@ _KEYS = (
     "side",
     "tracking_error_deg",
     "a_min_time_s",
+    "floor",
     "moving",
 )
 
@@ -286,10 +288,16 @@ def run(argv: Sequence[str]) -> Path:
             raise ExportError("saturation=tanh needs a=A, the slope parameter [m]")
         try:
             floor = _number(opts, "a_min_time_s", 0.0)
-            sat = TanhSaturation(_number(opts, "a", 0.0), floor)
+            floor_kind = str(opts.get("floor", "approach"))
+            sat = TanhSaturation(_number(opts, "a", 0.0), floor, floor_kind)
         except ValueError as err:
             raise ExportError(str(err)) from err
-        meta["saturation"] = {"kind": "tanh", "a": float(opts["a"]), "a_min_time_s": floor}
+        meta["saturation"] = {
+            "kind": "tanh",
+            "a": float(opts["a"]),
+            "a_min_time_s": floor,
+            "floor": floor_kind,
+        }
     else:
         raise ExportError(f"saturation must be neural or tanh, got {kind!r}")
     out = opts.get("out") or ("guidance.onnx" if fmt == "onnx" else "guidance.pt")

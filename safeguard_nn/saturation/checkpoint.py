@@ -129,6 +129,9 @@ def saturation_spec(sat: NeuralSaturation) -> dict[str, Any]:
         "hidden": list(sat.hidden),
         "activations": list(sat.activations),
         "inputs": sat.inputs,
+        "floor": sat.floor,
+        "output": sat.output,
+        "init_a_m": sat.init_a_m,
     }
 
 
@@ -165,6 +168,9 @@ def load_saturation(
         activations=tuple(spec["activations"]),
         a_min_time_s=float(spec.get("a_min_time_s", 0.0)),  # older checkpoints: the paper's 0
         inputs=inputs,
+        floor=str(spec.get("floor", "speed")),  # checkpoints before issue 30: speed, logistic
+        output=str(spec.get("output", "logistic")),
+        init_a_m=float(spec.get("init_a_m", 2.0)),
     ).to(torch.float64)
     try:
         sat.load_state_dict(state["model"])

@@ -15,13 +15,18 @@ import torch
 from torch import Tensor, nn
 
 __all__ = [
+    "A_FLOOR_MIN_M",
     "A_LO_CAP",
+    "FLOORS",
+    "OUTPUTS",
     "LogCosh",
     "NeuralSaturation",
     "Saturation",
     "Swish",
     "TanhSaturation",
+    "approach_speed",
     "log_cosh",
+    "slope_floor",
 ]
 
 
@@ -66,33 +71,37 @@ class Saturation(nn.Module):
 class TanhSaturation(Saturation):
     """σ(B) = tanh(B / a), eq. (20), with slope parameter a > 0 [m].
 
-    With ``a_min_time_s`` = T_a > 0 the slope parameter is max(a, T_a·U), U = |(ν₁, ν₂)| from y:
-    the same speed-proportional floor as :class:`NeuralSaturation` (the Otter's safeguard,
-    docs/otter_safety.md); T_a = 0 is eq. (20).
+    With ``a_min_time_s`` = T_a > 0 the slope parameter is max(a, a_lo(y)), the same
+    state-dependent floor as :class:`NeuralSaturation` (:func:`slope_floor`: ``floor="speed"``
+    T_a·U, ``floor="approach"`` T_a·max(Ḃ, 0) with Ḃ the approach speed; the Otter's
+    safeguards, docs/otter_safety.md); T_a = 0 is eq. (20).
     """
 
     a: Tensor
 
-    def __init__(self, a: float = 3.0, a_min_time_s: float = 0.0) -> None:
+    def __init__(self, a: float = 3.0, a_min_time_s: float = 0.0, floor: str = "speed") -> None:
         super().__init__()
         if not math.isfinite(a) or a <= 0:
             raise ValueError(f"saturation.a must be positive and finite, got {a}")
-        if not (math.isfinite(a_min_time_s) and a_min_time_s >= 0.0):
-            raise ValueError(f"saturation.a_min_time_s must be >= 0, got {a_min_time_s}")
+        _check_floor(a_min_time_s, floor)
         self.register_buffer("a", torch.tensor(float(a), dtype=torch.float64))
         self.a_min_time_s = float(a_min_time_s)
+        self.floor = floor
 
     def forward(self, B: Tensor, y: Tensor | None = None, offset: float = 0.0) -> Tensor:
         a = self.a.to(B.dtype)
         if self.a_min_time_s:
             if y is None:
-                raise ValueError("a speed floor (a_min_time_s > 0) needs the extra input y")
-            a = torch.maximum(a, self.a_min_time_s * _speed(y).to(B.dtype))
+                raise ValueError("a slope floor (a_min_time_s > 0) needs the extra input y")
+            lo = slope_floor(y, self.a_min_time_s, self.floor, math.inf)
+            a = torch.maximum(a, lo.to(B.dtype))
         x = B / a
         return torch.tanh(x + offset if offset else x)
 
     def extra_repr(self) -> str:
-        floor = f", a_min_time_s={self.a_min_time_s:g}" if self.a_min_time_s else ""
+        floor = ""
+        if self.a_min_time_s:
+            floor = f", a_min_time_s={self.a_min_time_s:g}, floor={self.floor}"
         return f"a={float(self.a):g}{floor}"
 
 
@@ -101,37 +110,104 @@ def _speed(y: Tensor) -> Tensor:
     return torch.linalg.vector_norm(y[..., 2:4], dim=-1)
 
 
+def approach_speed(y: Tensor) -> Tensor:
+    """Ḃ = −z_oᵀṗ [m/s] from y, shape (...): how fast the vessel closes on the obstacle.
+
+    y = (z_o in the body frame (2), ν₁, ν₂, ...) gives z_oᵀṗ = z_o,bodyᵀ(ν₁, ν₂) (ν is the
+    velocity over ground in the body frame). With the moving-obstacle inputs (``inputs="moving"``,
+    y[4] = z_oᵀ(w − ṗ)) it is the relative approach speed −z_oᵀ(ṗ − w) = y[4].
+    """
+    if y.shape[-1] > 4:
+        return y[..., 4]
+    return -(y[..., 0] * y[..., 2] + y[..., 1] * y[..., 3])
+
+
+#: Choices of the slope floor a_lo(y) (:func:`slope_floor`).
+FLOORS = ("speed", "approach")
+
+#: Smallest slope floor [m] of ``floor="approach"`` (where the vessel does not approach).
+A_FLOOR_MIN_M = 0.3
+
+
+def slope_floor(y: Tensor, a_min_time_s: float, floor: str, cap: float) -> Tensor:
+    """The floor a_lo(y) [m] of the slope parameter, shape (...).
+
+    ``"speed"`` (the issue-17 Otter safeguard): a_lo = T_a·U, the worst case Ḃ = U.
+    ``"approach"``: a_lo = max(T_a·max(Ḃ, 0), :data:`A_FLOOR_MIN_M`), Ḃ from
+    :func:`approach_speed`. σ = tanh(B/a + c) turns the course command at
+    √(1 − σ²)·Ḃ/a ≤ max(Ḃ, 0)/a (docs/otter_safety.md), so either floor bounds that rate by
+    1/T_a; the approach floor does it at the actual Ḃ, so that σ may be steep where the vessel
+    passes tangentially or moves away. Both are capped at ``cap``.
+    """
+    if floor == "speed":
+        lo = a_min_time_s * _speed(y)
+    else:
+        lo = torch.clamp(a_min_time_s * approach_speed(y), min=A_FLOOR_MIN_M)
+    return torch.clamp(lo, max=cap)
+
+
+def _check_floor(a_min_time_s: float, floor: str) -> None:
+    if not (math.isfinite(a_min_time_s) and a_min_time_s >= 0.0):
+        raise ValueError(f"saturation.a_min_time_s must be >= 0, got {a_min_time_s}")
+    if floor not in FLOORS:
+        raise ValueError(f"saturation.floor must be one of {FLOORS}, got {floor!r}")
+
+
 _ACTIVATIONS: dict[str, type[nn.Module]] = {"swish": Swish, "logcosh": LogCosh}
 
 #: Largest speed-proportional floor of a_φ, as a fraction of a_max (:class:`NeuralSaturation`).
 A_LO_CAP = 0.9
 
 
+def _algebraic_step(o: Tensor) -> Tensor:
+    """g(o) = ½(1 + o/√(1 + o²)) ∈ (0, 1), evaluated without cancellation for o ≪ 0, where
+    1 + o/r = 1/(r(r − o)), r = √(1 + o²)."""
+    r = torch.sqrt(1.0 + o * o)
+    return torch.where(o < 0, 0.5 / (r * (r - o)), 0.5 + 0.5 * o / r)
+
+
+#: Output maps of :class:`NeuralSaturation` from the last layer's value o to a_φ ∈ (a_lo, a_max).
+OUTPUTS = ("algebraic", "logistic")
+
+
 class NeuralSaturation(Saturation):
     """σ_φ(x, y) = tanh(x / a_φ(x, y)) with a neural a_φ ∈ (a_lo, a_max), eq. (21), §4.3.
 
     The default network is the paper's: inputs (x = B, y) ∈ ℝ⁵, hidden layers of widths 30, 30 and
-    10 with swish, swish and log(cosh) activations, and an output a_lo + (a_max − a_lo)·ς(·)
-    (scaled logistic). The floor a_lo = min(T_a·U, 0.9·a_max) grows with the speed
-    U = |(ν₁, ν₂)| (from y) at the rate ``a_min_time_s`` = T_a; the paper's network has T_a = 0,
-    a_lo = 0. Because a_φ > 0, σ_φ(x, y)·x > tanh(x / a_max)·x > 0 for x ≠ 0 (eq. 22) for *any*
-    weights; T_a > 0 also bounds the slope, 1/a_φ < 1/(T_a U), so the course command that σ_φ
-    turns changes at most at ≈ U/a_φ < 1/T_a [rad/s] (the Otter's safeguard,
-    docs/otter_safety.md).
+    10 with swish, swish and log(cosh) activations, then one linear output o mapped onto
+    (a_lo, a_max) by ``output``:
 
-    Numerics: ς's argument is floored at −30, so a_φ ≥ a_lo + (a_max − a_lo)·ς(−30) > 0 and
-    B / a_φ is finite: no 0/0 can occur at B = 0 even for extreme weights.
+    - ``"algebraic"``: a_φ = a_lo + R·g(o), g(o) = ½(1 + o/√(1 + o²)), R = a_max − a_lo. Its
+      gradient ∂a_φ/∂o = R/(2(1 + o²)^{3/2}) is positive for every o and decays only
+      algebraically below the floor (5·10⁻⁷·R at o = −100), so Adam, whose step does not depend
+      on the gradient's scale, still moves a network off its floor. (A softplus or logistic map
+      decays like e^o: at o = −50 the gradient, 2·10⁻²² R, is below Adam's ε and the network is
+      dead; measured in docs/otter_safety.md.) The output bias starts at g⁻¹(``init_a_m``/R₀),
+      R₀ = 0.9·a_max, and the output weights at a tenth of PyTorch's default, so a fresh network
+      starts about ``init_a_m`` above its floor, inside the range.
+    - ``"logistic"`` (the paper's, and the checkpoints of issue 17): a_lo + R·ς(max(o, −30));
+      its gradient is exactly 0 below o = −30 and ≈ e^o above, so a network driven there stays.
+
+    The floor a_lo(y) (:func:`slope_floor`, ``floor``, rate ``a_min_time_s`` = T_a) is capped at
+    0.9·a_max; T_a = 0 (the paper's network) gives a_lo = 0, where the logistic map's clamp
+    keeps a_φ > 0. Because a_φ > 0, σ_φ(x, y)·x > tanh(x / a_max)·x > 0 for x ≠ 0 (eq. 22) for
+    *any* weights; a_φ ≥ a_lo bounds the rate at which σ_φ turns the course command by 1/T_a
+    (the Otter's safeguards, docs/otter_safety.md).
 
     Args:
         a_max: upper bound of a_φ [m], > 0.
-        a_min_time_s: T_a ≥ 0 [s] of the speed-proportional floor a_lo = min(T_a·U, 0.9·a_max)
-            (0: the paper's network).
+        a_min_time_s: T_a ≥ 0 [s] of the floor (0: the paper's network).
         hidden: widths of the hidden layers.
         activations: activation names per hidden layer ("swish" or "logcosh").
         seed: if given, the weights are initialised from ``torch.Generator().manual_seed(seed)``
-            (PyTorch's default ``nn.Linear`` initialisation), independent of the global RNG.
+            (PyTorch's default ``nn.Linear`` initialisation, output layer as above),
+            independent of the global RNG.
         inputs: ``"paper"`` (x = B and y ∈ ℝ⁴, 5 inputs) or ``"moving"`` (y also holds the
             critical obstacle's relative velocity in the frame of z_o: 7 inputs).
+        floor: ``"speed"`` (a_lo = T_a·U) or ``"approach"`` (a_lo = T_a·max(Ḃ, 0), at least
+            :data:`A_FLOOR_MIN_M`), :func:`slope_floor`.
+        output: ``"algebraic"`` or ``"logistic"`` (above).
+        init_a_m: about a_φ − a_lo of a fresh ``algebraic`` network [m], in (0, 0.9·a_max).
     """
 
     def __init__(
@@ -142,6 +218,9 @@ class NeuralSaturation(Saturation):
         seed: int | None = None,
         a_min_time_s: float = 0.0,
         inputs: str = "paper",
+        floor: str = "speed",
+        output: str = "logistic",
+        init_a_m: float = 2.0,
     ) -> None:
         super().__init__()
         if inputs not in INPUTS:
@@ -150,8 +229,11 @@ class NeuralSaturation(Saturation):
         self.y_dim = INPUTS[inputs]
         if not math.isfinite(a_max) or a_max <= 0:
             raise ValueError(f"saturation.a_max must be positive and finite, got {a_max}")
-        if not (math.isfinite(a_min_time_s) and a_min_time_s >= 0.0):
-            raise ValueError(f"saturation.a_min_time_s must be >= 0, got {a_min_time_s}")
+        _check_floor(a_min_time_s, floor)
+        if output not in OUTPUTS:
+            raise ValueError(f"saturation.output must be one of {OUTPUTS}, got {output!r}")
+        if output == "algebraic" and not 0.0 < init_a_m < A_LO_CAP * a_max:
+            raise ValueError(f"saturation.init_a_m must be in (0, 0.9 a_max), got {init_a_m}")
         if len(hidden) != len(activations):
             raise ValueError(
                 f"saturation.hidden ({len(hidden)} layers) and saturation.activations "
@@ -162,6 +244,9 @@ class NeuralSaturation(Saturation):
             raise ValueError(f"unknown activation(s) {unknown}; choose from {sorted(_ACTIVATIONS)}")
         self.a_max = float(a_max)
         self.a_min_time_s = float(a_min_time_s)
+        self.floor = floor
+        self.output = output
+        self.init_a_m = float(init_a_m)
         self.hidden = tuple(int(h) for h in hidden)
         self.activations = tuple(activations)
         layers: list[nn.Module] = []
@@ -175,7 +260,8 @@ class NeuralSaturation(Saturation):
             self.reset_parameters(seed)
 
     def reset_parameters(self, seed: int) -> None:
-        """Re-initialise all weights reproducibly from ``seed`` (default ``nn.Linear`` scheme)."""
+        """Re-initialise all weights reproducibly from ``seed`` (default ``nn.Linear`` scheme;
+        with ``output="algebraic"`` the output layer starts as described in the class)."""
         gen = torch.Generator().manual_seed(int(seed))
         for m in self.net:
             if isinstance(m, nn.Linear):
@@ -183,6 +269,12 @@ class NeuralSaturation(Saturation):
                 with torch.no_grad():
                     m.weight.uniform_(-bound, bound, generator=gen)
                     m.bias.uniform_(-bound, bound, generator=gen)
+        last = self.net[-1]
+        if self.output == "algebraic" and isinstance(last, nn.Linear):
+            u = 2.0 * self.init_a_m / (A_LO_CAP * self.a_max) - 1.0  # g(o) = init/R₀
+            with torch.no_grad():
+                last.weight.mul_(0.1)
+                last.bias.fill_(u / math.sqrt(1.0 - u * u))
 
     def a_phi(self, B: Tensor, y: Tensor) -> Tensor:
         """The network a_φ(x = B, y) ∈ (a_lo, a_max) [m], shape (...)."""
@@ -190,12 +282,15 @@ class NeuralSaturation(Saturation):
         first = self.net[0]
         assert isinstance(first, nn.Linear)
         out = self.net(x.to(first.weight.dtype)).squeeze(-1).to(B.dtype)
-        scaled = torch.sigmoid(out.clamp(min=-30.0))
         if self.a_min_time_s:
-            speed = _speed(y).to(B.dtype)
-            lo = torch.clamp(self.a_min_time_s * speed, max=A_LO_CAP * self.a_max)
-            return lo + (self.a_max - lo) * scaled
-        return self.a_max * scaled
+            lo = slope_floor(y, self.a_min_time_s, self.floor, A_LO_CAP * self.a_max).to(B.dtype)
+        else:
+            lo = torch.zeros_like(out)
+        span = self.a_max - lo
+        if self.output == "algebraic":  # ≥ 1 mm where a_lo = 0
+            a = lo + span * _algebraic_step(out)
+            return a if self.a_min_time_s else a.clamp(min=1e-3)
+        return lo + span * torch.sigmoid(out.clamp(min=-30.0))
 
     def forward(self, B: Tensor, y: Tensor | None = None, offset: float = 0.0) -> Tensor:
         if y is None:
@@ -205,6 +300,7 @@ class NeuralSaturation(Saturation):
 
     def extra_repr(self) -> str:
         return (
-            f"a_max={self.a_max:g}, a_min_time_s={self.a_min_time_s:g}, hidden={self.hidden}, "
-            f"activations={self.activations}, inputs={self.inputs}"
+            f"a_max={self.a_max:g}, a_min_time_s={self.a_min_time_s:g}, floor={self.floor}, "
+            f"output={self.output}, hidden={self.hidden}, activations={self.activations}, "
+            f"inputs={self.inputs}"
         )

@@ -14,12 +14,14 @@ cutting into the obstacle. ``c_entry = 0`` gives the paper's loss exactly.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import torch
 from torch import Tensor
 
 from safeguard_nn.geometry.obstacles import clearance
+from safeguard_nn.geometry.plane import angle
+from safeguard_nn.scoring.encounter import EncounterBreakdown, EncounterWeights, encounter_objective
 from safeguard_nn.sim.setup import SimulationSetup
 from safeguard_nn.sim.solve import run_setup
 from safeguard_nn.vehicles.trajectory import Trajectory
@@ -39,6 +41,9 @@ class LossWeights:
         c3: turn-rate threshold of (27), in ``turn_rate_unit``.
         turn_rate_unit: "deg_s" or "rad_s": the unit in which ω is compared with c3.
         c_entry: weight of the squared penetration depth into obstacles [1/m²] (0: paper).
+        objective: the whole-encounter objective's weights, which :func:`evaluate_loss`
+            then minimises instead of (25)–(28) (``loss.kind=encounter``); None: the paper's
+            loss. :func:`closed_loop_loss` is always the paper's.
     """
 
     c1: float = 1.0
@@ -46,6 +51,7 @@ class LossWeights:
     c3: float = 100.0
     turn_rate_unit: str = "rad_s"
     c_entry: float = 0.0
+    objective: EncounterWeights | None = None
 
     def __post_init__(self) -> None:
         if self.turn_rate_unit not in _TURN_RATE_SCALE:
@@ -71,6 +77,9 @@ class LossBreakdown:
         per_scenario: L(x̄) of eq. (25) (+ the entry term) per scenario.
         penalised_fraction: fraction of all samples k ≥ 1 with an active turn-rate penalty.
         evasive_fraction: fraction of all samples k ≥ 1 outside 𝒩.
+        encounter: with :attr:`LossWeights.objective`, the whole-encounter objective, whose
+            ``total`` is then :attr:`total` (what training minimises); else None.
+        paper_total: the paper's loss (28) (the same as :attr:`total` without an objective).
     """
 
     total: Tensor
@@ -80,6 +89,8 @@ class LossBreakdown:
     per_scenario: Tensor
     penalised_fraction: Tensor
     evasive_fraction: Tensor
+    encounter: EncounterBreakdown | None = None
+    paper_total: Tensor | None = None
 
 
 def sample_terms(traj: Trajectory, weights: LossWeights) -> tuple[Tensor, Tensor, Tensor]:
@@ -121,19 +132,22 @@ def closed_loop_loss(
         entry = weights.c_entry * (depth * depth).sum(dim=0)
     per = cross + turn + entry
     n = max(evasive.numel(), 1)
+    total = per.sum()
     return LossBreakdown(
-        total=per.sum(),
+        total=total,
         cross_track=cross,
         turn_rate=turn,
         entry=entry,
         per_scenario=per,
         penalised_fraction=penalised.sum() / n,
         evasive_fraction=evasive.sum() / n,
+        paper_total=total,
     )
 
 
 def evaluate_loss(setup: SimulationSetup, weights: LossWeights) -> tuple[Trajectory, LossBreakdown]:
-    """Simulate and evaluate the loss (28) (with gradients if the saturation has parameters).
+    """Simulate and evaluate the loss (28) (with gradients if the saturation has parameters);
+    with :attr:`LossWeights.objective` the whole-encounter objective is the ``total``.
 
     The loss differentiates only ε, ω and p (and reads the membership of 𝒩), so the
     trajectory is assembled with ``constant_guidance=True``: with the fused integrator the
@@ -143,4 +157,19 @@ def evaluate_loss(setup: SimulationSetup, weights: LossWeights) -> tuple[Traject
     """
     traj = run_setup(setup, constant_guidance=True)
     sc = setup.scenarios
-    return traj, closed_loop_loss(traj, weights, sc.obstacles, sc.velocity_if_moving)
+    lb = closed_loop_loss(traj, weights, sc.obstacles, sc.velocity_if_moving)
+    if weights.objective is None:
+        return traj, lb
+    _, tangent = sc.path.to(traj.p.dtype).evaluate(traj.theta)
+    eb = encounter_objective(
+        traj.t,
+        traj.p,
+        traj.eps[..., 1],
+        traj.turn_rate,
+        traj.course,
+        angle(tangent),
+        sc.obstacles,
+        weights.objective,
+        sc.velocity_if_moving,
+    )
+    return traj, replace(lb, total=eb.total, encounter=eb, paper_total=lb.total)

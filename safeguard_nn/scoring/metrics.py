@@ -19,6 +19,10 @@ Definitions (t_k, k = 0 … N−1, evenly spaced by Δt = (t_{N−1} − t_0)/(N
   |ε₂| < 0.5 m (time since the start of the run, s). ``None`` if the vehicle never left 𝒩
   (nothing to return from) or never came back within the horizon (including the case that the
   last sample is outside 𝒩).
+- ``return_after_cpa_s``: from the trajectory alone (so that two safeguards compare): t_k of
+  the first sample after the closest approach (the sample of ``min_clearance_m``) from which
+  |ε₂| stays below 0.5 m to the end of the horizon; ``None`` if it never does.
+- ``extra_path_length_m``: ``path_length_m`` minus the path length covered, θ_{N−1} − θ_0.
 - ``max_abs_turn_rate_deg_s``: max over k of |ω| in °/s (Otter: yaw rate r; unicycle: the
   course rate by central differences).
 - ``path_length_m``: Σ_k |p_{k+1} − p_k|, the length of the sampled polyline.
@@ -33,6 +37,11 @@ Definitions (t_k, k = 0 … N−1, evenly spaced by Δt = (t_{N−1} − t_0)/(N
   applies).
 - ``loss``: the loss (25)–(27) per scenario (``total``, ``cross_track``, ``turn_rate``,
   ``entry``) by :func:`safeguard_nn.scoring.loss.closed_loop_loss` (samples k ≥ 1, as in eq. 25).
+- ``objective``: the whole-encounter objective per scenario (``total``, ``cross_track``,
+  ``turn_rate``, ``cpa``, ``apparent``, ``entry``) by
+  :func:`safeguard_nn.scoring.encounter.encounter_objective`, with the config's weights
+  (``loss.kind=encounter``) or else :class:`~safeguard_nn.scoring.encounter.EncounterWeights`'
+  defaults with the config's ``c_entry``.
 """
 
 from __future__ import annotations
@@ -47,16 +56,21 @@ from numpy.typing import NDArray
 
 from safeguard_nn.geometry.obstacles import clearance, entered
 from safeguard_nn.guidance.colreg import RULES, SITUATIONS, classify, compliance
+from safeguard_nn.scoring.encounter import EncounterWeights, encounter_objective
 from safeguard_nn.scoring.loss import LossWeights, closed_loop_loss
 from safeguard_nn.vehicles.trajectory import Trajectory
 
 __all__ = [
     "NUMERIC_METRICS",
+    "OBJECTIVE_PARTS",
     "RETURN_THRESHOLD_M",
+    "clearance_series",
     "evasive_time_s",
     "loss_parts",
     "min_clearance_m",
+    "objective_parts",
     "path_length_m",
+    "return_after_cpa_s",
     "return_time_s",
     "sample_spacing_s",
     "scenario_metrics",
@@ -74,8 +88,11 @@ NUMERIC_METRICS = (
     "return_time_s",
     "max_abs_turn_rate_deg_s",
     "path_length_m",
+    "return_after_cpa_s",
+    "extra_path_length_m",
 )
 LOSS_PARTS = ("total", "cross_track", "turn_rate", "entry")
+OBJECTIVE_PARTS = ("total", "cross_track", "turn_rate", "cpa", "apparent", "entry")
 
 Array = NDArray[Any]
 
@@ -129,6 +146,70 @@ def return_time_s(
     first = np.argmax(back, axis=1)
     ok = ever & back.any(axis=1)
     return np.where(ok, t[first], np.nan)
+
+
+def return_after_cpa_s(
+    t: Array, eps: Array, clearance_tk: Array, threshold: float = RETURN_THRESHOLD_M
+) -> Array:
+    """First t_k after the closest approach from which |ε₂| < ``threshold`` to the end [s], (S,).
+
+    Args:
+        t: output times (N,) [s].
+        eps: (along-track, cross-track) errors (S, N, 2) [m].
+        clearance_tk: clearance at every sample (S, N) [m]; its first minimum is the CPA.
+        threshold: return threshold [m].
+
+    Returns:
+        NaN where |ε₂| is not below the threshold at the last sample.
+    """
+    n = t.shape[0]
+    cpa = np.argmin(clearance_tk, axis=1)
+    far = np.abs(eps[..., 1]) >= threshold
+    after = np.arange(n)[None, :] >= cpa[:, None]
+    bad = far & after
+    last_bad = np.where(bad.any(axis=1), n - 1 - np.argmax(bad[:, ::-1], axis=1), cpa - 1)
+    k = last_bad + 1
+    ok = k < n
+    return np.where(ok, t[np.minimum(k, n - 1)], np.nan)
+
+
+def clearance_series(p: Array, obstacles: Array, velocity: Array | None, t: Array) -> Array:
+    """|p − p_o(t_k)| − r at every sample, min over the obstacles [m], (S, N)."""
+    pt = torch.from_numpy(np.ascontiguousarray(p.transpose(1, 0, 2)))
+    obs = torch.from_numpy(obstacles).to(pt.dtype)
+    w = None if velocity is None or not np.any(velocity) else torch.from_numpy(velocity)
+    tt = torch.from_numpy(np.asarray(t)).to(pt.dtype)
+    return clearance(pt, obs, None if w is None else w.to(pt.dtype), tt).numpy().T
+
+
+def objective_parts(arrays: Mapping[str, Array], weights: EncounterWeights) -> dict[str, Array]:
+    """The whole-encounter objective per scenario from the arrays (``objective`` above)."""
+
+    def tf(name: str) -> torch.Tensor:  # scenario-first numpy → time-first torch
+        a = np.asarray(arrays[name], dtype=np.float64)
+        return torch.from_numpy(np.ascontiguousarray(np.swapaxes(a, 0, 1)))
+
+    w = arrays.get("obstacle_velocity")
+    e = encounter_objective(
+        torch.from_numpy(np.asarray(arrays["t"], dtype=np.float64)),
+        tf("p"),
+        tf("eps")[..., 1],
+        tf("turn_rate"),
+        tf("course"),
+        tf("path_course"),
+        torch.from_numpy(np.asarray(arrays["obstacles"], dtype=np.float64)),
+        weights,
+        None if w is None or not np.any(w) else torch.from_numpy(np.asarray(w)),
+    )
+    parts = {
+        "total": e.per_scenario,
+        "cross_track": e.cross_track,
+        "turn_rate": e.turn_rate,
+        "cpa": e.cpa,
+        "apparent": e.apparent,
+        "entry": e.entry,
+    }
+    return {k: v.numpy() for k, v in parts.items()}
 
 
 def path_length_m(p: Array) -> Array:
@@ -242,8 +323,16 @@ def scenario_metrics(arrays: Mapping[str, Array], weights: LossWeights) -> list[
         "return_time_s": return_time_s(t, nominal, eps),
         "max_abs_turn_rate_deg_s": np.degrees(np.abs(arrays["turn_rate"]).max(axis=1)),
         "path_length_m": path_length_m(p),
+        "return_after_cpa_s": return_after_cpa_s(
+            t, eps, clearance_series(p, arrays["obstacles"], arrays.get("obstacle_velocity"), t)
+        ),
+        "extra_path_length_m": path_length_m(p) - (arrays["theta"][:, -1] - arrays["theta"][:, 0]),
     }
     loss = loss_parts(arrays, weights)
+    objective = None
+    if "path_course" in arrays:
+        ew = weights.objective or EncounterWeights(c_entry=weights.c_entry)
+        objective = objective_parts(arrays, ew)
     rules = colreg_rows(arrays)
     rows = []
     for s, label in enumerate(arrays["labels"].tolist()):
@@ -260,6 +349,8 @@ def scenario_metrics(arrays: Mapping[str, Array], weights: LossWeights) -> list[
         if rules is not None:
             row["colreg"] = rules[s]
         row["loss"] = {k: _value(loss[k][s]) for k in LOSS_PARTS}
+        if objective is not None:
+            row["objective"] = {k: _value(objective[k][s]) for k in OBJECTIVE_PARTS}
         rows.append(row)
     return rows
 
@@ -288,7 +379,8 @@ def summarize(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     Returns:
         ``scenarios`` (S), ``entered_count``, ``evasive_count`` (scenarios that left 𝒩),
         ``returned_count`` (scenarios with a return time), ``loss_sum`` (each loss part summed
-        over the scenarios; ``loss_sum.total`` is 𝓛 of eq. 28), and for every numeric metric
+        over the scenarios; ``loss_sum.total`` is 𝓛 of eq. 28), ``objective_sum`` (the same for the
+        whole-encounter objective, where the rows have it), and for every numeric metric
         and ``loss_<part>`` a dict ``{count, min, max, mean}`` over the scenarios where it is
         defined (``count``: how many).
     """
@@ -309,6 +401,15 @@ def summarize(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
             for k in LOSS_PARTS
         },
     }
+    if rows and all("objective" in r for r in rows):
+        out["objective_sum"] = {
+            k: (
+                None
+                if any(r["objective"][k] is None for r in rows)
+                else float(sum(r["objective"][k] for r in rows))
+            )
+            for k in OBJECTIVE_PARTS
+        }
     for name in NUMERIC_METRICS:
         out[name] = _stats([r[name] for r in rows])
     for k in LOSS_PARTS:

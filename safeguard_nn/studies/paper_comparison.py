@@ -55,7 +55,7 @@ from safeguard_nn.config.composition import CONF_DIR, compose, to_typed
 from safeguard_nn.config.schema import EvaluateConfig, RunConfig
 from safeguard_nn.evaluation.evaluator import trajectory_arrays
 from safeguard_nn.saturation.checkpoint import load_saturation
-from safeguard_nn.saturation.laws import Saturation, TanhSaturation
+from safeguard_nn.saturation.laws import A_FLOOR_MIN_M, Saturation, TanhSaturation
 from safeguard_nn.scenarios.sets import ScenarioSet
 from safeguard_nn.scoring.metrics import scenario_metrics, summarize
 from safeguard_nn.sim.solve import run_setup
@@ -101,9 +101,12 @@ def simulate_variant(
     """Simulate ``saturation`` on ``scenarios`` and summarise it as one table row.
 
     Row keys: ``variant``, ``a`` (m, None for the learned σ), ``loss_total`` (𝓛 of eq. 28, summed
-    over scenarios), ``max_abs_cross_track_m`` (max over scenarios and time), ``return_time_s``
-    (the latest return time over the scenarios that returned, s; None if none did),
-    ``returned`` (how many), ``min_clearance_m`` (min over scenarios, m), ``entered`` (count),
+    over scenarios), ``objective_total`` (the whole-encounter objective, summed;
+    :mod:`safeguard_nn.scoring.encounter`), ``return_after_cpa_s`` (the latest over the scenarios of
+    the trajectory-only return time, s; None if one never returned), ``extra_path_length_m`` (the
+    largest extra path length, m), ``max_abs_cross_track_m`` (max over scenarios and time),
+    ``return_time_s`` (the latest return time over the scenarios that returned, s; None if none
+    did), ``returned`` (how many), ``min_clearance_m`` (min over scenarios, m), ``entered`` (count),
     ``max_abs_turn_rate_deg_s`` (°/s).
     """
     setup = build_setup(cfg, scenarios=scenarios, saturation=saturation.to(torch.float64))
@@ -116,6 +119,9 @@ def simulate_variant(
         "variant": name,
         "a": a,
         "loss_total": s["loss_sum"]["total"],
+        "objective_total": s.get("objective_sum", {}).get("total"),
+        "return_after_cpa_s": s["return_after_cpa_s"]["max"],
+        "extra_path_length_m": s["extra_path_length_m"]["max"],
         "max_abs_cross_track_m": s["max_abs_cross_track_m"]["max"],
         "return_time_s": s["return_time_s"]["max"],
         "returned": s["returned_count"],
@@ -209,7 +215,12 @@ def tanh_values(
     """The a values of the comparison [m]: ``a_min·(1 + k·step)``, k = 0 … count−1; under a
     speed floor T_a (:func:`a_min_time`) with a_min below T_a·min U (U the scenarios' steady
     speeds), a_min then T_a·min U·(1 + k·step), k = 1 … count−1 (the values below the floor are
-    one law)."""
+    one law). Under the approach floor (``saturation.floor=approach``, whose floor is
+    :data:`~safeguard_nn.saturation.laws.A_FLOOR_MIN_M` where the vessel does not approach) the
+    values above a_min are geometric, 0.3 m·(1 + step)^k, k = 1 … count−1 (``count=16``: up to
+    8.5 m)."""
+    if a_min_time(cfg) > 0 and cfg.saturation.floor == "approach":
+        return [a_min] + [A_FLOOR_MIN_M * (1.0 + step) ** k for k in range(1, count)]
     floor = a_min_time(cfg) * float(scenarios.speed.min())
     if floor <= a_min:
         return a_values(a_min, count, step)
@@ -273,8 +284,11 @@ HEADER = (
     "variant",
     "a [m]",
     "total loss",
+    "objective",
     "max abs cross-track [m]",
     "return time [s]",
+    "return after CPA [s]",
+    "extra path [m]",
     "min clearance [m]",
     "max abs turn rate [deg/s]",
     "entered",
@@ -288,15 +302,18 @@ def comparison_table(result: ComparisonResult) -> str:
             r["variant"],
             fmt(r["a"], ".3f"),
             fmt(r["loss_total"], ".1f"),
+            fmt(r["objective_total"], ".1f"),
             fmt(r["max_abs_cross_track_m"], ".2f"),
             fmt(r["return_time_s"], ".1f"),
+            fmt(r["return_after_cpa_s"], ".1f"),
+            fmt(r["extra_path_length_m"], ".2f"),
             fmt(r["min_clearance_m"], ".3f"),
             fmt(r["max_abs_turn_rate_deg_s"], ".2f"),
             f"{r['entered']}/{r['scenarios']}",
         ]
         for r in result.rows()
     ]
-    return markdown_table(HEADER, "lrrrrrrr", rows)
+    return markdown_table(HEADER, "lrrrrrrrrrr", rows)
 
 
 def _json(result: ComparisonResult) -> str:

@@ -78,9 +78,10 @@ def loss_parts(world: World, lb: LossBreakdown, fixed: int) -> dict[str, float]:
     """The loss parts of the whole batch: this rank's sums, summed over the ranks (the
     fractions weighted by each rank's samples); ``fixed``: how many of this rank's scenarios
     belong to the fixed part of a redrawn set (``loss/fixed_part``)."""
-    per = lb.per_scenario.detach()
+    per = (lb.per_scenario if lb.encounter is None else lb.encounter.per_scenario).detach()
     local = {
         "loss/total": float(lb.total.detach()),
+        "loss/paper_total": float(lb.per_scenario.detach().sum()),
         "loss/cross_track": float(lb.cross_track.detach().sum()),
         "loss/turn_rate": float(lb.turn_rate.detach().sum()),
         "loss/entry": float(lb.entry.detach().sum()),
@@ -88,6 +89,10 @@ def loss_parts(world: World, lb: LossBreakdown, fixed: int) -> dict[str, float]:
         "loss/evasive_fraction": float(lb.evasive_fraction),
         "loss/fixed_part": float(per[: max(fixed, 0)].sum()),
     }
+    if lb.encounter is not None:  # loss.kind=encounter: what the total is made of
+        e = lb.encounter
+        for name in ("cross_track", "turn_rate", "cpa", "apparent"):
+            local[f"objective/{name}"] = float(getattr(e, name).detach().sum())
     if not world.distributed:
         return local
     n = float(per.numel())  # the fractions' weights: this rank's scenarios (same N everywhere)

@@ -60,12 +60,13 @@ class TrainLogger:
         """Log one completed iteration ``it`` (0-based)."""
         self.bar.update(1)
         self.bar.set_postfix(loss=f"{metrics['loss/total']:.4g}")
+        parts = "objective" if "objective/cross_track" in metrics else "loss"
         log.info(
             "iteration %d: loss %.6g (cross-track %.4g, turn-rate %.4g), min clearance %.3f m",
             it,
             metrics["loss/total"],
-            metrics["loss/cross_track"],
-            metrics["loss/turn_rate"],
+            metrics[f"{parts}/cross_track"],
+            metrics[f"{parts}/turn_rate"],
             metrics["safety/min_clearance_m"],
         )
         if self.writer is None:

@@ -7,6 +7,7 @@
 # experiment=sweep_loss_weights_optuna, whose trials return their loss under fixed weights.
 defaults:
   - override /hydra/launcher: joblib
+  - override /loss: paper  # c1 and c2 weigh the paper's loss (25)-(28)
 
 torch_threads: 1  # two 1-thread jobs on a 2-core machine; raise it on a bigger one
 

@@ -2,13 +2,14 @@
 # Optuna over the loss weights c1 (26) and c2 (27) (pip install "safeguard-nn[sweep]"):
 #   python train.py -m experiment=sweep_loss_weights_optuna
 # Every trial trains with its own weights, but returns the loss (28) of its best.ckpt under ONE
-# fixed set of reference weights (below: those of conf/loss/default.yaml), on the same scenarios
+# fixed set of reference weights (below: those of conf/loss/paper.yaml), on the same scenarios
 # and sim settings, so Optuna compares like with like (the callback
 # safeguard_nn.cli.sweep.ReferenceObjective; docs/sweeps.md). Keep all but the weights fixed.
 # job_return.json of each trial holds that reference loss and the trial's own best loss.
 defaults:
   - override /hydra/sweeper: optuna
   - override /hydra/launcher: joblib
+  - override /loss: paper  # c1 and c2 weigh the paper's loss (25)-(28)
 
 torch_threads: 1  # two 1-thread jobs on a 2-core machine; raise it on a bigger one
 

@@ -5,3 +5,4 @@ c2: 1000.0
 c3: 100.0
 turn_rate_unit: rad_s
 c_entry: 0.0
+kind: paper

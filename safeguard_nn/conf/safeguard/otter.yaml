@@ -1,11 +1,15 @@
 # @package _global_
-# The Otter's safeguard (docs/otter_safety.md): the evasion side from the vessel's own course
-# (it cannot flip while evasive); sigma = tanh(B/a + atanh(sin e)), i.e. sigma = sin e on the
-# true boundary for any weights, which absorbs a course-tracking error up to e there
-# (Proposition 1); and a_phi >= T_a * U with T_a derived from the autopilot (null:
-# ramp lag / e), so that sigma never turns the course command faster than the autopilot follows.
+# The Otter's safeguard (docs/otter_safety.md, the default since issue 30): the evasion side
+# from the vessel's own course; sigma = tanh(B/a + atanh(sin e)), i.e. sigma = sin e on the true
+# boundary for any weights (Proposition 1); and a slope floor at the vessel's actual approach
+# speed, a >= T_a * max(Bdot, 0) (at least 0.3 m), T_a = ramp lag / e, so that sigma never turns
+# the course command faster than the autopilot follows, yet may be steep where the vessel
+# passes tangentially or moves away. The network maps its output through an algebraic sigmoid (its
+# gradient never vanishes). safeguard=otter_speed is the issue-17 law (floor T_a * U).
 guidance:
   side: course
   tracking_error_deg: 30.0
 saturation:
   a_min_time_s: null
+  floor: approach
+  output: algebraic

@@ -6,3 +6,5 @@ guidance:
   tracking_error_deg: 0.0
 saturation:
   a_min_time_s: 0.0
+  floor: speed
+  output: logistic

@@ -1,0 +1,120 @@
+"""The slope floor at the actual approach speed and the softplus output map (issue 30).
+
+References are hand computations: Ḃ = −z_oᵀṗ from the geometry of the input y, the floor
+max(T_a·max(Ḃ, 0), 0.3 m) of docs/otter_safety.md, and the derivative of a_φ with respect to
+the network's output for both output maps (the logistic's clamp gives exactly 0 below −30).
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+from torch import nn
+
+from safeguard_nn.saturation.laws import (
+    A_FLOOR_MIN_M,
+    NeuralSaturation,
+    TanhSaturation,
+    approach_speed,
+    slope_floor,
+)
+
+T_A = 1.27
+
+
+def _y(bearing_deg: float, u: float, v: float = 0.0) -> torch.Tensor:
+    """y = (z_o in the body frame, ν₁, ν₂) for z_o at ``bearing_deg`` from the bow."""
+    b = math.radians(bearing_deg)
+    return torch.tensor([[math.cos(b), math.sin(b), u, v]], dtype=torch.float64)
+
+
+@pytest.mark.parametrize(
+    ("bearing_deg", "u", "v", "bdot"),
+    [
+        (180.0, 3.0, 0.0, 3.0),  # obstacle dead ahead: z_o points aft, closing at U
+        (0.0, 3.0, 0.0, -3.0),  # obstacle astern: opening at U
+        (90.0, 3.0, 0.0, 0.0),  # abeam: tangential
+        (120.0, 2.0, 0.0, 1.0),  # z_o 30° aft of the beam: 2·sin 30°
+        (90.0, 2.0, -0.5, 0.5),  # abeam to starboard, sway towards it at 0.5 m/s
+    ],
+)
+def test_approach_speed_is_minus_z_o_dot_velocity(
+    bearing_deg: float, u: float, v: float, bdot: float
+) -> None:
+    assert float(approach_speed(_y(bearing_deg, u, v))) == pytest.approx(bdot, abs=1e-12)
+
+
+def test_moving_inputs_use_the_relative_approach_speed() -> None:
+    y = torch.tensor([[1.0, 0.0, 3.0, 0.0, -1.7, 0.4]], dtype=torch.float64)
+    assert float(approach_speed(y)) == pytest.approx(-1.7)
+
+
+@pytest.mark.parametrize(
+    ("bearing_deg", "expected"),
+    [(180.0, T_A * 3.0), (120.0, T_A * 1.5), (90.0, A_FLOOR_MIN_M), (0.0, A_FLOOR_MIN_M)],
+)
+def test_the_floor_follows_the_approach_speed(bearing_deg: float, expected: float) -> None:
+    y = _y(bearing_deg, 3.0)
+    assert float(slope_floor(y, T_A, "approach", 9.0)) == pytest.approx(expected, abs=1e-12)
+    assert float(slope_floor(y, T_A, "speed", 9.0)) == pytest.approx(T_A * 3.0, abs=1e-12)
+    # tanh under the floor: slope parameter max(a, floor)
+    sat = TanhSaturation(0.01, T_A, "approach")
+    B = torch.tensor([-2.0], dtype=torch.float64)
+    assert float(sat(B, y)) == pytest.approx(math.tanh(-2.0 / expected), abs=1e-12)
+
+
+def _output_net(output: str, bias: float) -> NeuralSaturation:
+    sat = NeuralSaturation(a_max=10.0, seed=0, a_min_time_s=T_A, floor="approach", output=output)
+    last = sat.net[-1]
+    assert isinstance(last, nn.Linear)
+    with torch.no_grad():
+        last.weight.zero_()
+        last.bias.fill_(bias)
+    return sat.double()
+
+
+@pytest.mark.parametrize("bias", [0.0, -5.0, -31.0, -45.0])
+def test_softplus_output_gradient_never_vanishes(bias: float) -> None:
+    """a_φ = a_lo + R tanh(softplus(o)/R): ∂a_φ/∂o = ς(o)·sech²(softplus(o)/R) > 0 for every o,
+    at and below the floor; the logistic map's clamp gives exactly 0 below o = −30."""
+    y = _y(150.0, 3.0)  # Ḃ = 3 cos 30° → a_lo = T_a·2.598
+    B = torch.tensor([-2.0], dtype=torch.float64)
+    lo = T_A * 3.0 * math.cos(math.radians(30.0))
+    span = 10.0 - lo
+    sat = _output_net("softplus", bias)
+    a = sat.a_phi(B, y)
+    sp = math.log1p(math.exp(bias))
+    assert float(a.detach()) == pytest.approx(lo + span * math.tanh(sp / span), rel=1e-12)
+    (grad,) = torch.autograd.grad(a.sum(), sat.net[-1].bias)
+    expected = 1.0 / (1.0 + math.exp(-bias)) / math.cosh(sp / span) ** 2
+    assert float(grad) == pytest.approx(expected, rel=1e-9)
+    assert float(grad) > 0.0
+    # the gradient reaches the loss through σ as well
+    (g_sigma,) = torch.autograd.grad(sat(B, y).sum(), sat.net[-1].bias)
+    assert float(g_sigma) != 0.0
+    old = _output_net("logistic", bias)
+    (g_old,) = torch.autograd.grad(old.a_phi(B, y).sum(), old.net[-1].bias)
+    assert (float(g_old) == 0.0) == (bias < -30.0)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_fresh_softplus_network_starts_inside_the_range(seed: int) -> None:
+    sat = NeuralSaturation(
+        a_max=10.0, seed=seed, a_min_time_s=T_A, floor="approach", output="softplus", init_a_m=2.0
+    ).double()
+    g = torch.Generator().manual_seed(seed)
+    B = -10.0 * torch.rand(2000, generator=g, dtype=torch.float64)
+    ang = 2 * math.pi * torch.rand(2000, generator=g, dtype=torch.float64)
+    y = torch.stack(
+        (
+            ang.cos(),
+            ang.sin(),
+            1.5 + 2.5 * torch.rand(2000, generator=g, dtype=torch.float64),
+            torch.zeros(2000, dtype=torch.float64),
+        ),
+        -1,
+    )
+    gap = sat.a_phi(B, y) - slope_floor(y, T_A, "approach", 9.0)
+    assert float(gap.min()) > 1.0 and float(gap.max()) < 3.5  # a_phi - a_lo ≈ 2 m
