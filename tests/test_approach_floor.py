@@ -75,23 +75,27 @@ def _output_net(output: str, bias: float) -> NeuralSaturation:
     return sat.double()
 
 
-@pytest.mark.parametrize("bias", [0.0, -5.0, -31.0, -45.0])
-def test_softplus_output_gradient_never_vanishes(bias: float) -> None:
-    """a_φ = a_lo + R tanh(softplus(o)/R): ∂a_φ/∂o = ς(o)·sech²(softplus(o)/R) > 0 for every o,
-    at and below the floor; the logistic map's clamp gives exactly 0 below o = −30."""
+@pytest.mark.parametrize("bias", [0.0, -5.0, -31.0, -100.0, -1e4])
+def test_the_output_gradient_never_vanishes(bias: float) -> None:
+    """a_φ = a_lo + R·½(1 + o/√(1 + o²)): ∂a_φ/∂o = R/(2(1 + o²)^{3/2}) > 0 for every o, at and
+    far below the floor, and large enough for Adam (above its ε = 1e-8 down to o ≈ −700);
+    the logistic map's clamp gives exactly 0 below o = −30."""
     y = _y(150.0, 3.0)  # Ḃ = 3 cos 30° → a_lo = T_a·2.598
     B = torch.tensor([-2.0], dtype=torch.float64)
     lo = T_A * 3.0 * math.cos(math.radians(30.0))
     span = 10.0 - lo
-    sat = _output_net("softplus", bias)
+    sat = _output_net("algebraic", bias)
     a = sat.a_phi(B, y)
-    sp = math.log1p(math.exp(bias))
-    assert float(a.detach()) == pytest.approx(lo + span * math.tanh(sp / span), rel=1e-12)
+    g = 0.5 * (1.0 + bias / math.sqrt(1.0 + bias * bias))
+    if bias < 0:  # the same value without cancellation: 1 + o/r = 1/(r (r − o))
+        r = math.sqrt(1.0 + bias * bias)
+        g = 0.5 / (r * (r - bias))
+    assert float(a.detach()) == pytest.approx(lo + span * g, rel=1e-12)
     (grad,) = torch.autograd.grad(a.sum(), sat.net[-1].bias)
-    expected = 1.0 / (1.0 + math.exp(-bias)) / math.cosh(sp / span) ** 2
-    assert float(grad) == pytest.approx(expected, rel=1e-9)
+    expected = span / (2.0 * (1.0 + bias * bias) ** 1.5)
+    assert float(grad) == pytest.approx(expected, rel=1e-6)
     assert float(grad) > 0.0
-    # the gradient reaches the loss through σ as well
+    # the gradient reaches σ as well
     (g_sigma,) = torch.autograd.grad(sat(B, y).sum(), sat.net[-1].bias)
     assert float(g_sigma) != 0.0
     old = _output_net("logistic", bias)
@@ -100,21 +104,19 @@ def test_softplus_output_gradient_never_vanishes(bias: float) -> None:
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_a_fresh_softplus_network_starts_inside_the_range(seed: int) -> None:
+def test_a_fresh_network_starts_inside_the_range(seed: int) -> None:
+    """The output bias starts at g⁻¹(init/(0.9 a_max)): a_φ − a_lo = R·init/(0.9 a_max) ≈ 1–2 m
+    for init 2 m, plus the output weights' small contribution; never on the floor."""
     sat = NeuralSaturation(
-        a_max=10.0, seed=seed, a_min_time_s=T_A, floor="approach", output="softplus", init_a_m=2.0
+        a_max=10.0, seed=seed, a_min_time_s=T_A, floor="approach", output="algebraic"
     ).double()
     g = torch.Generator().manual_seed(seed)
-    B = -10.0 * torch.rand(2000, generator=g, dtype=torch.float64)
-    ang = 2 * math.pi * torch.rand(2000, generator=g, dtype=torch.float64)
-    y = torch.stack(
-        (
-            ang.cos(),
-            ang.sin(),
-            1.5 + 2.5 * torch.rand(2000, generator=g, dtype=torch.float64),
-            torch.zeros(2000, dtype=torch.float64),
-        ),
-        -1,
-    )
-    gap = sat.a_phi(B, y) - slope_floor(y, T_A, "approach", 9.0)
-    assert float(gap.min()) > 1.0 and float(gap.max()) < 3.5  # a_phi - a_lo ≈ 2 m
+    n = 2000
+    B = -10.0 * torch.rand(n, generator=g, dtype=torch.float64)
+    ang = 2 * math.pi * torch.rand(n, generator=g, dtype=torch.float64)
+    u = 1.5 + 2.5 * torch.rand(n, generator=g, dtype=torch.float64)
+    y = torch.stack((ang.cos(), ang.sin(), u, torch.zeros(n, dtype=torch.float64)), -1)
+    lo = slope_floor(y, T_A, "approach", 9.0)
+    gap = sat.a_phi(B, y).detach() - lo
+    expected = (10.0 - lo) * 2.0 / 9.0
+    assert float((gap - expected).abs().max()) < 0.5

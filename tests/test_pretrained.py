@@ -55,13 +55,13 @@ def test_the_manifest_lists_every_shipped_checkpoint_and_the_readme_each() -> No
 def _added(added: dict[str, Any], stored: dict[str, Any], composed: dict[str, Any]) -> set[str]:
     """Keys that did not exist when the model was trained (absent from its stored config) and
     whose value today reproduces how it was trained: ``key: value`` (the composed value must be
-    that one) or ``prefix.*: any`` (every key under the prefix, settings that only act when
-    another key selects them)."""
+    that one), ``key: any`` (a setting that only acts when another key selects it) or
+    ``prefix.*: any`` (every key under the prefix, likewise)."""
     out = set()
     for key, value in added.items():
         if key.endswith(".*"):
             out |= {k for k in composed if k.startswith(key[:-1]) and k not in stored}
-        elif key not in stored and composed.get(key, "<absent>") == value:
+        elif key not in stored and key in composed and value in ("any", composed[key]):
             out.add(key)
     return out
 

@@ -1,9 +1,33 @@
 # Provenance of the shipped checkpoints (pretrained/README.md); tests/test_pretrained.py checks
 # that each stored config equals conf/train.yaml + overrides except exactly stale_keys.
-otter.ckpt:
+otter.ckpt:  # the default model since issue 30
   command: python train.py seed=0 torch_threads=1 logger.progress=false
   selected: last.ckpt
   overrides:
+  - seed=0
+  - torch_threads=1
+  - logger.progress=false
+  commit: 3894a21  # the code of issue 30 (its training ran on the working tree committed as 3894a21)
+  seed: 0
+  iteration: 130
+  wall_s: 214
+  stale_keys: []
+  metrics:
+    loss/total: 34096.13011904823  # the whole-encounter objective (loss.kind=encounter)
+    loss/paper_total: 123127.82930160788
+    objective/cross_track: 23648.71943057828
+    objective/turn_rate: 7236.158734417216
+    objective/cpa: 2590.8665408266597
+    objective/apparent: 620.3854132260738
+    loss/entry: 0.0
+    safety/min_clearance_m: 0.9784439025566503
+    safety/entered: 0.0
+otter_speed.ckpt:  # the default model of issue 17 (then otter.ckpt)
+  command: python train.py safeguard=otter_speed loss=paper seed=0 torch_threads=1 logger.progress=false
+  selected: last.ckpt
+  overrides:
+  - safeguard=otter_speed
+  - loss=paper
   - seed=0
   - torch_threads=1
   - logger.progress=false
@@ -13,6 +37,17 @@ otter.ckpt:
   wall_s: 259.2
   stale_keys: []
   added_keys:  # did not exist when it was trained; these values are how it was trained
+    loss.kind: paper  # the loss (25)-(28); issue 30 added the whole-encounter objective
+    loss.w_xt: any  # this and the next six act only with loss.kind=encounter (issue 30)
+    loss.w_turn: any
+    loss.w_cpa: any
+    loss.d_cpa_m: any
+    loss.w_apparent: any
+    loss.apparent_deg: any
+    loss.apparent_range_m: any
+    saturation.floor: speed  # the floor T_a*U (issue 17); issue 30 added the approach floor
+    saturation.output: logistic  # the clamped logistic output map
+    saturation.init_a_m: any  # acts only with saturation.output=algebraic
     device: cpu  # every shipped model was trained on the CPU (issue 20)
     vehicle.actuators: generalized
     vehicle.propellers.*: any  # act only with vehicle.actuators=propellers (issue 18)
@@ -34,10 +69,11 @@ otter.ckpt:
     safety/min_clearance_m: 1.1270556556845825
     safety/entered: 0.0
 paper_otter.ckpt:
-  command: python train.py safeguard=paper seed=0 torch_threads=1 logger.progress=false
+  command: python train.py safeguard=paper loss=paper seed=0 torch_threads=1 logger.progress=false
   selected: best.ckpt
   overrides:
   - safeguard=paper
+  - loss=paper
   - seed=0
   - torch_threads=1
   - logger.progress=false
@@ -47,6 +83,17 @@ paper_otter.ckpt:
   wall_s: 256.6
   stale_keys: []
   added_keys:  # did not exist when it was trained; these values are how it was trained
+    loss.kind: paper  # the loss (25)-(28); issue 30 added the whole-encounter objective
+    loss.w_xt: any  # this and the next six act only with loss.kind=encounter (issue 30)
+    loss.w_turn: any
+    loss.w_cpa: any
+    loss.d_cpa_m: any
+    loss.w_apparent: any
+    loss.apparent_deg: any
+    loss.apparent_range_m: any
+    saturation.floor: speed  # the floor T_a*U (issue 17); issue 30 added the approach floor
+    saturation.output: logistic  # the clamped logistic output map
+    saturation.init_a_m: any  # acts only with saturation.output=algebraic
     device: cpu  # every shipped model was trained on the CPU (issue 20)
     vehicle.actuators: generalized
     vehicle.propellers.*: any  # act only with vehicle.actuators=propellers (issue 18)
@@ -68,11 +115,13 @@ paper_otter.ckpt:
     safety/min_clearance_m: -0.09400506448059431
     safety/entered: 2.0
 current_otter.ckpt:
-  command: python train.py experiment=current_training 'optim.phases=[{lr:0.01,iterations:40}]' resume=outputs/beyond_paper/fine_tune_start.ckpt logger.progress=false torch_threads=1
+  command: python train.py experiment=current_training safeguard=otter_speed loss=paper 'optim.phases=[{lr:0.01,iterations:40}]' resume=outputs/beyond_paper/fine_tune_start.ckpt logger.progress=false torch_threads=1
   selected: last.ckpt
-  fine_tuned_from: otter.ckpt  # via `currents_and_bends fine-tune-start` (its weights, fresh Adam)
+  fine_tuned_from: otter_speed.ckpt  # (then otter.ckpt) via `currents_and_bends fine-tune-start` (its weights, fresh Adam)
   overrides:  # resume= left out: a launch key, not compared (LAUNCH_KEYS, tests/test_pretrained.py)
   - experiment=current_training
+  - safeguard=otter_speed
+  - loss=paper
   - optim.phases=[{lr:0.01,iterations:40}]
   - logger.progress=false
   - torch_threads=1
@@ -81,6 +130,18 @@ current_otter.ckpt:
   iteration: 40
   wall_s: 243.5
   stale_keys: []
+  added_keys:  # did not exist when it was trained; these values are how it was trained
+    loss.kind: paper  # the loss (25)-(28); issue 30 added the whole-encounter objective
+    loss.w_xt: any  # this and the next six act only with loss.kind=encounter (issue 30)
+    loss.w_turn: any
+    loss.w_cpa: any
+    loss.d_cpa_m: any
+    loss.w_apparent: any
+    loss.apparent_deg: any
+    loss.apparent_range_m: any
+    saturation.floor: speed  # the floor T_a*U (issue 17); issue 30 added the approach floor
+    saturation.output: logistic  # the clamped logistic output map
+    saturation.init_a_m: any  # acts only with saturation.output=algebraic
   metrics:  # the stored metrics: the evaluation of iteration 39 on that iteration's current draw
     loss/total: 238883.6149473411
     loss/cross_track: 206094.04932469167
@@ -92,11 +153,13 @@ current_otter.ckpt:
     safety/entered: 0.0
     scenario/current_mean_speed_mps: 0.2705995935783791
 curved_otter.ckpt:
-  command: python train.py experiment=curved_training 'optim.phases=[{lr:0.003,iterations:40}]' resume=outputs/beyond_paper/fine_tune_start.ckpt logger.progress=false torch_threads=1
+  command: python train.py experiment=curved_training safeguard=otter_speed loss=paper 'optim.phases=[{lr:0.003,iterations:40}]' resume=outputs/beyond_paper/fine_tune_start.ckpt logger.progress=false torch_threads=1
   selected: best.ckpt
-  fine_tuned_from: otter.ckpt  # via `currents_and_bends fine-tune-start` (its weights, fresh Adam)
+  fine_tuned_from: otter_speed.ckpt  # (then otter.ckpt) via `currents_and_bends fine-tune-start` (its weights, fresh Adam)
   overrides:  # resume= left out: a launch key, not compared (LAUNCH_KEYS, tests/test_pretrained.py)
   - experiment=curved_training
+  - safeguard=otter_speed
+  - loss=paper
   - optim.phases=[{lr:0.003,iterations:40}]
   - logger.progress=false
   - torch_threads=1
@@ -105,6 +168,18 @@ curved_otter.ckpt:
   iteration: 9
   wall_s: 242.5
   stale_keys: []
+  added_keys:  # did not exist when it was trained; these values are how it was trained
+    loss.kind: paper  # the loss (25)-(28); issue 30 added the whole-encounter objective
+    loss.w_xt: any  # this and the next six act only with loss.kind=encounter (issue 30)
+    loss.w_turn: any
+    loss.w_cpa: any
+    loss.d_cpa_m: any
+    loss.w_apparent: any
+    loss.apparent_deg: any
+    loss.apparent_range_m: any
+    saturation.floor: speed  # the floor T_a*U (issue 17); issue 30 added the approach floor
+    saturation.output: logistic  # the clamped logistic output map
+    saturation.init_a_m: any  # acts only with saturation.output=algebraic
   metrics:
     loss/total: 443689.4183500648
     loss/cross_track: 432382.3877300819
@@ -115,10 +190,12 @@ curved_otter.ckpt:
     safety/min_clearance_m: 1.0801320110015222
     safety/entered: 0.0
 moving_otter.ckpt:
-  command: python train.py experiment=moving_training seed=0 torch_threads=1 logger.progress=false
+  command: python train.py experiment=moving_training safeguard=otter_speed loss=paper seed=0 torch_threads=1 logger.progress=false
   selected: last.ckpt
   overrides:
   - experiment=moving_training
+  - safeguard=otter_speed
+  - loss=paper
   - seed=0
   - torch_threads=1
   - logger.progress=false
@@ -128,6 +205,17 @@ moving_otter.ckpt:
   wall_s: 1642.0
   stale_keys: []
   added_keys:  # did not exist when it was trained; these values are how it was trained
+    loss.kind: paper  # the loss (25)-(28); issue 30 added the whole-encounter objective
+    loss.w_xt: any  # this and the next six act only with loss.kind=encounter (issue 30)
+    loss.w_turn: any
+    loss.w_cpa: any
+    loss.d_cpa_m: any
+    loss.w_apparent: any
+    loss.apparent_deg: any
+    loss.apparent_range_m: any
+    saturation.floor: speed  # the floor T_a*U (issue 17); issue 30 added the approach floor
+    saturation.output: logistic  # the clamped logistic output map
+    saturation.init_a_m: any  # acts only with saturation.output=algebraic
     device: cpu  # every shipped model was trained on the CPU (issue 20)
   metrics:
     loss/total: 1141486.5984877073

@@ -76,10 +76,12 @@ class ClearanceResult:
         passed: the final path parameter θ lies beyond every obstacle (θ of the centre's
             projection plus its radius), i.e. the whole encounter was simulated.
         wall_s: wall time of the simulation [s].
-        course_error_rad: max of the course-over-ground tracking error |ssa(χ − χ_d)| [rad]
-            over the samples within ``near_m`` of an obstacle's true boundary (clearance below
-            ``near_m``), which ``guidance.tracking_error_deg`` bounds by assumption
-            (docs/otter_safety.md, Proposition 1); 0 where no sample comes that near, and
+        course_error_rad: max of the course-over-ground tracking error |ssa(χ − χ_d)| [rad] over the
+            samples within ``near_m`` of an obstacle's true boundary (clearance below ``near_m``) at
+            which the vessel closes on it (the clearance fell since the previous sample; since issue
+            30: a vessel that opens the range after the CPA may lag a command that turned back to
+            the path, which (A1) does not concern), which ``guidance.tracking_error_deg`` bounds by
+            assumption (docs/otter_safety.md, Proposition 1); 0 where no sample comes that near, and
             always 0 for the unicycle.
         loss: the total loss (25)–(28) of each scenario on the report's sample grid
             (``loss`` group of the config, true radii for the entry term).
@@ -166,7 +168,10 @@ def simulate_clearance(
             traj = run_setup(setup).to(HOST)
         c = sub.clearance(traj.p.detach().to(torch.float64), traj.t.detach().to(torch.float64))
         err = ssa(traj.course.detach() - angle(traj.course_cmd.detach())).abs()
-        near = torch.where(c < near_m, err.to(torch.float64), 0.0)
+        # closing on the obstacle: the clearance fell since the previous sample (a boundary
+        # point is reached only while closing, so that is where (A1) is needed)
+        closing = torch.cat((torch.zeros_like(c[:1], dtype=torch.bool), c[1:] < c[:-1]))
+        near = torch.where((c < near_m) & closing, err.to(torch.float64), 0.0)
         course_error[idx] = near.amax(dim=0).numpy()
         w = sub.velocity_if_moving
         per = closed_loop_loss(traj, weights, sub.obstacles.to(traj.p.dtype), w).per_scenario

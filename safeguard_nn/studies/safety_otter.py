@@ -65,20 +65,38 @@ class OtterVariant:
     Attributes:
         label: row name.
         overrides: Hydra overrides of ``conf/evaluate.yaml`` (e.g. ``safeguard=paper``).
-        checkpoint: the σ_φ network; None for tanh(B/a) at the best safe a.
+        checkpoint: the σ_φ network; None for tanh(B/a) at the best safe a (or, with
+            ``fresh_seed``, a freshly initialised network).
+        fresh_seed: a fresh network of the config's ``saturation`` group with this seed.
+        weight_scale: the fresh network's weights are multiplied by it (large weights: a_φ
+            then jumps between its floor and a_max across the state space).
     """
 
     label: str
     overrides: tuple[str, ...]
     checkpoint: str | None
+    fresh_seed: int | None = None
+    weight_scale: float = 1.0
 
 
 #: The report's rows: the paper's law with its model, the Otter safeguard with the default
-#: model, and the Otter safeguard with the best safe tanh.
+#: model and with the best safe tanh, the issue-17 safeguard with its model, and the Otter
+#: safeguard with fresh networks (one with large weights).
 DEFAULT_VARIANTS = (
     OtterVariant("paper law, paper model", ("safeguard=paper",), "pretrained/paper_otter.ckpt"),
     OtterVariant("Otter safeguard, default model", (), "pretrained/otter.ckpt"),
     OtterVariant("Otter safeguard, best safe tanh", (), None),
+    OtterVariant(
+        "issue-17 Otter safeguard, its model",
+        ("safeguard=otter_speed",),
+        "pretrained/otter_speed.ckpt",
+    ),
+    OtterVariant("Otter safeguard, fresh network seed=0", (), None, fresh_seed=0),
+    OtterVariant("Otter safeguard, fresh network seed=1", (), None, fresh_seed=1),
+    OtterVariant("Otter safeguard, fresh network seed=2", (), None, fresh_seed=2),
+    OtterVariant(
+        "Otter safeguard, fresh network seed=3, weights x10", (), None, 3, weight_scale=10.0
+    ),
 )
 
 

@@ -86,7 +86,7 @@ VARIANT_COLUMNS = (
     "min clearance, avoidable [m]",
     "min clearance, all [m]",
     "total loss (avoidable)",
-    "max course error within 1 m [deg]",
+    "max course error within 1 m, closing [deg]",
 )
 
 
