@@ -145,6 +145,12 @@ def reference_metrics(z: Any, w: dict[str, Any]) -> list[dict[str, Any]]:
                     turn += w["c2"] * (om - w["c3"]) ** 2
             entry += w["c_entry"] * max(0.0, -clear_k[k]) ** 2
         seg = np.diff(p[s], axis=0)
+        cpa = int(np.argmin(clear_k))  # the first closest approach
+        off = [k for k in range(cpa, len(t)) if abs(eps[s, k, 1]) >= 0.5]
+        after_cpa = float(t[cpa]) if not off else None
+        if off and off[-1] + 1 < len(t):
+            after_cpa = float(t[off[-1] + 1])
+        length = sum(math.hypot(a, b) for a, b in seg)
         rows.append(
             {
                 "index": s,
@@ -156,7 +162,9 @@ def reference_metrics(z: Any, w: dict[str, Any]) -> list[dict[str, Any]]:
                 "evasive_time_s": evasive.sum() * dt,
                 "return_time_s": back,
                 "max_abs_turn_rate_deg_s": math.degrees(np.abs(omega[s]).max()),
-                "path_length_m": sum(math.hypot(a, b) for a, b in seg),
+                "path_length_m": length,
+                "return_after_cpa_s": after_cpa,
+                "extra_path_length_m": length - (z["theta"][s, -1] - z["theta"][s, 0]),
                 "loss": {
                     "total": cross + turn + entry,
                     "cross_track": cross,
@@ -204,7 +212,8 @@ def test_metrics_recomputed_from_npz_equal_metrics_json(tmp_path: Path, vehicle:
     metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
     assert metrics == json.loads(json.dumps(result.metrics))
     w = {k: getattr(cfg.loss, k) for k in ("c1", "c2", "c3", "turn_rate_unit", "c_entry")}
-    assert metrics["meta"]["loss_weights"] == w
+    stored = metrics["meta"]["loss_weights"]  # the whole loss group (the objective's too)
+    assert {k: stored[k] for k in w} == w and stored["kind"] == cfg.loss.kind
     with np.load(tmp_path / "run" / "trajectories.npz", allow_pickle=False) as z:
         expected = reference_metrics(z, w)
     for exp, act in zip(expected, metrics["scenarios"], strict=True):

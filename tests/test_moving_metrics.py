@@ -70,11 +70,13 @@ def test_metrics_classify_a_head_on_vessel_from_the_start_heading(
 
 
 def test_resume_accepts_a_checkpoint_from_before_the_inputs_key(tmp_path: Path) -> None:
-    """pretrained/otter.ckpt has no saturation.inputs (it predates moving obstacles): a
-    resume reads it as the paper's inputs instead of refusing it. Resumed at its last
+    """pretrained/otter_speed.ckpt has no saturation.inputs (it predates moving obstacles): a
+    resume reads it as the paper's inputs (and, predating issue 30, the speed floor of
+    ``safeguard=otter_speed``) instead of refusing it. Resumed at its last
     iteration with a 130-iteration schedule, the run has nothing left to do."""
     ckpt = tmp_path / "old.ckpt"
-    shutil.copy(ROOT / "pretrained" / "otter.ckpt", ckpt)
+    shutil.copy(ROOT / "pretrained" / "otter_speed.ckpt", ckpt)
     assert "inputs" not in load_checkpoint(ckpt)["saturation"]
-    result = train(compose_config("train", [*SHRINK, f"resume={ckpt}"]), tmp_path / "run")
+    cfg = compose_config("train", [*SHRINK, "safeguard=otter_speed", f"resume={ckpt}"])
+    result = train(cfg, tmp_path / "run")
     assert result.iterations == 130

@@ -27,6 +27,7 @@ def test_joblib_sweep_runs_two_jobs_in_parallel(tmp_path: Path) -> None:
             "hydra/launcher=joblib",
             "hydra.launcher.n_jobs=2",
             "torch_threads=1",
+            "loss=paper",  # c2 weighs the paper's loss (25)-(28)
             "loss.c2=0.1,0.2",
             "optim.max_iterations=1",
             *SHRINK,

@@ -173,6 +173,7 @@ def test_ray_cluster_sweep_runs_two_jobs_on_a_local_cluster(
             "-m",
             "hydra/launcher=ray_cluster",
             f"hydra.launcher.ray.init.address={ray_head.address}",
+            "loss=paper",  # c2 weighs the paper's loss (25)-(28)
             "loss.c2=0.1,0.2",
             "optim.max_iterations=1",
             *TINY,
@@ -249,7 +250,8 @@ def test_optuna_sweep_on_the_loss_weights_returns_the_reference_loss(tmp_path: P
     best = _params(records[values.index(min(values))]["overrides"])
     for key, value in results["best_params"].items():
         assert float(best[key]) == pytest.approx(value, rel=1e-12)
-    reference = asdict(LossConfig())
+    paper = ("c1", "c2", "c3", "turn_rate_unit", "c_entry")
+    reference = {**{k: getattr(LossConfig(), k) for k in paper}, "objective": None}
     for record in records:
         params = _params(record["overrides"])
         c1, c2 = float(params["loss.c1"]), float(params["loss.c2"])
@@ -313,9 +315,12 @@ def test_optuna_experiment_composes_with_the_default_loss_as_reference() -> None
     callback = instantiate(cfg.hydra.callbacks.job_return)
     assert isinstance(callback, ReferenceObjective)
     assert callback.checkpoint == "best.ckpt"
-    # the reference weights are conf/loss/paper.yaml's (and the schema's defaults)
-    assert asdict(callback.weights) == asdict(compose_config("train").loss)
-    assert asdict(callback.weights) == asdict(LossConfig())
+    # the reference weights are conf/loss/paper.yaml's (and the schema's defaults): the
+    # reference is the paper's loss (25)-(28), whatever the run minimises
+    paper = ("c1", "c2", "c3", "turn_rate_unit", "c_entry")
+    expected = {k: getattr(compose_config("train", ["loss=paper"]).loss, k) for k in paper}
+    assert asdict(callback.weights) == {**expected, "objective": None}
+    assert expected == {k: getattr(LossConfig(), k) for k in paper}
     # any launcher: the experiment sets nothing launcher-specific
     other = compose_hydra_config(
         "train", ["experiment=sweep_loss_weights_optuna", "hydra/launcher=ray_cluster"]

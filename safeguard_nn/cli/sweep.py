@@ -175,6 +175,9 @@ class ReferenceObjective(ReturnRecorder):
         self, loss: Mapping[str, Any] | None = None, checkpoint: str = "best.ckpt"
     ) -> None:
         fields = {**asdict(LossConfig()), **dict(loss or {})}
+        unknown = sorted(set(fields) - set(asdict(LossConfig())))
+        if unknown:
+            raise TypeError(f"unknown loss key(s) {unknown} of the reference objective")
         paper = ("c1", "c2", "c3", "turn_rate_unit", "c_entry")  # the reference is (25)-(28)
         self.weights = LossWeights(
             **{k: fields[k] for k in paper}

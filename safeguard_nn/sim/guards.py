@@ -252,11 +252,13 @@ def check_metrics(metrics: Mapping[str, float], where: str = "") -> None:
 
 
 def check_metric_rows(
-    rows: Sequence[Mapping[str, Any]], undefined_ok: Sequence[str] = ("return_time_s",)
+    rows: Sequence[Mapping[str, Any]],
+    undefined_ok: Sequence[str] = ("return_time_s", "return_after_cpa_s"),
 ) -> None:
     """Refuse per-scenario metric rows (``metrics.json``) with undefined (``None``) values.
 
-    ``None`` is allowed only for the metrics in ``undefined_ok`` (e.g. no return time).
+    ``None`` is allowed only for the metrics in ``undefined_ok`` (e.g. no return time, either
+    definition).
 
     Raises:
         SimulationError: naming the scenario and the metric.

@@ -111,7 +111,9 @@ def resume(cfg: TrainConfig, sat: NeuralSaturation, optimizer: Any) -> tuple[int
     state = load_checkpoint(str(cfg.resume))
     if "optimizer" not in state:
         raise CheckpointError(f"{cfg.resume} has no optimizer state: not a training checkpoint")
-    stored = {"inputs": "paper", **state["saturation"]}  # before issue 19: the paper's inputs
+    # before issue 19: the paper's inputs; before issue 30: the speed floor, the logistic map
+    old = {"inputs": "paper", "floor": "speed", "output": "logistic", "init_a_m": 2.0}
+    stored = {**old, **state["saturation"]}
     if stored != saturation_spec(sat):
         raise CheckpointError(
             f"checkpoint {cfg.resume} holds saturation {state['saturation']}, "
