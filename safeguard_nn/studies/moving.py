@@ -47,12 +47,16 @@ from safeguard_nn.common.files import atomic_write_text
 from safeguard_nn.common.options import option, parse_options
 from safeguard_nn.common.tables import fmt, table_lines
 from safeguard_nn.config.build import build_scenarios, tanh_saturation
-from safeguard_nn.saturation.checkpoint import load_saturation
 from safeguard_nn.saturation.laws import NeuralSaturation
 from safeguard_nn.scenarios.sets import ScenarioSet
 from safeguard_nn.scoring.existence import disjoint_discs, slower_obstacles
 from safeguard_nn.studies.safety import ClearanceResult, count_entries, simulate_clearance
-from safeguard_nn.studies.safety_otter import OtterVariant, avoidability_section, best_safe_tanh
+from safeguard_nn.studies.safety_otter import (
+    OtterVariant,
+    avoidability_section,
+    best_safe_tanh,
+    variant_saturation,
+)
 from safeguard_nn.studies.safety_report import ReportSettings, report_config
 
 log = logging.getLogger(__name__)
@@ -60,7 +64,8 @@ log = logging.getLogger(__name__)
 __all__ = ["MOVING_VARIANTS", "QUICK", "MovingSettings", "moving_study", "split_row"]
 
 #: The Otter rows: the paper's law with its model, the Otter safeguard with the default model,
-#: with the COLREG side, and the network trained on moving encounters (if shipped).
+#: with the COLREG side, the network trained on moving encounters (if shipped), the best safe
+#: tanh, and three fresh networks.
 MOVING_VARIANTS = (
     OtterVariant("paper law, paper model", ("safeguard=paper",), "pretrained/paper_otter.ckpt"),
     OtterVariant("Otter safeguard, default model", (), "pretrained/otter.ckpt"),
@@ -75,6 +80,9 @@ MOVING_VARIANTS = (
         "pretrained/moving_otter.ckpt",
     ),
     OtterVariant("Otter safeguard, best safe tanh", (), None),
+    OtterVariant("Otter safeguard, fresh network seed=0", (), None, fresh_seed=0),
+    OtterVariant("Otter safeguard, fresh network seed=1", (), None, fresh_seed=1),
+    OtterVariant("Otter safeguard, fresh network seed=2", (), None, fresh_seed=2),
 )
 
 
@@ -218,13 +226,14 @@ def otter_part(s: MovingSettings) -> dict[str, Any]:
         cfg = report_config("otter", s.otter_count, rs, s.otter_step_s, s.otter_horizon_s)
         log.info("otter: %s", v.label)
         a_m, search = None, None
-        if v.checkpoint is None:  # tanh(B/a) at its best safe a on the avoidable encounters
+        sat = variant_saturation(v, cfg)
+        if sat is None:  # tanh(B/a) at its best safe a on the avoidable encounters
             a_m, _, search = best_safe_tanh(cfg, sc, avoidable, s.otter_chunk)
             r = simulate_clearance(cfg, sc, tanh_saturation(cfg, a_m), s.otter_chunk)
         else:
-            r = simulate_clearance(cfg, sc, load_saturation(v.checkpoint), s.otter_chunk)
+            r = simulate_clearance(cfg, sc, sat, s.otter_chunk)
         row = split_row(r, avoidable, v.label, "avoidable")
-        if v.checkpoint is None:
+        if sat is None:
             row["a_m"] = a_m
             row["a_search"] = search
         row["entries where M1' and M2 hold"] = count_entries(r.min_clearance_m[h["both"]])

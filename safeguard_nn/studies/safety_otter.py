@@ -27,11 +27,14 @@ from dataclasses import asdict, dataclass
 from typing import Any, Protocol
 
 import numpy as np
+import torch
 from numpy.typing import NDArray
 
-from safeguard_nn.config.build import a_min_time, otter_parts, tanh_saturation
+from safeguard_nn.config.build import a_min_time, build_saturation, otter_parts, tanh_saturation
+from safeguard_nn.config.replace import replace_path
 from safeguard_nn.config.schema import RunConfig
 from safeguard_nn.geometry.obstacles import entered
+from safeguard_nn.saturation.checkpoint import load_saturation
 from safeguard_nn.saturation.laws import Saturation
 from safeguard_nn.scenarios.sets import ScenarioSet
 from safeguard_nn.scoring.avoidability import Avoidability, avoidability
@@ -55,6 +58,7 @@ __all__ = [
     "best_safe_tanh",
     "margin_section",
     "variant_row",
+    "variant_saturation",
 ]
 
 
@@ -98,6 +102,21 @@ DEFAULT_VARIANTS = (
         "Otter safeguard, fresh network seed=3, weights x10", (), None, 3, weight_scale=10.0
     ),
 )
+
+
+def variant_saturation(v: OtterVariant, cfg: RunConfig) -> Saturation | None:
+    """σ of a variant: its checkpoint, or a fresh network of ``cfg``'s saturation group with
+    seed ``v.fresh_seed`` and weights × ``v.weight_scale``; None for the best safe tanh."""
+    if v.checkpoint is not None:
+        return load_saturation(v.checkpoint)
+    if v.fresh_seed is None:
+        return None
+    sat = build_saturation(replace_path(cfg, "saturation.seed", int(v.fresh_seed)))
+    sat = sat.to(torch.float64)
+    with torch.no_grad():
+        for p in sat.parameters():
+            p.mul_(v.weight_scale)
+    return sat
 
 
 def avoidability_section(

@@ -43,7 +43,7 @@ import torch
 
 from safeguard_nn.common.options import option, parse_options
 from safeguard_nn.common.summary import files_summary
-from safeguard_nn.config.build import build_saturation, build_scenarios
+from safeguard_nn.config.build import build_scenarios
 from safeguard_nn.config.composition import compose, to_typed
 from safeguard_nn.config.schema import EvaluateConfig, RunConfig
 from safeguard_nn.geometry.obstacles import ENTRY_TOLERANCE_M
@@ -65,6 +65,7 @@ from safeguard_nn.studies.safety_otter import (
     best_safe_tanh,
     margin_section,
     variant_row,
+    variant_saturation,
 )
 from safeguard_nn.studies.safety_render import markdown_report, save_report
 
@@ -243,20 +244,11 @@ def otter_sections(
         vs = replace(s, overrides=(*s.overrides, *v.overrides))
         cfg = report_config("otter", s.otter_count, vs, s.otter_step_s, s.otter_horizon_s)
         log.info("otter: %s", v.label)
-        if v.checkpoint is None and v.fresh_seed is not None:
-            fresh = replace(vs, overrides=(*vs.overrides, f"saturation.seed={v.fresh_seed}"))
-            fcfg = report_config("otter", s.otter_count, fresh, s.otter_step_s, s.otter_horizon_s)
-            sat = build_saturation(fcfg).to(torch.float64)
-            with torch.no_grad():
-                for p in sat.parameters():
-                    p.mul_(v.weight_scale)
-            r = simulate_clearance(fcfg, sc, sat, s.otter_chunk)
-            row = variant_row(v.label, r, avoidable, None)
-        elif v.checkpoint is None:
+        sat = variant_saturation(v, cfg)
+        if sat is None:
             a, r, payload["tanh_search"] = best_safe_tanh(cfg, sc, avoidable, s.otter_chunk)
             row = variant_row(v.label, r, avoidable, a)
         else:
-            sat = load_saturation(v.checkpoint)
             r = simulate_clearance(cfg, sc, sat, s.otter_chunk)
             row = variant_row(v.label, r, avoidable, None)
             if k == 1 or len(s.variants) == 1:  # the default variant: its worst five
@@ -265,7 +257,7 @@ def otter_sections(
         payload["otter_variants"].append(row)
         results[f"otter: {v.label}"] = r
         step()
-        if k == 0 and s.margin and v.checkpoint is not None:
+        if k == 0 and s.margin and sat is not None:
             sub = sc.subset(np.flatnonzero(avoidable).tolist())
             base_r = ClearanceResult(
                 r.min_clearance_m[avoidable], r.time_s[avoidable], r.passed[avoidable]
