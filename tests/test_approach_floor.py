@@ -120,3 +120,16 @@ def test_a_fresh_network_starts_inside_the_range(seed: int) -> None:
     gap = sat.a_phi(B, y).detach() - lo
     expected = (10.0 - lo) * 2.0 / 9.0
     assert float((gap - expected).abs().max()) < 0.5
+
+
+def test_a_given_approach_speed_replaces_the_one_of_y() -> None:
+    """A moving obstacle closing at 1.5 m/s on a vessel that passes it abeam (own Ḃ = 0): the
+    law hands the relative Ḃ = −z_oᵀ(ṗ − w) = 1.5 m/s to the floor."""
+    y = _y(90.0, 3.0)
+    rel = torch.tensor([1.5], dtype=torch.float64)
+    assert float(slope_floor(y, T_A, "approach", 9.0)) == pytest.approx(A_FLOOR_MIN_M)
+    assert float(slope_floor(y, T_A, "approach", 9.0, rel)) == pytest.approx(T_A * 1.5)
+    assert float(slope_floor(y, T_A, "speed", 9.0, rel)) == pytest.approx(T_A * 3.0)
+    sat = TanhSaturation(0.01, T_A, "approach")
+    B = torch.tensor([-2.0], dtype=torch.float64)
+    assert float(sat(B, y, 0.0, rel)) == pytest.approx(math.tanh(-2.0 / (T_A * 1.5)), abs=1e-12)

@@ -215,7 +215,13 @@ def safe_guidance(
         rel = (0.0 if w is None else w) - rotate(axis, body_velocity)
         y = torch.cat((y, torch.stack((dot(z_o, rel), dot(S(z_o), rel)), dim=-1)), dim=-1)
     offset = params.sigma_offset
-    sigma = saturation(B, y, offset) if offset else saturation(B, y)
+    if w is not None and _approach_floor(saturation):
+        # a moving obstacle: the floor at the relative approach speed −z_oᵀ(ṗ − w), which the
+        # paper's inputs y do not hold (the floor would see the vessel's own Ḃ only)
+        approach = dot(z_o, w - rotate(axis, body_velocity))
+        sigma = saturation(B, y, offset, approach)
+    else:
+        sigma = saturation(B, y, offset) if offset else saturation(B, y)
     side_ref = None
     if params.side in ("course", "colreg") and body_axis is not None:
         side_ref = course_direction(rotate(body_axis, body_velocity), body_axis)
@@ -229,6 +235,12 @@ def safe_guidance(
     course = safeguard(nom.course, z_o, threshold, params.side_tolerance, side_ref, rule)
     nominal = in_nominal_set(nom.course, z_o, threshold)
     return SafeGuidance(nom, B, z_o, sigma, course, nominal, threshold, feasible)
+
+
+def _approach_floor(saturation: Saturation) -> bool:
+    """Whether σ has the approach floor (the only one that reads the approach speed)."""
+    floor = getattr(saturation, "floor", None)
+    return floor == "approach" and float(getattr(saturation, "a_min_time_s", 0.0)) > 0.0
 
 
 def select_rows(rows: Tensor, index: Tensor) -> Tensor:

@@ -62,9 +62,17 @@ class Saturation(nn.Module):
     #: number of components of the extra input y (:data:`INPUTS`)
     y_dim: int = 4
 
-    def forward(self, B: Tensor, y: Tensor | None = None, offset: float = 0.0) -> Tensor:
+    def forward(
+        self,
+        B: Tensor,
+        y: Tensor | None = None,
+        offset: float = 0.0,
+        approach: Tensor | None = None,
+    ) -> Tensor:
         """σ = tanh(B / a(B, y) + offset); ``offset`` c ≥ 0 shifts σ(0) to tanh(c) (the Otter's
-        safeguard, :func:`~safeguard_nn.guidance.kappa.boundary_offset`; 0: eqs. 20–21)."""
+        safeguard, :func:`~safeguard_nn.guidance.kappa.boundary_offset`; 0: eqs. 20–21).
+        ``approach``: the approach speed Ḃ [m/s] of the approach floor where the caller knows
+        it better than y (a moving obstacle, :func:`slope_floor`); None: from y."""
         raise NotImplementedError
 
 
@@ -88,12 +96,18 @@ class TanhSaturation(Saturation):
         self.a_min_time_s = float(a_min_time_s)
         self.floor = floor
 
-    def forward(self, B: Tensor, y: Tensor | None = None, offset: float = 0.0) -> Tensor:
+    def forward(
+        self,
+        B: Tensor,
+        y: Tensor | None = None,
+        offset: float = 0.0,
+        approach: Tensor | None = None,
+    ) -> Tensor:
         a = self.a.to(B.dtype)
         if self.a_min_time_s:
             if y is None:
                 raise ValueError("a slope floor (a_min_time_s > 0) needs the extra input y")
-            lo = slope_floor(y, self.a_min_time_s, self.floor, math.inf)
+            lo = slope_floor(y, self.a_min_time_s, self.floor, math.inf, approach)
             a = torch.maximum(a, lo.to(B.dtype))
         x = B / a
         return torch.tanh(x + offset if offset else x)
@@ -129,7 +143,9 @@ FLOORS = ("speed", "approach")
 A_FLOOR_MIN_M = 0.3
 
 
-def slope_floor(y: Tensor, a_min_time_s: float, floor: str, cap: float) -> Tensor:
+def slope_floor(
+    y: Tensor, a_min_time_s: float, floor: str, cap: float, approach: Tensor | None = None
+) -> Tensor:
     """The floor a_lo(y) [m] of the slope parameter, shape (...).
 
     ``"speed"`` (the issue-17 Otter safeguard): a_lo = T_a·U, the worst case Ḃ = U.
@@ -137,12 +153,15 @@ def slope_floor(y: Tensor, a_min_time_s: float, floor: str, cap: float) -> Tenso
     :func:`approach_speed`. σ = tanh(B/a + c) turns the course command at
     √(1 − σ²)·Ḃ/a ≤ max(Ḃ, 0)/a (docs/otter_safety.md), so either floor bounds that rate by
     1/T_a; the approach floor does it at the actual Ḃ, so that σ may be steep where the vessel
-    passes tangentially or moves away. Both are capped at ``cap``.
+    passes tangentially or moves away. Both are capped at ``cap``. ``approach``: Ḃ given by the
+    caller (the relative approach speed −z_oᵀ(ṗ − w) to a moving obstacle, which y's paper
+    inputs do not hold); None takes :func:`approach_speed` of y.
     """
     if floor == "speed":
         lo = a_min_time_s * _speed(y)
     else:
-        lo = torch.clamp(a_min_time_s * approach_speed(y), min=A_FLOOR_MIN_M)
+        bdot = approach_speed(y) if approach is None else approach.to(y.dtype)
+        lo = torch.clamp(a_min_time_s * bdot, min=A_FLOOR_MIN_M)
     return torch.clamp(lo, max=cap)
 
 
@@ -276,14 +295,16 @@ class NeuralSaturation(Saturation):
                 last.weight.mul_(0.1)
                 last.bias.fill_(u / math.sqrt(1.0 - u * u))
 
-    def a_phi(self, B: Tensor, y: Tensor) -> Tensor:
-        """The network a_φ(x = B, y) ∈ (a_lo, a_max) [m], shape (...)."""
+    def a_phi(self, B: Tensor, y: Tensor, approach: Tensor | None = None) -> Tensor:
+        """The network a_φ(x = B, y) ∈ (a_lo, a_max) [m], shape (...); ``approach`` as in
+        :func:`slope_floor`."""
         x = torch.cat((B.unsqueeze(-1), y), dim=-1)
         first = self.net[0]
         assert isinstance(first, nn.Linear)
         out = self.net(x.to(first.weight.dtype)).squeeze(-1).to(B.dtype)
         if self.a_min_time_s:
-            lo = slope_floor(y, self.a_min_time_s, self.floor, A_LO_CAP * self.a_max).to(B.dtype)
+            cap = A_LO_CAP * self.a_max
+            lo = slope_floor(y, self.a_min_time_s, self.floor, cap, approach).to(B.dtype)
         else:
             lo = torch.zeros_like(out)
         span = self.a_max - lo
@@ -292,10 +313,16 @@ class NeuralSaturation(Saturation):
             return a if self.a_min_time_s else a.clamp(min=1e-3)
         return lo + span * torch.sigmoid(out.clamp(min=-30.0))
 
-    def forward(self, B: Tensor, y: Tensor | None = None, offset: float = 0.0) -> Tensor:
+    def forward(
+        self,
+        B: Tensor,
+        y: Tensor | None = None,
+        offset: float = 0.0,
+        approach: Tensor | None = None,
+    ) -> Tensor:
         if y is None:
             raise ValueError("NeuralSaturation needs the extra input y = (z_o body (2), ν₁, ν₂)")
-        x = B / self.a_phi(B, y)
+        x = B / self.a_phi(B, y, approach)
         return torch.tanh(x + offset if offset else x)
 
     def extra_repr(self) -> str:
