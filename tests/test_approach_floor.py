@@ -1,4 +1,4 @@
-"""The slope floor at the actual approach speed and the softplus output map (issue 30).
+"""The slope floor at the actual approach speed and the algebraic output map (issue 30).
 
 References are hand computations: Ḃ = −z_oᵀṗ from the geometry of the input y, the floor
 max(T_a·max(Ḃ, 0), 0.3 m) of docs/otter_safety.md, and the derivative of a_φ with respect to
@@ -133,3 +133,23 @@ def test_a_given_approach_speed_replaces_the_one_of_y() -> None:
     sat = TanhSaturation(0.01, T_A, "approach")
     B = torch.tensor([-2.0], dtype=torch.float64)
     assert float(sat(B, y, 0.0, rel)) == pytest.approx(math.tanh(-2.0 / (T_A * 1.5)), abs=1e-12)
+
+
+def test_the_output_map_has_finite_gradients_for_huge_outputs() -> None:
+    """Both branches of the map stay finite, so a huge output (either sign) has a finite,
+    non-negative gradient, also in float32."""
+    for dtype in (torch.float32, torch.float64):
+        sat = _output_net("algebraic", 0.0).to(dtype)
+        y = _y(150.0, 3.0).to(dtype)
+        for bias in (-1e6, 1e6):
+            with torch.no_grad():
+                sat.net[-1].bias.fill_(bias)
+            a = sat.a_phi(torch.tensor([-2.0], dtype=dtype), y)
+            (grad,) = torch.autograd.grad(a.sum(), sat.net[-1].bias)
+            assert bool(torch.isfinite(grad).all()) and float(grad) >= 0.0
+
+
+def test_an_unseeded_network_starts_like_a_seeded_one() -> None:
+    sat = NeuralSaturation(a_max=10.0, a_min_time_s=T_A, floor="approach", output="algebraic")
+    u = 2.0 * 2.0 / 9.0 - 1.0
+    assert float(sat.net[-1].bias) == pytest.approx(u / math.sqrt(1.0 - u * u))

@@ -110,7 +110,8 @@ def build_saturation(cfg: RunConfig, parts: OtterParts | None = None) -> Saturat
 
 
 def a_min_time(cfg: RunConfig, parts: OtterParts | None = None) -> float:
-    """T_a [s] of σ_φ's floor a_φ ≥ T_a·U (``saturation.a_min_time_s``).
+    """T_a [s] of σ's slope floor (``saturation.a_min_time_s``; the floor is T_a·U or
+    T_a·max(Ḃ, 0) by ``saturation.floor``).
 
     null derives it from the closed loop: the Otter's course autopilot lags a course command
     turning at ω by ≈ τ·ω (τ = :attr:`CourseAutopilot.ramp_lag_s`), and σ_φ turns the
@@ -133,7 +134,8 @@ def a_min_time(cfg: RunConfig, parts: OtterParts | None = None) -> float:
 
 
 def tanh_saturation(cfg: RunConfig, a: float, parts: OtterParts | None = None) -> TanhSaturation:
-    """tanh(B/a) under the configured safeguard (its speed floor :func:`a_min_time`)."""
+    """tanh(B/a) under the configured safeguard (its slope floor: :func:`a_min_time`,
+    ``saturation.floor``)."""
     return TanhSaturation(a, a_min_time(cfg, parts), str(cfg.saturation.floor))
 
 

@@ -145,7 +145,7 @@ class SaturationConfig:
     kind: str = "neural"  # tanh | neural
     a: float = 3.0  # tanh slope parameter a [m]
     a_max: float = 10.0  # neural: upper bound of a_φ [m]
-    # neural: a_φ ≥ a_min_time_s · U [s]; 0: the paper's network; null: derived from the
+    # rate T_a [s] of the slope floor (saturation.floor); 0: the paper's; null: derived from the
     # autopilot and guidance.tracking_error_deg (CourseAutopilot.ramp_lag_s / ē)
     a_min_time_s: float | None = 0.0
     seed: int = 0  # neural: weight initialisation seed

@@ -51,6 +51,7 @@ from safeguard_nn.config.build import (
 from safeguard_nn.config.schema import EvaluateConfig
 from safeguard_nn.config.validate import validate_config
 from safeguard_nn.errors import ConfigError
+from safeguard_nn.geometry.plane import angle
 from safeguard_nn.plotting.plots import plot_trajectories
 from safeguard_nn.saturation.checkpoint import load_saturation
 from safeguard_nn.saturation.laws import Saturation
@@ -161,7 +162,7 @@ def trajectory_arrays(traj: Trajectory, scenarios: ScenarioSet, vehicle: str) ->
         "t": traj.t.detach().to(torch.float64).cpu().numpy(),
         "p": _sf(traj.p),
         "p_ref": _sf(p_ref),
-        "path_course": _sf(torch.atan2(tangent[..., 1], tangent[..., 0])),
+        "path_course": _sf(angle(tangent)),
         "theta": _sf(traj.theta),
         "heading": _sf(traj.heading),
         "course": _sf(traj.course),

@@ -150,8 +150,9 @@ def slope_floor(
 
     ``"speed"`` (the issue-17 Otter safeguard): a_lo = T_a·U, the worst case Ḃ = U.
     ``"approach"``: a_lo = max(T_a·max(Ḃ, 0), :data:`A_FLOOR_MIN_M`), Ḃ from
-    :func:`approach_speed`. σ = tanh(B/a + c) turns the course command at
-    √(1 − σ²)·Ḃ/a ≤ max(Ḃ, 0)/a (docs/otter_safety.md), so either floor bounds that rate by
+    :func:`approach_speed`. For a fixed a, σ = tanh(B/a + c) turns the course command
+    *outward* (towards z_o) at √(1 − σ²)·Ḃ/a ≤ max(Ḃ, 0)/a (docs/otter_safety.md; the change
+    of a itself adds a term that vanishes on the boundary), so either floor bounds that rate by
     1/T_a; the approach floor does it at the actual Ḃ, so that σ may be steep where the vessel
     passes tangentially or moves away. Both are capped at ``cap``. ``approach``: Ḃ given by the
     caller (the relative approach speed −z_oᵀ(ṗ − w) to a moving obstacle, which y's paper
@@ -182,7 +183,9 @@ def _algebraic_step(o: Tensor) -> Tensor:
     """g(o) = ½(1 + o/√(1 + o²)) ∈ (0, 1), evaluated without cancellation for o ≪ 0, where
     1 + o/r = 1/(r(r − o)), r = √(1 + o²)."""
     r = torch.sqrt(1.0 + o * o)
-    return torch.where(o < 0, 0.5 / (r * (r - o)), 0.5 + 0.5 * o / r)
+    neg = o.clamp(max=0.0)  # the unselected branch stays finite (no 0·inf in the backward)
+    rn = torch.sqrt(1.0 + neg * neg)
+    return torch.where(o < 0, 0.5 / (rn * (rn - neg)), 0.5 + 0.5 * o / r)
 
 
 #: Output maps of :class:`NeuralSaturation` from the last layer's value o to a_φ ∈ (a_lo, a_max).
@@ -277,6 +280,17 @@ class NeuralSaturation(Saturation):
         self.net = nn.Sequential(*layers)
         if seed is not None:
             self.reset_parameters(seed)
+        else:
+            self._start_output()
+
+    def _start_output(self) -> None:
+        """The ``algebraic`` map's start: output weights ×0.1, bias g⁻¹(init/(0.9 a_max))."""
+        last = self.net[-1]
+        if self.output == "algebraic" and isinstance(last, nn.Linear):
+            u = 2.0 * self.init_a_m / (A_LO_CAP * self.a_max) - 1.0  # g(o) = init/R₀
+            with torch.no_grad():
+                last.weight.mul_(0.1)
+                last.bias.fill_(u / math.sqrt(1.0 - u * u))
 
     def reset_parameters(self, seed: int) -> None:
         """Re-initialise all weights reproducibly from ``seed`` (default ``nn.Linear`` scheme;
@@ -288,12 +302,7 @@ class NeuralSaturation(Saturation):
                 with torch.no_grad():
                     m.weight.uniform_(-bound, bound, generator=gen)
                     m.bias.uniform_(-bound, bound, generator=gen)
-        last = self.net[-1]
-        if self.output == "algebraic" and isinstance(last, nn.Linear):
-            u = 2.0 * self.init_a_m / (A_LO_CAP * self.a_max) - 1.0  # g(o) = init/R₀
-            with torch.no_grad():
-                last.weight.mul_(0.1)
-                last.bias.fill_(u / math.sqrt(1.0 - u * u))
+        self._start_output()
 
     def a_phi(self, B: Tensor, y: Tensor, approach: Tensor | None = None) -> Tensor:
         """The network a_φ(x = B, y) ∈ (a_lo, a_max) [m], shape (...); ``approach`` as in

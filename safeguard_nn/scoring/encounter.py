@@ -10,7 +10,7 @@ alone, over the whole horizon (the return to the path included), per scenario:
 
 - ε₂ the cross-track error [m], ω the turn rate in °/s, ∫ the sum over the samples k ≥ 1
   times the sample spacing Δt (so J does not change with the number of output samples);
-- CPA the closest point of approach, the minimum clearance |p − p_o| − r over the samples
+- CPA the closest point of approach, the minimum clearance |p − p_o| − r over the samples k ≥ 1
   (true radius) [m]: passing nearer than ``d_cpa`` costs (the passing-distance margin that
   SB-MPC and COLAV evaluators score);
 - Δχ the largest |course over ground − path direction| over the samples within

@@ -187,8 +187,8 @@ def tanh_a_min(
 ) -> tuple[float, list[dict[str, float]]]:
     """:func:`find_a_min` of tanh(B/a) on ``scenarios`` (clearances of :func:`simulate_variant`).
 
-    Under a speed floor (``safeguard=otter``: the slope parameter is max(a, T_a·U),
-    :func:`a_min_time`) a → 0 is the floor law itself; the search then first tries
+    Under a slope floor (``safeguard=otter``, ``otter_speed``: the slope parameter is
+    max(a, a_lo(y)), :func:`a_min_time`) a → 0 is the floor law itself; the search then first tries
     :data:`FLOOR_LAW_A_M` and returns it if it is safe.
     """
 
@@ -217,10 +217,11 @@ def tanh_values(
     speeds), a_min then T_a·min U·(1 + k·step), k = 1 … count−1 (the values below the floor are
     one law). Under the approach floor (``saturation.floor=approach``, whose floor is
     :data:`~safeguard_nn.saturation.laws.A_FLOOR_MIN_M` where the vessel does not approach) the
-    values above a_min are geometric, 0.3 m·(1 + step)^k, k = 1 … count−1 (``count=16``: up to
-    8.5 m)."""
+    values above a_min are geometric, max(0.3 m, a_min)·(1 + step)^k, k = 1 … count−1
+    (``count=16``: up to 8.5 m from 0.3 m)."""
     if a_min_time(cfg) > 0 and cfg.saturation.floor == "approach":
-        return [a_min] + [A_FLOOR_MIN_M * (1.0 + step) ** k for k in range(1, count)]
+        base = max(A_FLOOR_MIN_M, a_min)  # above a_min: a safe a_min > 0.3 m starts the grid
+        return [a_min] + [base * (1.0 + step) ** k for k in range(1, count)]
     floor = a_min_time(cfg) * float(scenarios.speed.min())
     if floor <= a_min:
         return a_values(a_min, count, step)
