@@ -137,20 +137,19 @@ def trajectory_arrays(traj: Trajectory, scenarios: ScenarioSet, vehicle: str) ->
     Keys: ``t`` (N,) s; ``p`` (S, N, 2) NED m; ``p_ref`` (S, N, 2) the path point p_r(θ) m;
     ``path_course`` (S, N) rad, the path's direction there; ``theta`` (S, N) m; ``heading``,
     ``course`` (S, N) rad; ``course_cmd`` (S, N, 2) the safeguarded course command as unit vectors
-    (NED); ``nominal`` (S, N) bool (membership of
-    𝒩); ``B`` (S, N) m (guidance radius); ``sigma`` (S, N); ``eps`` (S, N, 2) m
-    (along-track, cross-track); ``turn_rate`` (S, N) rad/s; ``speed`` (S, N) m/s; ``u``
-    (S, N, 2) the inputs — Otter: (u₁ N, u₆ N·m); unicycle: (speed over ground m/s, course rate
-    rad/s); ``obstacles`` (S, K, 3) (north, east, radius) m with the true radius; ``start``
-    (S, 2) m; ``start_heading`` (S,) rad, the scenario's initial heading (the unicycle's
+    (NED); ``nominal`` (S, N) bool (membership of 𝒩); ``B`` (S, N) m (guidance radius); ``sigma``
+    (S, N); ``eps`` (S, N, 2) m (along-track, cross-track); ``turn_rate`` (S, N) rad/s; ``speed``
+    (S, N) m/s; ``u`` (S, N, 2) the inputs — Otter: (u₁ N, u₆ N·m); unicycle: (speed over ground
+    m/s, course rate rad/s); ``obstacles`` (S, K, 3) (north, east, radius) m with the true radius;
+    ``start`` (S, 2) m; ``start_heading`` (S,) rad, the scenario's initial heading (the unicycle's
     ``heading`` at t = 0 is already the safeguarded course); ``surge_force`` (S,) N;
-    ``speed_setpoint`` (S,) m/s; ``current`` (S, 2) m/s NED;
-    ``labels`` (S,) str; ``vehicle`` () str; with ``vehicle.actuators=propellers`` also
-    ``shaft_speed`` (S, N, 2) rad/s, the actual (n₁, n₂), and ``u`` holds the force and moment
-    the propellers deliver. ``obstacle_velocity`` (S, K, 2) m/s: each obstacle's constant
-    velocity (zeros: static), so that the disc at t is ``obstacles`` + t·``obstacle_velocity``;
-    with moving obstacles also ``threshold`` (S, N), the threshold s of κ, and ``infeasible``
-    (S, N) bool, where no course met it (docs/moving_obstacles.md).
+    ``speed_setpoint`` (S,) m/s; ``current`` (S, 2) m/s NED; ``labels`` (S,) str; ``vehicle`` ()
+    str; with ``vehicle.actuators=propellers`` also ``shaft_speed`` (S, N, 2) rad/s, the actual (n₁,
+    n₂), and ``u`` holds the force and moment the propellers deliver. ``obstacle_velocity`` (S, K,
+    2) m/s: each obstacle's constant velocity (zeros: static), so that the disc at t is
+    ``obstacles`` + t·``obstacle_velocity``; with moving obstacles also ``threshold`` (S, N), the
+    threshold s of κ, and ``infeasible`` (S, N) bool, where no course met it
+    (docs/moving_obstacles.md).
     """
     if traj.inputs is not None:
         u = traj.inputs
