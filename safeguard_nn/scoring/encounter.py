@@ -32,7 +32,14 @@ from torch import Tensor
 from safeguard_nn.geometry.obstacles import clearance
 from safeguard_nn.geometry.plane import ssa
 
-__all__ = ["EncounterBreakdown", "EncounterWeights", "encounter_objective"]
+__all__ = ["EncounterBreakdown", "EncounterWeights", "encounter_objective", "penetration_cost"]
+
+
+def penetration_cost(clearance_m: Tensor, weight: float) -> Tensor:
+    """weight·Σ_k max(0, −clearance_k)² over the samples (dim 0) [1/m² · m²]: the squared depth
+    inside an obstacle, the penetration term of both objectives."""
+    depth = torch.clamp(-clearance_m, min=0.0)
+    return weight * (depth * depth).sum(dim=0)
 
 
 @dataclass(frozen=True)
@@ -139,7 +146,6 @@ def encounter_objective(
     change = torch.where(near, deviation, torch.zeros_like(deviation)).max(dim=0).values
     lack = torch.where(near.any(dim=0), torch.clamp(weights.apparent_deg - change, min=0.0), zero)
     apparent = weights.w_apparent * lack * lack
-    depth = torch.clamp(-c, min=0.0)
-    entry = weights.c_entry * (depth * depth).sum(dim=0)
+    entry = penetration_cost(c, weights.c_entry)
     per = xt + turn + cpa + apparent + entry
     return EncounterBreakdown(per.sum(), xt, turn, cpa, apparent, entry, per, cpa_m)

@@ -21,7 +21,12 @@ from torch import Tensor
 
 from safeguard_nn.geometry.obstacles import clearance
 from safeguard_nn.geometry.plane import angle
-from safeguard_nn.scoring.encounter import EncounterBreakdown, EncounterWeights, encounter_objective
+from safeguard_nn.scoring.encounter import (
+    EncounterBreakdown,
+    EncounterWeights,
+    encounter_objective,
+    penetration_cost,
+)
 from safeguard_nn.sim.setup import SimulationSetup
 from safeguard_nn.sim.solve import run_setup
 from safeguard_nn.vehicles.trajectory import Trajectory
@@ -128,8 +133,7 @@ def closed_loop_loss(
     if obstacles is not None and weights.c_entry > 0:
         w = None if obstacle_velocity is None else obstacle_velocity.to(traj.p.dtype)
         c = clearance(traj.p[1:], obstacles.to(traj.p.dtype), w, traj.t[1:])
-        depth = torch.clamp(-c, min=0.0)
-        entry = weights.c_entry * (depth * depth).sum(dim=0)
+        entry = penetration_cost(c, weights.c_entry)
     per = cross + turn + entry
     n = max(evasive.numel(), 1)
     total = per.sum()
