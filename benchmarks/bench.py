@@ -51,7 +51,7 @@ from typing import Any
 import torch
 from torch import Tensor
 
-from safeguard_nn.config.build import build_loss_weights, build_setup, uses_fused
+from safeguard_nn.assembly.build import build_loss_weights, build_setup, uses_fused
 from safeguard_nn.config.composition import CONF_DIR, compose, to_typed
 from safeguard_nn.config.schema import RunConfig, TrainConfig
 from safeguard_nn.scoring.loss import evaluate_loss

@@ -36,7 +36,7 @@ import numpy as np
 import torch
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-from safeguard_nn.config.build import build_scenarios
+from safeguard_nn.assembly.build import build_scenarios
 from safeguard_nn.saturation.checkpoint import load_saturation
 from safeguard_nn.saturation.laws import NeuralSaturation
 from safeguard_nn.studies.paper_comparison import comparison_config, simulate_variant

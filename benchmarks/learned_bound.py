@@ -34,13 +34,14 @@ from typing import Any
 
 import torch
 
-from safeguard_nn.config import TrainConfig, build_setup, load_config
-from safeguard_nn.config.build import (
+from safeguard_nn.assembly import build_setup
+from safeguard_nn.assembly.build import (
     a_min_time,
     build_loss_weights,
     build_scenarios,
     tanh_saturation,
 )
+from safeguard_nn.config import TrainConfig, load_config
 from safeguard_nn.geometry.plane import dot
 from safeguard_nn.guidance.kappa import critical_obstacle
 from safeguard_nn.saturation.laws import NeuralSaturation, Saturation

@@ -24,7 +24,7 @@ from typing import Any
 
 import torch
 
-from safeguard_nn.config.build import build_loss_weights, build_setup
+from safeguard_nn.assembly.build import build_loss_weights, build_setup
 from safeguard_nn.config.composition import CONF_DIR, compose, to_typed
 from safeguard_nn.config.schema import TrainConfig
 from safeguard_nn.saturation.checkpoint import load_saturation

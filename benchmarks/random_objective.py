@@ -17,7 +17,7 @@ import sys
 
 import torch
 
-from safeguard_nn.config.build import (
+from safeguard_nn.assembly.build import (
     build_loss_weights,
     build_scenarios,
     build_setup,

@@ -8,7 +8,7 @@ measures as medians over ``--repeats`` after one warm-up:
 * ``train_iteration_s``: forward + loss + backward (what one training iteration costs);
 * ``backward_s``: their difference (the fused engine's discrete adjoint and the loss);
 * ``redraw_s`` (mixed sets): drawing the iteration's random encounters and copying them into
-  the compiled closed loop (:func:`safeguard_nn.config.schedule.redraw`).
+  the compiled closed loop (:func:`safeguard_nn.assembly.schedule.redraw`).
 
 The first call of each S compiles the AOTInductor packages for its shape (not timed; cached).
 
@@ -34,8 +34,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench import compose_cfg, forward, timed, train_iteration
 
-from safeguard_nn.config.build import build_setup
-from safeguard_nn.config.schedule import redraw, scenario_schedule
+from safeguard_nn.assembly.build import build_setup
+from safeguard_nn.assembly.schedule import redraw, scenario_schedule
 
 log = logging.getLogger("scaling")
 

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import torch
 
-from safeguard_nn.config.build import build_setup
+from safeguard_nn.assembly.build import build_setup
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench import compose_cfg, unicycle_overrides  # the bench beside this file

@@ -40,7 +40,7 @@ _API = {
     "closed_loop_loss": "safeguard_nn.scoring.loss",
     "LossWeights": "safeguard_nn.scoring.loss",
     "load_config": "safeguard_nn.config.composition",
-    "build_setup": "safeguard_nn.config.build",
+    "build_setup": "safeguard_nn.assembly.build",
     "train": "safeguard_nn.training.trainer",
     "evaluate": "safeguard_nn.evaluation.evaluator",
     "export_guidance": "safeguard_nn.export.artifacts",
@@ -76,7 +76,7 @@ __all__ = [
 ]
 
 if TYPE_CHECKING:
-    from safeguard_nn.config.build import build_setup
+    from safeguard_nn.assembly.build import build_setup
     from safeguard_nn.config.composition import load_config
     from safeguard_nn.errors import CheckpointError, ConfigError, SimulationError, TrainingError
     from safeguard_nn.evaluation.evaluator import evaluate

@@ -8,7 +8,7 @@ from pathlib import Path
 import torch
 from torch import Tensor
 
-from safeguard_nn.config.build import build_loss_weights, build_scenarios, build_setup
+from safeguard_nn.assembly.build import build_loss_weights, build_scenarios, build_setup
 from safeguard_nn.saturation.checkpoint import load_saturation
 from safeguard_nn.scoring.loss import evaluate_loss
 from safeguard_nn.sim.setup import SimulationSetup

@@ -28,7 +28,7 @@ import pytest
 import torch
 from torch import Tensor
 
-from safeguard_nn.config.build import build_scenarios, build_setup
+from safeguard_nn.assembly.build import build_scenarios, build_setup
 from safeguard_nn.saturation.checkpoint import load_saturation
 from safeguard_nn.saturation.laws import Saturation, TanhSaturation
 from safeguard_nn.scenarios.sets import ScenarioSet

@@ -91,7 +91,9 @@ def test_evaluate_animate_writes_gif_with_safeguard_frames(tmp_path: Path) -> No
 
 
 def test_bad_animation_settings_fail_before_simulating(tmp_path: Path) -> None:
-    cfg = compose_config("evaluate", ["animate=true", "animate_stride=0", "checkpoint=null"])
     with pytest.raises(ConfigError, match="animate_stride"):
-        evaluate(cfg, tmp_path)
+        evaluate(
+            compose_config("evaluate", ["animate=true", "animate_stride=0", "checkpoint=null"]),
+            tmp_path,
+        )
     assert not (tmp_path / "metrics.json").exists()

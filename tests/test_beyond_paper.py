@@ -11,8 +11,7 @@ import pytest
 import torch
 from torch import Tensor
 
-from safeguard_nn.config.build import build_scenarios, build_setup
-from safeguard_nn.config.validate import validate_config
+from safeguard_nn.assembly.build import build_scenarios, build_setup
 from safeguard_nn.errors import ConfigError
 from safeguard_nn.geometry.paths import Path as RefPath
 from safeguard_nn.saturation.checkpoint import load_checkpoint
@@ -62,20 +61,16 @@ def test_constant_current_vectors_by_hand() -> None:
 
 
 def test_current_config_errors() -> None:
-    """The currents rules are range checks: :func:`validate_config`, their one place."""
+    """The currents rules are checked when the config is built (the scenario kind, the run
+    config for the vehicle), their one place."""
     with pytest.raises(ConfigError, match="vehicle=otter"):
-        cfg = compose_config("train", ["scenario=paper_train_current", "vehicle=unicycle"])
-        validate_config(cfg)
+        compose_config("train", ["scenario=paper_train_current", "vehicle=unicycle"])
     with pytest.raises(ConfigError, match="not both"):
-        validate_config(
-            compose_config("train", ["scenario=paper_train_current", "experiment=current_training"])
-        )
+        compose_config("train", ["scenario=paper_train_current", "experiment=current_training"])
     with pytest.raises(ConfigError, match="max_speed_mps must be > 0"):
-        validate_config(
-            compose_config(
-                "train",
-                ["experiment=current_training", "scenario.randomise_current.max_speed_mps=0"],
-            )
+        compose_config(
+            "train",
+            ["experiment=current_training", "scenario.randomise_current.max_speed_mps=0"],
         )
 
 

@@ -1,7 +1,8 @@
 """One setup builds the Otter once (issue 29): the scenario set's force ↔ speed maps, the
 saturation's speed floor and the closed loop share one plant, one autopilot, one set of
-actuators (and one validation of ``vehicle.parameters``). Counted by wrapping the constructors;
-before the change ``build_setup`` on the default configuration built the Otter three times."""
+actuators (and ``vehicle.parameters`` is checked once, when the config is composed).
+Counted by wrapping the constructors; before the change ``build_setup`` on the default
+configuration built the Otter three times."""
 
 from __future__ import annotations
 
@@ -12,13 +13,13 @@ from typing import Any
 
 import pytest
 
-from safeguard_nn.config import otter as config_otter
-from safeguard_nn.config.build import build_setup, otter_parts
-from safeguard_nn.config.schedule import scenario_schedule
+from safeguard_nn.assembly.build import build_setup, otter_parts
+from safeguard_nn.assembly.schedule import scenario_schedule
 from safeguard_nn.evaluation.evaluator import build_variant
 from safeguard_nn.training.trainer import train
 from safeguard_nn.vehicles.otter.autopilot import CourseAutopilot
 from safeguard_nn.vehicles.otter.model import Otter
+from safeguard_nn.vehicles.otter.parameters import OtterParameters
 from safeguard_nn.vehicles.otter.propellers import Propellers
 from tests.hydra_config import SHRINK, compose_config
 
@@ -37,28 +38,44 @@ def built(monkeypatch: pytest.MonkeyPatch) -> Counter[str]:
 
     for cls in (Otter, CourseAutopilot, Propellers):
         monkeypatch.setattr(cls, "__init__", counting(cls.__name__, cls.__init__))
-    validate = config_otter.otter_parameters
-    monkeypatch.setattr(config_otter, "otter_parameters", counting("otter_parameters", validate))
+    validate = OtterParameters.from_dict.__func__  # type: ignore[attr-defined]
+    monkeypatch.setattr(
+        OtterParameters, "from_dict", classmethod(counting("otter_parameters", validate))
+    )
     return counts
 
 
 @pytest.mark.parametrize(
-    ("overrides", "expected"),
+    ("overrides", "composed", "expected"),
     [
         # the default Otter: generalised forces, the neural σ_φ with its speed floor
-        ([], {"Otter": 1, "CourseAutopilot": 1, "otter_parameters": 1}),
+        # (OtterConfig checks vehicle.propellers, used or not: the lever arms need the hull)
+        ([], {"otter_parameters": 1, "Propellers": 1}, {"Otter": 1, "CourseAutopilot": 1}),
         (
             ["vehicle.actuators=propellers", "saturation=tanh"],
-            {"Otter": 1, "CourseAutopilot": 1, "Propellers": 1, "otter_parameters": 1},
+            {"otter_parameters": 1, "Propellers": 1},
+            {"Otter": 1, "CourseAutopilot": 1, "Propellers": 1},
         ),
-        # the unicycle's sets use the Otter's steady speeds (the same speeds on the same set)
-        (["vehicle=unicycle"], {"Otter": 1, "CourseAutopilot": 1, "otter_parameters": 1}),
+        # the unicycle's sets use the (default) Otter's steady speeds (the same speeds on the
+        # same set); the unicycle's config has no Otter parameters to check
+        (
+            ["vehicle=unicycle"],
+            {},
+            {"Otter": 1, "CourseAutopilot": 1, "otter_parameters": 1, "Propellers": 1},
+        ),
     ],
 )
 def test_one_setup_builds_the_otter_once(
-    built: Counter[str], overrides: list[str], expected: dict[str, int]
+    built: Counter[str],
+    overrides: list[str],
+    composed: dict[str, int],
+    expected: dict[str, int],
 ) -> None:
+    """Composition checks ``vehicle.parameters`` once; the setup builds each part once and
+    checks nothing again."""
     cfg = compose_config("train", [*SHRINK, *overrides])
+    assert dict(built) == composed
+    built.clear()
     build_setup(cfg)
     assert dict(built) == expected
 

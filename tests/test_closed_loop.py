@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from safeguard_nn.config.build import build_guidance, build_scenarios, build_setup
+from safeguard_nn.assembly.build import build_guidance, build_scenarios, build_setup
 from safeguard_nn.geometry.obstacles import min_clearance
 from safeguard_nn.saturation.checkpoint import load_saturation
 from safeguard_nn.saturation.laws import NeuralSaturation, TanhSaturation

@@ -3,12 +3,17 @@
 from __future__ import annotations
 
 import itertools
+from dataclasses import replace
 
 import pytest
 from hydra.errors import ConfigCompositionException
 from omegaconf.errors import ValidationError
 
-from safeguard_nn.config.build import build_saturation, build_scenarios, build_setup
+from safeguard_nn.assembly.build import build_saturation, build_scenarios, build_setup
+from safeguard_nn.config.replace import replace_path
+from safeguard_nn.config.scenario_kinds import CurrentConfig
+from safeguard_nn.config.vehicle_kinds import UnicycleConfig
+from safeguard_nn.errors import ConfigError
 from tests.hydra_config import CONF, SHRINK, compose_config
 
 GROUPS = ["vehicle", "scenario", "saturation", "guidance", "solver", "loss", "optim", "logger"]
@@ -30,11 +35,15 @@ PRIMARY_GROUPS = [("train", g) for g in GROUPS] + [
 ]
 
 
+#: What an option needs to be complete (``scenario=file`` has no file of its own).
+NEEDS = {("scenario", "file"): ["scenario.path=conf/encounters/example.yaml"]}
+
+
 @pytest.mark.parametrize(("primary", "group"), PRIMARY_GROUPS)
 def test_every_option_composes(primary: str, group: str) -> None:
     key = group
     for option in options(group):
-        cfg = compose_config(primary, [f"{key}={option}"])
+        cfg = compose_config(primary, [f"{key}={option}", *NEEDS.get((group, option), [])])
         assert cfg.sim.method in ("rk4", "dopri5")
         assert cfg.vehicle.name in ("otter", "unicycle")
 
@@ -72,3 +81,76 @@ def test_wrong_type_fails_at_compose_time(override: str) -> None:
 def test_unknown_group_option_fails() -> None:
     with pytest.raises(ConfigCompositionException, match="vehicle"):
         compose_config("train", ["vehicle=submarine"])
+
+
+# --- configuration as typed data: one class per kind (issue 29) ------------------------------
+
+#: The class each YAML option of a group with kinds is composed as (from the kind its name
+#: says, docs/configuration.md), and the tag field of the kind.
+KIND_CLASSES = {
+    "scenario": (
+        "name",
+        {
+            "paper_train": "PaperTrainScenario",
+            "paper_eval": "PaperEvalScenario",
+            "curved_train": "CurvedTrainScenario",
+            "file": "FileScenario",
+            "random_encounters": "RandomEncountersScenario",
+            "mixed_train": "MixedTrainScenario",
+            "imazu": "ImazuScenario",
+        },
+    ),
+    "vehicle": ("name", {"otter": "OtterConfig", "unicycle": "UnicycleConfig"}),
+    "saturation": ("kind", {"tanh": "TanhSaturationConfig", "neural": "NeuralSaturationConfig"}),
+    "loss": ("kind", {"paper": "LossConfig", "encounter": "EncounterLossConfig"}),
+}
+
+
+@pytest.mark.parametrize("group", sorted(KIND_CLASSES))
+def test_every_option_is_composed_as_its_kinds_class(group: str) -> None:
+    tag, classes = KIND_CLASSES[group]
+    for option in options(group):
+        cfg = compose_config("evaluate", [f"{group}={option}", *NEEDS.get((group, option), [])])
+        node = getattr(cfg, group)
+        assert type(node).__name__ == classes[getattr(node, tag)], (group, option)
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        ["scenario=paper_eval_3_5", "scenario.count=3"],  # random encounters' key
+        ["scenario=paper_train", "scenario.cases=[imazu01]"],  # Imazu's
+        ["scenario=random_encounters", "scenario.speed_mps=2.0"],  # paper_eval's
+        ["saturation=tanh", "saturation.hidden=[4]"],  # the network's
+        ["saturation=neural", "saturation.a=2.0"],  # the tanh's
+        ["vehicle=unicycle", "vehicle.actuators=propellers"],  # the Otter's
+        ["vehicle=unicycle", "+vehicle.parameters.m_payload=40"],
+        ["loss=paper", "loss.w_cpa=1.0"],  # the objective's
+    ],
+    ids=lambda o: " ".join(o),
+)
+def test_a_key_of_another_kind_cannot_be_written(overrides: list[str]) -> None:
+    """Refused by Hydra when it composes; a key added with ``+`` by :func:`to_typed`."""
+    with pytest.raises((ConfigCompositionException, ConfigError), match=r"\w"):
+        compose_config("train", overrides)
+
+
+def test_a_kinds_tag_names_its_class() -> None:
+    """The tag of a kind cannot describe another kind; the message says how to choose one."""
+    with pytest.raises(ConfigError, match=r"scenario\.name=file does not fit .*scenario=file"):
+        compose_config("train", ["scenario.name=file"])
+    with pytest.raises(ConfigError, match=r"loss\.kind=encounter does not fit .*loss=encounter"):
+        compose_config("train", ["loss=paper", "loss.kind=encounter"])
+
+
+def test_a_variant_is_checked_when_it_is_made() -> None:
+    """``dataclasses.replace`` (the studies' variants) runs the same checks as composition."""
+    cfg = compose_config("evaluate", ["scenario=paper_eval_3_5"])
+    with pytest.raises(ConfigError, match=r"scenario\.speed_mps must be > 0, got -1"):
+        replace_path(cfg, "scenario.speed_mps", -1.0)
+    with pytest.raises(ConfigError, match=r"currents needs vehicle=otter"):
+        replace(
+            cfg,
+            vehicle=UnicycleConfig(),
+            scenario=replace_path(cfg, "scenario.currents", [CurrentConfig(0.5, 90.0)]).scenario,
+        )

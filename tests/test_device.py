@@ -17,9 +17,8 @@ import pytest
 import torch
 from torch import Tensor
 
+from safeguard_nn.assembly.build import build_loss_weights, build_setup, uses_fused
 from safeguard_nn.common.device import resolve_device
-from safeguard_nn.config.build import build_loss_weights, build_setup, uses_fused
-from safeguard_nn.config.validate import validate_config
 from safeguard_nn.errors import ConfigError
 from safeguard_nn.geometry.obstacles import clearance
 from safeguard_nn.scoring.loss import closed_loop_loss
@@ -53,9 +52,8 @@ def test_auto_and_cuda_follow_availability(monkeypatch: pytest.MonkeyPatch) -> N
 
 @pytest.mark.skipif(torch.cuda.is_available(), reason="checks the message of a CPU-only machine")
 def test_cuda_without_a_gpu_is_a_config_error() -> None:
-    cfg = compose_config("train", ["device=cuda"])
     with pytest.raises(ConfigError, match=r"device=cuda: torch\.cuda\.is_available"):
-        validate_config(cfg)
+        compose_config("train", ["device=cuda"])
 
 
 def test_fused_engine_is_chosen_only_on_the_cpu(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import torch
 
-from safeguard_nn.config.build import build_scenarios, build_setup
+from safeguard_nn.assembly.build import build_scenarios, build_setup
 from safeguard_nn.errors import ConfigError
 from safeguard_nn.scenarios.files import load_encounters
 from safeguard_nn.scenarios.random import MIN_GAP_M, random_encounters

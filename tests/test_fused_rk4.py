@@ -22,7 +22,7 @@ import torch
 from torch import Tensor, nn
 from torchdiffeq import odeint
 
-from safeguard_nn.config.build import build_scenarios, build_setup, uses_fused
+from safeguard_nn.assembly.build import build_scenarios, build_setup, uses_fused
 from safeguard_nn.saturation.laws import TanhSaturation
 from safeguard_nn.sim._fused.aoti import TensorSlots
 from safeguard_nn.sim._fused.rk4 import FusedRK4, step_indices

@@ -50,7 +50,7 @@ SMALL = ["sim.horizon_s=4.0", "sim.samples=41", "sim.compile=false", "logger.fig
 #: (``file`` needs a user's path and is skipped); prints the kinds that built.
 BUILD_EVERY_KIND = """
 import sys
-from safeguard_nn.config.build import build_scenarios
+from safeguard_nn.assembly.build import build_scenarios
 from safeguard_nn.config.composition import compose, to_typed
 from safeguard_nn.config.schema import EvaluateConfig
 for kind in sys.argv[1:]:

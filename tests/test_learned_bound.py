@@ -15,8 +15,9 @@ from types import ModuleType
 
 import torch
 
-from safeguard_nn.config import build_setup, load_config
-from safeguard_nn.config.build import build_loss_weights
+from safeguard_nn.assembly import build_setup
+from safeguard_nn.assembly.build import build_loss_weights
+from safeguard_nn.config import load_config
 from safeguard_nn.scoring.loss import closed_loop_loss
 from safeguard_nn.sim.solve import run_setup
 

@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from safeguard_nn.config.build import PAPER_SET_SIZE, build_setup, mixed_training_set
-from safeguard_nn.config.schedule import redraw, scenario_schedule
+from safeguard_nn.assembly.build import PAPER_SET_SIZE, build_setup, mixed_training_set
+from safeguard_nn.assembly.schedule import redraw, scenario_schedule
 from safeguard_nn.scenarios.mixed import MIX_PIECES, SEED_OFFSET, iteration_seed
 from safeguard_nn.scenarios.random import random_encounters
 from safeguard_nn.sim.setup import apply_scenarios

@@ -10,7 +10,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from safeguard_nn.config.build import build_scenarios
+from safeguard_nn.assembly.build import build_scenarios
 from safeguard_nn.studies.moving import QUICK
 from safeguard_nn.studies.moving_figure import outside_encounters
 from safeguard_nn.studies.safety_report import report_config

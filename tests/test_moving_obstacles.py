@@ -22,7 +22,7 @@ import torch
 from torch import Tensor
 from torchdiffeq import odeint
 
-from safeguard_nn.config.build import build_scenarios, build_setup
+from safeguard_nn.assembly.build import build_scenarios, build_setup
 from safeguard_nn.errors import CheckpointError, ConfigError
 from safeguard_nn.evaluation.evaluator import evaluate
 from safeguard_nn.geometry import paths

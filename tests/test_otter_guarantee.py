@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 import torch
 
-from safeguard_nn.config.build import build_autopilot, build_saturation
+from safeguard_nn.assembly.build import build_autopilot, build_saturation
 from safeguard_nn.scenarios.random import random_encounter_set
 from safeguard_nn.scenarios.sets import ScenarioSet
 from safeguard_nn.scoring.avoidability import avoidability

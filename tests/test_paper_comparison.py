@@ -10,7 +10,7 @@ import pytest
 import torch
 from matplotlib.figure import Figure
 
-from safeguard_nn.config.build import build_scenarios, build_setup
+from safeguard_nn.assembly.build import build_scenarios, build_setup
 from safeguard_nn.geometry.obstacles import min_clearance
 from safeguard_nn.saturation.laws import TanhSaturation
 from safeguard_nn.sim.solve import run_setup

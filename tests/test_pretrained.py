@@ -66,6 +66,36 @@ def _added(added: dict[str, Any], stored: dict[str, Any], composed: dict[str, An
     return out
 
 
+#: What the flat schema before issue 29 stored for every kind: keys of the other kinds at their
+#: defaults. A stored key the composed kind has not is allowed only with that value.
+FLAT_SCHEMA_DEFAULTS: dict[str, Any] = {
+    "scenario.speed_mps": None,
+    "scenario.path": None,
+    "scenario.count": 100,
+    "scenario.seed": 0,
+    "scenario.current_speed_max": 0.0,
+    "scenario.max_obstacles": 2,
+    "scenario.min_gap_m": 2.0,
+    "scenario.moving_share": 0.0,
+    "scenario.moving_speed_mps": [0.3, 1.5],
+    "scenario.cases": None,
+    "scenario.own_speed_mps": 2.0,
+    "scenario.length_scale": 0.01,
+    "scenario.target_radius_m": 850.0,
+    "scenario.target_course": "waypoints",
+    "saturation.a": 3.0,
+}
+
+
+def _other_kinds(stored: dict[str, Any], composed: dict[str, Any]) -> set[str]:
+    """Stored keys of other kinds (the flat schema's defaults), which the kind has not."""
+    return {
+        k
+        for k, v in FLAT_SCHEMA_DEFAULTS.items()
+        if k in stored and k not in composed and stored[k] == v
+    }
+
+
 @pytest.mark.parametrize("name", sorted(_manifest()))
 def test_stored_config_is_defaults_plus_recorded_overrides(name: str) -> None:
     entry = _manifest()[name]
@@ -78,6 +108,7 @@ def test_stored_config_is_defaults_plus_recorded_overrides(name: str) -> None:
         if k not in LAUNCH_KEYS and stored.get(k, "<absent>") != composed.get(k, "<absent>")
     }
     differ -= _added(entry.get("added_keys", {}), stored, composed)
+    differ -= _other_kinds(stored, composed)
     assert differ == set(entry["stale_keys"]), {
         k: (stored.get(k, "<absent>"), composed.get(k, "<absent>"))
         for k in differ ^ set(entry["stale_keys"])

@@ -17,15 +17,15 @@ import numpy as np
 import pytest
 import torch
 import yaml
+from hydra.errors import ConfigCompositionException
 from torch import Tensor, nn
 from torchdiffeq import odeint
 
-from safeguard_nn.config.build import (
+from safeguard_nn.assembly.build import (
     build_actuators,
     build_scenarios,
     build_setup,
 )
-from safeguard_nn.config.validate import validate_config
 from safeguard_nn.errors import ConfigError
 from safeguard_nn.evaluation.evaluator import evaluate
 from safeguard_nn.geometry import paths
@@ -166,8 +166,9 @@ def test_speeds_above_the_top_speed_run_at_it(caplog: pytest.LogCaptureFixture) 
 
 
 def test_propellers_are_an_otter_setting() -> None:
+    with pytest.raises(ConfigCompositionException, match=r"vehicle\.actuators"):
+        compose_config("train", ["vehicle=unicycle", PROPELLERS])  # the unicycle has no such key
     for extra, match in (
-        (["vehicle=unicycle"], "model of the Otter"),
         (["vehicle.propellers.allocation=both"], "allocation"),
         (["vehicle.propellers.T_n=0"], "T_n"),
         (["vehicle.propellers.thrust_blend_newtons=-1"], "thrust_blend_newtons"),
@@ -175,7 +176,7 @@ def test_propellers_are_an_otter_setting() -> None:
         (["vehicle.propellers.l2=-0.1"], "l1 < 0 < l2"),
     ):
         with pytest.raises(ConfigError, match=match):
-            validate_config(compose_config("train", [PROPELLERS, *extra]))
+            compose_config("train", [PROPELLERS, *extra])
 
 
 def _head_on(surge: float) -> ScenarioSet:

@@ -71,7 +71,7 @@ def test_no_package_attribute_hides_a_submodule() -> None:
 
 
 def test_both_closed_loops_follow_the_one_protocol() -> None:
-    from safeguard_nn.config.build import build_setup
+    from safeguard_nn.assembly.build import build_setup
     from safeguard_nn.vehicles import ClosedLoop, OtterClosedLoop, UnicycleClosedLoop
     from tests.hydra_config import SHRINK, compose_config
 

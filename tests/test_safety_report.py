@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import torch
 
-from safeguard_nn.config.build import build_scenarios, build_setup
+from safeguard_nn.assembly.build import build_scenarios, build_setup
 from safeguard_nn.errors import ConfigError
 from safeguard_nn.geometry.obstacles import ENTRY_TOLERANCE_M, entered
 from safeguard_nn.saturation.laws import TanhSaturation

@@ -203,7 +203,7 @@ def test_comparison_scores_learned_and_tanh(tmp_path: Path) -> None:
     rows = compare(cfg, str(tmp_path / "last.ckpt"), [3.0, 6.0])
     assert [r["variant"] for r in rows] == ["learned", "tanh a=3", "tanh a=6"]
     # independent check of one row: the loss recomputed with the library's loss on tanh(B/3)
-    from safeguard_nn.config.build import a_min_time, build_loss_weights, build_setup
+    from safeguard_nn.assembly.build import a_min_time, build_loss_weights, build_setup
     from safeguard_nn.saturation.laws import TanhSaturation
     from safeguard_nn.scoring.loss import evaluate_loss
 

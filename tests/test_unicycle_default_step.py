@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from safeguard_nn.config.build import build_saturation, build_scenarios
+from safeguard_nn.assembly.build import build_saturation, build_scenarios
 from safeguard_nn.geometry.obstacles import ENTRY_TOLERANCE_M
 from safeguard_nn.studies.safety import simulate_clearance
 from tests.hydra_config import compose_config

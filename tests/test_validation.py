@@ -4,7 +4,8 @@ clear message naming the field and the value, exit status ≠ 0 and no Python tr
 Most cases run the entry point in-process (:func:`tests.entry_points.run_inprocess`: Hydra's
 argument parsing, composition and ``run_cli`` exactly as on the command line, ~1 s each); a few
 run it as a real subprocess, once with ``HYDRA_FULL_ERROR=1`` (then the traceback shows); the
-further numeric rules are checked on :func:`~safeguard_nn.config.validate.validate_config` itself.
+further numeric rules are checked on the typed config itself (each kind checks its fields when
+:func:`~safeguard_nn.config.composition.to_typed` builds it).
 """
 
 from __future__ import annotations
@@ -17,8 +18,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from safeguard_nn.config.scenario_checks import validate_scenarios
-from safeguard_nn.config.validate import validate_config
+from safeguard_nn.assembly.scenario_checks import validate_scenarios
 from safeguard_nn.errors import CheckpointError, ConfigError
 from safeguard_nn.geometry import paths
 from safeguard_nn.saturation.checkpoint import FORMAT, save_checkpoint
@@ -123,14 +123,14 @@ MORE_CASES = [
 @pytest.mark.parametrize(("args", "pattern"), MORE_CASES, ids=[" ".join(c[0]) for c in MORE_CASES])
 def test_validate_config_names_the_field(args: list[str], pattern: str) -> None:
     with pytest.raises(ConfigError, match=pattern):
-        validate_config(compose_config("train", args))
+        compose_config("train", args)
 
 
 def test_missing_checkpoint_files_are_named_before_any_work(tmp_path: Path) -> None:
     with pytest.raises(CheckpointError, match=r"resume=.*nope\.ckpt: checkpoint not found"):
-        validate_config(compose_config("train", [f"resume={tmp_path / 'nope.ckpt'}"]))
+        compose_config("train", [f"resume={tmp_path / 'nope.ckpt'}"])
     with pytest.raises(CheckpointError, match=r"checkpoint=.*nope\.ckpt: checkpoint not found"):
-        validate_config(compose_config("evaluate", [f"checkpoint={tmp_path / 'nope.ckpt'}"]))
+        compose_config("evaluate", [f"checkpoint={tmp_path / 'nope.ckpt'}"])
 
 
 @pytest.mark.parametrize(
@@ -302,8 +302,8 @@ def test_evaluate_py_subprocess_refuses_bad_value_and_full_error_shows_traceback
 
 def test_default_configs_are_valid() -> None:
     for name in ("train", "evaluate"):
-        validate_config(compose_config(name))
-    validate_config(compose_config("evaluate", ["vehicle=unicycle", "solver=dopri5"]))
+        compose_config(name)
+    compose_config("evaluate", ["vehicle=unicycle", "solver=dopri5"])
 
 
 def test_scenario_checks() -> None:

@@ -20,7 +20,6 @@ from omegaconf import DictConfig
 from safeguard_nn.cli.sweep import configure_threads
 from safeguard_nn.config.composition import to_typed
 from safeguard_nn.config.schema import RunConfig
-from safeguard_nn.config.validate import validate_config
 from safeguard_nn.errors import CheckpointError, ConfigError, SimulationError, TrainingError
 
 log = logging.getLogger("safeguard_nn")
@@ -32,10 +31,9 @@ __all__ = ["run_cli", "typed_config"]
 
 
 def typed_config(cfg: DictConfig, kind: type[C]) -> C:
-    """The entry point's config as ``kind`` (the one conversion), validated, with
-    ``torch_threads`` applied: validation first, so a bad value is a config error, not torch's."""
+    """The entry point's config as ``kind`` (the one conversion, which checks every value),
+    with ``torch_threads`` applied: checked first, so a bad value is a config error, not torch's."""
     typed = to_typed(cfg, kind)
-    validate_config(typed)
     configure_threads(typed)
     return typed
 

@@ -32,8 +32,8 @@ from hydra.experimental.callback import Callback
 from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf, open_dict, read_write
 
+from safeguard_nn.assembly.build import build_setup
 from safeguard_nn.common.files import atomic_write_text
-from safeguard_nn.config.build import build_setup
 from safeguard_nn.config.composition import to_typed
 from safeguard_nn.config.schema import LossConfig, RunConfig, TrainConfig
 from safeguard_nn.errors import SafeguardError
@@ -101,7 +101,7 @@ def configure_threads(cfg: RunConfig) -> int:
     ``OMP_NUM_THREADS`` joblib sets to ``cpu_count // n_jobs``, which torch adopts; set
     ``torch_threads`` to override that (e.g. ``torch_threads=1`` for many small jobs).
     """
-    if cfg.torch_threads is not None:  # range: validate_config
+    if cfg.torch_threads is not None:  # range: RunConfig
         torch.set_num_threads(int(cfg.torch_threads))
     n = torch.get_num_threads()
     log.info("torch intra-op threads: %d", n)

@@ -2,7 +2,7 @@
 
 One rule for the whole package (docs/scaling.md): scenario sets, closed loops and initial states
 are built on the host in float64 and moved to the configured device once, by
-:func:`safeguard_nn.config.build.build_setup`; every tensor created while simulating follows the
+:func:`safeguard_nn.assembly.build.build_setup`; every tensor created while simulating follows the
 device of the tensors it is computed from (``device=x.device``, ``*_like``); results go back to
 the :data:`HOST` only at the edges that need NumPy (files, figures, study tables).
 """

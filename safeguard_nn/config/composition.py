@@ -10,14 +10,15 @@
   (:class:`~safeguard_nn.config.schema.TrainConfig` /
   :class:`~safeguard_nn.config.schema.EvaluateConfig`) via ``OmegaConf.to_object``. The entry
   points call it once (:func:`safeguard_nn.cli.run.typed_config`); nothing below them reads a
-  ``DictConfig``. Value ranges are checked by :func:`safeguard_nn.config.validate.validate_config`,
-  the one place for them, which the library's :func:`train` / :func:`evaluate` call first.
+  ``DictConfig``. Every kind checks its own values when it is built
+  (:mod:`safeguard_nn.config.checks`), so the conversion is the one check.
 - :func:`to_yaml`: a typed config as the YAML that checkpoints store.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import fields, is_dataclass
 from pathlib import Path
 from typing import TypeVar, overload
 
@@ -25,30 +26,13 @@ from hydra import compose as hydra_compose
 from hydra import initialize_config_dir
 from omegaconf import DictConfig, OmegaConf
 
+from safeguard_nn.config.paths import CONF_DIR, resolve_conf_path
 from safeguard_nn.config.schema import RunConfig, register_configs
+from safeguard_nn.errors import ConfigError
 
 __all__ = ["CONF_DIR", "compose", "load_config", "resolve_conf_path", "to_typed", "to_yaml"]
 
-#: The packaged Hydra configs (``conf/`` of the repository is a link to this folder).
-CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
-
 C = TypeVar("C", bound=RunConfig)
-
-
-def resolve_conf_path(path: str | Path) -> Path:
-    """A file the configs name (e.g. ``scenario.path=conf/encounters/bend.yaml``), from any
-    working directory.
-
-    A path that exists as given wins; otherwise a relative ``conf/<rest>`` is the packaged
-    :data:`CONF_DIR`/``<rest>`` if that file exists; anything else is returned as given, so a
-    missing file is reported under the name the user wrote.
-    """
-    p = Path(path)
-    if p.exists() or p.is_absolute():
-        return p
-    if len(p.parts) >= 2 and p.parts[0] == "conf" and CONF_DIR.joinpath(*p.parts[1:]).is_file():
-        return CONF_DIR.joinpath(*p.parts[1:])
-    return p
 
 
 def compose(
@@ -72,14 +56,37 @@ def to_typed(cfg: DictConfig, kind: None = None) -> RunConfig: ...
 def to_typed(cfg: DictConfig, kind: type[C] | None = None) -> RunConfig:
     """The composed config (without its ``hydra`` node) as the schema's dataclasses.
 
-    ``kind`` checks the result's class (e.g. :class:`TrainConfig`).
+    ``kind`` checks the result's class (e.g. :class:`TrainConfig`). A key the composed config
+    holds but its kind's class has not (only ``+key=...`` can add one) is a ConfigError, not
+    dropped.
     """
+    _no_stray_keys(cfg, "")
     typed = OmegaConf.to_object(cfg)
     if not isinstance(typed, RunConfig):
         raise TypeError(f"the composed config is not a run config: {type(typed).__name__}")
     if kind is not None and not isinstance(typed, kind):
         raise TypeError(f"expected a {kind.__name__}, got a {type(typed).__name__}")
     return typed
+
+
+def _no_stray_keys(node: DictConfig, prefix: str) -> None:
+    """Every key of a structured node is a field of its class (recursively)."""
+    cls = OmegaConf.get_type(node)
+    names = {f.name for f in fields(cls)} if cls is not None and is_dataclass(cls) else None
+    for key in node:
+        name = str(key)
+        if name == "hydra":
+            continue
+        path = f"{prefix}.{name}" if prefix else name
+        if names is not None and name not in names:
+            kind = getattr(cls, "__name__", "the schema")
+            raise ConfigError(
+                f"{path} is not a key of {kind} (the composed {prefix or 'config'}): "
+                "each kind has its own keys, docs/configuration.md"
+            )
+        child = node._get_node(key)
+        if isinstance(child, DictConfig) and not child._is_missing() and not child._is_none():
+            _no_stray_keys(child, path)
 
 
 def load_config(name: str = "train", overrides: Sequence[str] = ()) -> RunConfig:

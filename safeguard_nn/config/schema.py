@@ -1,165 +1,140 @@
 """Structured-config schemas (Hydra ConfigStore) for ``train.py`` and ``evaluate.py``.
 
-Every YAML file under ``conf/`` is validated against these dataclasses when the config is
-composed: a misspelt key or a value of the wrong type fails at compose time with Hydra's message
-naming the key. Value ranges (e.g. Δ > 0) are checked by
-:func:`safeguard_nn.config.validate.validate_config` before any work starts (docs/reliability.md).
-See ``docs/configuration.md`` for every key.
+The run config is typed data: one dataclass per group, and for the groups with kinds one class
+per kind, each holding only its own fields — scenarios (:mod:`safeguard_nn.config.scenario_kinds`),
+vehicles (:mod:`safeguard_nn.config.vehicle_kinds`), saturations (:class:`TanhSaturationConfig`,
+:class:`NeuralSaturationConfig`) and losses (:class:`LossConfig`, :class:`EncounterLossConfig`).
+Every YAML option under ``conf/`` names its kind's schema first in its defaults, so a misspelt
+key, a key of another kind or a value of the wrong type fails when the config is composed, with
+Hydra's message naming the key. Each class checks its value ranges when it is built
+(``__post_init__``, :mod:`safeguard_nn.config.checks`): the one conversion
+:func:`~safeguard_nn.config.composition.to_typed` is the one check, and a variant made with
+:func:`dataclasses.replace` is checked again. See ``docs/configuration.md`` for every key.
 """
 
 from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
-from typing import Any
+from typing import ClassVar
 
 from hydra.core.config_store import ConfigStore
-from omegaconf import OmegaConf
+from omegaconf import MISSING, OmegaConf
+
+from safeguard_nn.common.device import resolve_device
+from safeguard_nn.config.checks import (
+    choice,
+    integer,
+    kind_of,
+    non_negative,
+    number,
+    positive,
+    solver_methods,
+)
+from safeguard_nn.config.scenario_kinds import ScenarioConfig, scenario_kinds
+from safeguard_nn.config.vehicle_kinds import OtterConfig, UnicycleConfig, VehicleConfig
+from safeguard_nn.errors import CheckpointError, ConfigError
+from safeguard_nn.guidance.law import SIDES
+from safeguard_nn.saturation.checkpoint import resolve_checkpoint
+from safeguard_nn.saturation.laws import FLOORS, INPUTS, OUTPUTS, NeuralSaturation
 
 __all__ = [
+    "LOSSES",
     "SATURATIONS",
-    "VEHICLES",
-    "AutopilotConfig",
-    "CurrentConfig",
+    "EncounterLossConfig",
     "EvaluateConfig",
     "GuidanceConfig",
     "LoggerConfig",
     "LossConfig",
+    "NeuralSaturationConfig",
     "OptimConfig",
     "PhaseConfig",
-    "PropellerConfig",
-    "RandomCurrentConfig",
     "RunConfig",
     "SaturationConfig",
-    "ScenarioConfig",
     "SimConfig",
+    "TanhSaturationConfig",
     "TrainConfig",
-    "VehicleConfig",
     "register_configs",
 ]
 
-#: The ``vehicle.name`` values.
-VEHICLES = ("otter", "unicycle")
 #: The ``saturation.kind`` values.
 SATURATIONS = ("tanh", "neural")
-
-
-@dataclass
-class AutopilotConfig:
-    """Course autopilot (Otter only); null values keep the tuned defaults of
-    :class:`safeguard_nn.vehicles.otter.autopilot.CourseAutopilot`."""
-
-    omega_n: float = 3.0  # pole-placement natural frequency [rad/s] (used when kp/ki/kd null)
-    zeta: float = 1.0  # pole-placement relative damping [-]
-    munk_gain: float = 1.0  # fraction of the Munk yaw moment cancelled [-]
-    kp: float | None = None  # proportional gain [N·m/rad]
-    ki: float | None = None  # integral gain [N·m/(rad·s)]
-    kd: float | None = None  # derivative gain on the yaw rate [N·m·s/rad]
-    u6_max: float | None = None  # yaw-moment limit [N·m]
-
-
-@dataclass
-class PropellerConfig:
-    """``vehicle.actuators=propellers`` (Otter): the two propellers and the allocation
-    (docs/propellers.md); defaults = Fossen's ``otter.py``."""
-
-    # null: Fossen's values (PropellerParameters): 0.1 s, 0.01108 and 0.006445 N·s²/rad²
-    T_n: float | None = None  # shaft-speed time constant [s]
-    k_pos: float | None = None  # forward thrust coefficient, T = k_pos n|n| [N·s²/rad²]
-    k_neg: float | None = None  # reverse thrust coefficient [N·s²/rad²]
-    n_max: float | None = None  # [rad/s]; null: √(½ bollard_pull_fwd g / k_pos) = 103.9
-    n_min: float | None = None  # [rad/s]; null: −√(½ bollard_pull_rev g / k_neg) = −101.7
-    l1: float | None = None  # port propeller's body y [m]; null: −pontoon_y
-    l2: float | None = None  # starboard propeller's body y [m]; null: +pontoon_y
-    allocation: str = "yaw_first"  # yaw_first | surge_first | pvs
-    thrust_blend_newtons: float = 1.0  # ε of the smooth √ near zero thrust [N] (0: exact)
-
-
-@dataclass
-class VehicleConfig:
-    """``vehicle=otter`` (6-DOF Otter USV, eq. 23) or ``vehicle=unicycle`` (eq. 1)."""
-
-    name: str = "otter"
-    # Overrides of OtterParameters fields, e.g. {m_payload: 40.0} (Otter only).
-    parameters: dict[str, Any] = field(default_factory=dict)
-    autopilot: AutopilotConfig = field(default_factory=AutopilotConfig)
-    # How (u₁, u₆) reach the hull (Otter): generalized (τ applied directly, the paper's) or
-    # propellers (allocation + shaft dynamics + thrust limits, ``propellers``).
-    actuators: str = "generalized"
-    propellers: PropellerConfig = field(default_factory=PropellerConfig)
-    # The vehicle's default fixed step [s] (``solver=rk4`` reads it as sim.step_s): small
-    # enough that the rk4 error stays below ENTRY_TOLERANCE_M (docs/safety.md).
-    rk4_step_s: float = 0.1
-
-
-@dataclass
-class CurrentConfig:
-    """One constant ocean current: speed [m/s] flowing *towards* ``direction_deg`` [°]."""
-
-    speed_mps: float = 0.0
-    direction_deg: float = 0.0
-
-
-@dataclass
-class RandomCurrentConfig:
-    """Per-iteration random currents (training): speed U(0, max), direction U(−180°, 180°)."""
-
-    max_speed_mps: float = 0.5  # [m/s], > 0
-    seed: int = 0  # draws are a function of (seed, iteration)
-
-
-@dataclass
-class ScenarioConfig:
-    """Which scenario set to simulate (``scenario=...``)."""
-
-    # paper_train | paper_eval | file | random_encounters | curved_train | mixed_train
-    name: str = "paper_train"
-    speed_mps: float | None = None  # paper_eval: steady surge speed [m/s]
-    path: str | None = None  # file: YAML/JSON encounter file
-    count: int = 100  # random_encounters, mixed_train: number of random encounters
-    seed: int = 0  # random_encounters: RNG seed; mixed_train: seed of the draw schedule
-    current_speed_max: float = 0.0  # random_encounters, mixed_train: max current [m/s] (Otter)
-    max_obstacles: int = 2  # random_encounters, mixed_train: 1 .. max obstacles per encounter
-    min_gap_m: float = 2.0  # random_encounters, mixed_train: least start-to-boundary distance
-    # random_encounters, mixed_train: share of obstacles that move (constant velocity) and
-    # their speed range [m/s] (docs/moving_obstacles.md); 0: every obstacle static.
-    moving_share: float = 0.0
-    moving_speed_mps: list[float] = field(default_factory=lambda: [0.3, 1.5])
-    # imazu: the cases (null: all), the own ship's speed on the vehicle, the length scale and
-    # the targets' safety radius at full scale (docs/imazu.md)
-    cases: list[str] | None = None
-    own_speed_mps: float = 2.0
-    length_scale: float = 0.01
-    target_radius_m: float = 850.0
-    target_course: str = "waypoints"  # imazu: targets sail their waypoint leg | course_deg
-    # Constant currents (Otter): the set is repeated once per entry (one entry: every scenario).
-    currents: list[CurrentConfig] = field(default_factory=list)
-    # Training: a new random current per scenario and iteration (null: off).
-    randomise_current: RandomCurrentConfig | None = None
+#: The ``loss.kind`` values.
+LOSSES = ("paper", "encounter")
 
 
 @dataclass
 class SaturationConfig:
-    """``saturation=tanh`` (eq. 20) or ``saturation=neural`` (eq. 21)."""
+    """What every saturation has under a safeguard: its kind, the slope floor and the output
+    map a safeguard sets with it (``safeguard=...`` sets all three for either kind)."""
 
-    kind: str = "neural"  # tanh | neural
-    a: float = 3.0  # tanh slope parameter a [m]
-    a_max: float = 10.0  # neural: upper bound of a_φ [m]
+    KIND: ClassVar[str] = ""
+
+    kind: str = MISSING  # the kind (choose it with saturation=NAME)
     # rate T_a [s] of the slope floor (saturation.floor); 0: the paper's; null: derived from the
     # autopilot and guidance.tracking_error_deg (CourseAutopilot.ramp_lag_s / ē)
     a_min_time_s: float | None = 0.0
-    seed: int = 0  # neural: weight initialisation seed
-    hidden: list[int] = field(default_factory=lambda: [30, 30, 10])
-    activations: list[str] = field(default_factory=lambda: ["swish", "swish", "logcosh"])
-    # neural: paper (B, z_o body, nu1, nu2: 5 inputs) | moving (+ the obstacle's relative
-    # velocity in the frame of z_o: 7 inputs), docs/moving_obstacles.md
-    inputs: str = "paper"
     # the slope floor a_lo(y): speed (T_a·U, issue 17) | approach (T_a·max(Bdot, 0), at least
     # 0.3 m), docs/otter_safety.md
     floor: str = "speed"
-    # neural: algebraic (gradient decays only algebraically) | logistic (the paper's, clamped)
+    # how a network's output maps onto (a_lo, a_max): algebraic (gradient decays only
+    # algebraically) | logistic (the paper's, clamped). Set by the safeguard with the floor, as
+    # one parameterisation of a above it; a tanh has no network and leaves it unused.
     output: str = "logistic"
-    init_a_m: float = 2.0  # neural, algebraic: about a_phi - a_lo of a fresh network [m]
+
+    def __post_init__(self) -> None:
+        kind_of(self.kind, "saturation.kind", self.KIND, SATURATIONS, "saturation")
+        if self.a_min_time_s is not None:
+            non_negative(self.a_min_time_s, "saturation.a_min_time_s")
+        choice(self.floor, "saturation.floor", FLOORS)
+        choice(self.output, "saturation.output", OUTPUTS)
+
+
+@dataclass
+class TanhSaturationConfig(SaturationConfig):
+    """``saturation=tanh``: σ = tanh(B/a), eq. (20)."""
+
+    KIND: ClassVar[str] = "tanh"
+    kind: str = "tanh"
+    a: float = 3.0  # slope parameter a [m]
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        positive(self.a, "saturation.a")
+
+
+@dataclass
+class NeuralSaturationConfig(SaturationConfig):
+    """``saturation=neural``: σ_φ = tanh(B/a_φ(B, y)), eq. (21), the network of section 4.3."""
+
+    KIND: ClassVar[str] = "neural"
+    kind: str = "neural"
+    a_max: float = 10.0  # upper bound of a_φ [m]
+    seed: int = 0  # weight initialisation seed
+    hidden: list[int] = field(default_factory=lambda: [30, 30, 10])
+    activations: list[str] = field(default_factory=lambda: ["swish", "swish", "logcosh"])
+    # paper (B, z_o body, nu1, nu2: 5 inputs) | moving (+ the obstacle's relative velocity in
+    # the frame of z_o: 7 inputs), docs/moving_obstacles.md
+    inputs: str = "paper"
+    init_a_m: float = 2.0  # algebraic: about a_phi - a_lo of a fresh network [m]
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        choice(self.inputs, "saturation.inputs", tuple(INPUTS))
+        positive(self.a_max, "saturation.a_max")
+        if len(self.hidden) == 0:
+            raise ConfigError("saturation.hidden must list at least one layer width, got []")
+        for i, width in enumerate(self.hidden):
+            integer(width, f"saturation.hidden[{i}]", 1)
+        try:  # lengths and activation names; a few hundred parameters, no work
+            NeuralSaturation(
+                float(self.a_max), tuple(self.hidden), tuple(str(a) for a in self.activations)
+            )
+        except ValueError as err:
+            msg = str(err)
+            where = "" if "saturation." in msg else "saturation.activations: "
+            raise ConfigError(f"{where}{msg}") from err
+        positive(self.init_a_m, "saturation.init_a_m")
 
 
 @dataclass
@@ -173,6 +148,18 @@ class GuidanceConfig:
     # evasion side from: nominal (alias sgn; the paper, sgn of kappa_bar) | course | colreg
     side: str = "nominal"
     tracking_error_deg: float = 0.0  # course-error bound the margin is sized for [deg]
+
+    def __post_init__(self) -> None:
+        positive(self.lookahead_m, "guidance.lookahead_m")
+        non_negative(self.mu, "guidance.mu")
+        non_negative(self.safety_margin_m, "guidance.safety_margin_m")
+        if non_negative(self.side_tolerance, "guidance.side_tolerance") >= 1:
+            raise ConfigError(f"guidance.side_tolerance must be < 1, got {self.side_tolerance}")
+        choice(self.side, "guidance.side", (*SIDES, "sgn"))
+        if not 0 <= number(self.tracking_error_deg, "guidance.tracking_error_deg") < 90:
+            raise ConfigError(
+                f"guidance.tracking_error_deg must be in [0, 90), got {self.tracking_error_deg}"
+            )
 
 
 @dataclass
@@ -190,26 +177,64 @@ class SimConfig:
     engine: str = "fused"  # fused (rk4 + AOT-compiled stages, docs/benchmarks.md) | torchdiffeq
     dtype: str = "float64"  # float64 | float32
 
+    def __post_init__(self) -> None:
+        horizon = positive(self.horizon_s, "sim.horizon_s")
+        integer(self.samples, "sim.samples", 2)
+        choice(self.method, "sim.method", solver_methods())
+        choice(self.engine, "sim.engine", ("fused", "torchdiffeq"))
+        if self.step_s is not None and positive(self.step_s, "sim.step_s") > horizon:
+            raise ConfigError(
+                f"sim.step_s must not exceed sim.horizon_s = {self.horizon_s}, got {self.step_s}"
+            )
+        positive(self.rtol, "sim.rtol")
+        positive(self.atol, "sim.atol")
+        choice(self.dtype, "sim.dtype", ("float64", "float32"))
+
 
 @dataclass
 class LossConfig:
-    """Loss (25)–(27) weights; ``turn_rate_unit`` is the unit of ω in (27). ``kind``: what
-    training minimises, ``paper`` (25)–(28) or ``encounter`` (safeguard_nn.scoring.encounter,
-    whose weights follow; c1–c3 then only score the paper's loss beside it)."""
+    """``loss=paper``: the loss (25)–(28); ``turn_rate_unit`` is the unit of ω in (27).
 
-    kind: str = "paper"  # paper | encounter
+    These defaults are the package's (``conf/loss/paper.yaml`` selects them;
+    ``loss=paper_literal`` sets the paper's literal values)."""
+
+    KIND: ClassVar[str] = "paper"
+
+    kind: str = "paper"  # the kind (choose it with loss=NAME)
     c1: float = 1.0
     c2: float = 0.3046
     c3: float = 10.0
     turn_rate_unit: str = "deg_s"  # rad_s | deg_s
     c_entry: float = 10000.0  # squared penetration depth into obstacles [1/m²]; 0 = paper
-    w_xt: float = 1.0  # encounter: integral of cross-track² [1/(m² s)]
-    w_turn: float = 0.1  # encounter: integral of turn rate² (deg/s) [1/((deg/s)² s)]
-    w_cpa: float = 100.0  # encounter: squared shortfall of the CPA below d_cpa_m [1/m²]
-    d_cpa_m: float = 2.0  # encounter: passing distance [m] (one Otter hull length)
-    w_apparent: float = 1.0  # encounter: squared shortfall of the course change [1/deg²]
-    apparent_deg: float = 20.0  # encounter: smallest readily apparent course change [deg]
-    apparent_range_m: float = 10.0  # encounter: clearance within which it is measured [m]
+
+    def __post_init__(self) -> None:
+        kind_of(self.kind, "loss.kind", self.KIND, LOSSES, "loss")
+        for weight in ("c1", "c2", "c3", "c_entry"):
+            non_negative(getattr(self, weight), f"loss.{weight}")
+        choice(self.turn_rate_unit, "loss.turn_rate_unit", ("rad_s", "deg_s"))
+
+
+@dataclass
+class EncounterLossConfig(LossConfig):
+    """``loss=encounter``: training minimises the whole-encounter objective
+    (:mod:`safeguard_nn.scoring.encounter`), whose weights follow; c1–c3 then only score the
+    paper's loss beside it."""
+
+    KIND: ClassVar[str] = "encounter"
+    kind: str = "encounter"
+    w_xt: float = 1.0  # integral of cross-track² [1/(m² s)]
+    w_turn: float = 0.1  # integral of turn rate² (deg/s) [1/((deg/s)² s)]
+    w_cpa: float = 100.0  # squared shortfall of the CPA below d_cpa_m [1/m²]
+    d_cpa_m: float = 2.0  # passing distance [m] (one Otter hull length)
+    w_apparent: float = 1.0  # squared shortfall of the course change [1/deg²]
+    apparent_deg: float = 20.0  # smallest readily apparent course change [deg]
+    apparent_range_m: float = 10.0  # clearance within which it is measured [m]
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        for weight in ("w_xt", "w_turn", "w_cpa", "d_cpa_m", "w_apparent", "apparent_deg"):
+            non_negative(getattr(self, weight), f"loss.{weight}")
+        non_negative(self.apparent_range_m, "loss.apparent_range_m")
 
 
 @dataclass
@@ -231,6 +256,16 @@ class OptimConfig:
     max_iterations: int | None = None  # caps the total number of iterations
     grad_clip: float | None = None  # max gradient norm (None: no clipping)
 
+    def __post_init__(self) -> None:
+        choice(self.name, "optim.name", ("adam",))
+        for i, phase in enumerate(self.phases):
+            positive(phase.lr, f"optim.phases[{i}].lr")
+            integer(phase.iterations, f"optim.phases[{i}].iterations", 0)
+        if self.max_iterations is not None:
+            integer(self.max_iterations, "optim.max_iterations", 0)
+        if self.grad_clip is not None:
+            positive(self.grad_clip, "optim.grad_clip")
+
 
 @dataclass
 class LoggerConfig:
@@ -240,21 +275,45 @@ class LoggerConfig:
     figure_every: int = 10  # write trajectory and σ-surface figures every k iterations
     progress: bool = True  # progress bar on stderr
 
+    def __post_init__(self) -> None:
+        integer(self.figure_every, "logger.figure_every", 0)
+
 
 @dataclass
 class RunConfig:
-    """What ``train.py`` and ``evaluate.py`` share: the closed loop, its scenarios and the loss."""
+    """What ``train.py`` and ``evaluate.py`` share: the closed loop, its scenarios and the loss.
 
-    vehicle: VehicleConfig = field(default_factory=VehicleConfig)
-    scenario: ScenarioConfig = field(default_factory=ScenarioConfig)
-    saturation: SaturationConfig = field(default_factory=SaturationConfig)
+    The groups with kinds (vehicle, scenario, saturation, loss) have no default here: the
+    primary YAML selects one option of each, whose schema fixes the class.
+    """
+
+    vehicle: VehicleConfig = MISSING
+    scenario: ScenarioConfig = MISSING
+    saturation: SaturationConfig = MISSING
     guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
     sim: SimConfig = field(default_factory=SimConfig)
-    loss: LossConfig = field(default_factory=LossConfig)
+    loss: LossConfig = MISSING
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     seed: int = 0
     torch_threads: int | None = None  # intra-op threads (null: torch's default), docs/sweeps.md
     device: str = "cpu"  # cpu | cuda | cuda:N | auto (docs/scaling.md)
+
+    def __post_init__(self) -> None:
+        """The rules between groups (each group checked its own fields when it was built)."""
+        if self.scenario.has_currents and not isinstance(self.vehicle, OtterConfig):
+            keys = "scenario.currents" if self.scenario.currents else "scenario.randomise_current"
+            raise ConfigError(f"{keys} needs vehicle=otter (the unicycle has no current)")
+        if self.torch_threads is not None:
+            integer(self.torch_threads, "torch_threads", 1)
+        try:
+            resolve_device(str(self.device))
+        except ValueError as err:
+            raise ConfigError(str(err)) from err
+
+
+def _checkpoint_file(value: str | None, key: str) -> None:
+    if value and not resolve_checkpoint(str(value)).is_file():
+        raise CheckpointError(f"{key}={value}: checkpoint not found")
 
 
 @dataclass
@@ -263,6 +322,10 @@ class TrainConfig(RunConfig):
 
     optim: OptimConfig = field(default_factory=OptimConfig)
     resume: str | None = None  # path of a checkpoint to continue from
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        _checkpoint_file(self.resume, "resume")
 
 
 @dataclass
@@ -276,6 +339,13 @@ class EvaluateConfig(RunConfig):
     animate_fps: int = 10  # frames per second
     animate_dpi: int = 80  # resolution [dots per inch] of the 4 in × 4 in subplots
 
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        _checkpoint_file(self.checkpoint, "checkpoint")
+        if self.animate:
+            for key in ("animate_max", "animate_stride", "animate_fps", "animate_dpi"):
+                integer(getattr(self, key), key, 1)
+
 
 def _rank_suffix() -> str:
     """``""`` in a plain run and on rank 0 of ``torchrun``, ``_rankN`` on rank N > 0 (its
@@ -285,15 +355,27 @@ def _rank_suffix() -> str:
 
 
 def register_configs() -> None:
-    """Register the primary schemas with Hydra's ConfigStore (idempotent).
+    """Register the schemas with Hydra's ConfigStore (idempotent).
 
-    They are stored as ``train_schema`` and ``evaluate_schema``; ``conf/train.yaml`` and
-    ``conf/evaluate.yaml`` list them first in their defaults, so every group option merged into
-    them (vehicle, scenario, saturation, guidance, solver → ``sim``, loss, optim, logger) is
-    validated against the typed schema.
+    The primary schemas are ``train_schema`` and ``evaluate_schema`` (``conf/train.yaml`` and
+    ``conf/evaluate.yaml`` list them first in their defaults); each kind's class is
+    ``<group>/<kind>_schema`` (e.g. ``scenario/file_schema``), which the group's YAML options
+    list first in theirs, so every option merged into the run config is checked against its
+    kind's fields.
     """
     if not OmegaConf.has_resolver("rank_suffix"):  # torchrun: train_rank1.log, ... (scaling.md)
         OmegaConf.register_new_resolver("rank_suffix", _rank_suffix)
     cs = ConfigStore.instance()
     cs.store(name="train_schema", node=TrainConfig)
     cs.store(name="evaluate_schema", node=EvaluateConfig)
+    kinds: dict[
+        str, tuple[type[ScenarioConfig | VehicleConfig | SaturationConfig | LossConfig], ...]
+    ] = {
+        "scenario": scenario_kinds(),
+        "vehicle": (OtterConfig, UnicycleConfig),
+        "saturation": (TanhSaturationConfig, NeuralSaturationConfig),
+        "loss": (LossConfig, EncounterLossConfig),
+    }
+    for group, classes in kinds.items():
+        for cls in classes:
+            cs.store(group=group, name=f"{cls.KIND}_schema", node=cls)

@@ -42,6 +42,7 @@ from matplotlib.text import Text
 
 from safeguard_nn.common.files import TMP_SUFFIX
 from safeguard_nn.config.schema import EvaluateConfig
+from safeguard_nn.config.vehicle_kinds import OtterConfig
 from safeguard_nn.errors import ConfigError
 from safeguard_nn.scoring.metrics import Array
 from safeguard_nn.vehicles.otter.parameters import OtterParameters
@@ -304,7 +305,7 @@ def animate_evaluation(
     ``.mp4``) with the ``animate_*`` keys of ``cfg`` and the hull of ``vehicle.parameters``."""
 
     default = OtterParameters()
-    params = dict(cfg.vehicle.parameters)
+    params = dict(cfg.vehicle.parameters) if isinstance(cfg.vehicle, OtterConfig) else {}
     try:
         return animate(
             arrays,

@@ -38,9 +38,7 @@ import torch
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
-from safeguard_nn.common.device import HOST
-from safeguard_nn.common.files import atomic_replace_dir, atomic_write_bytes, atomic_write_text
-from safeguard_nn.config.build import (
+from safeguard_nn.assembly.build import (
     OtterParts,
     build_loss_weights,
     build_saturation,
@@ -48,8 +46,14 @@ from safeguard_nn.config.build import (
     dtype_of,
     otter_parts,
 )
-from safeguard_nn.config.schema import EvaluateConfig
-from safeguard_nn.config.validate import validate_config
+from safeguard_nn.common.device import HOST
+from safeguard_nn.common.files import atomic_replace_dir, atomic_write_bytes, atomic_write_text
+from safeguard_nn.config.schema import (
+    EvaluateConfig,
+    NeuralSaturationConfig,
+    TanhSaturationConfig,
+)
+from safeguard_nn.config.vehicle_kinds import OtterConfig
 from safeguard_nn.errors import ConfigError
 from safeguard_nn.geometry.plane import angle
 from safeguard_nn.plotting.plots import plot_trajectories
@@ -102,28 +106,25 @@ def build_variant(cfg: EvaluateConfig, parts: OtterParts | None = None) -> tuple
         ConfigError: ``checkpoint`` set together with ``saturation=tanh``.
         CheckpointError: unusable checkpoint or one whose network shape differs from the config.
     """
-    ckpt = cfg.checkpoint
-    kind = str(cfg.saturation.kind)
+    ckpt, s = cfg.checkpoint, cfg.saturation
     if ckpt:
-        if kind != "neural":
+        if not isinstance(s, NeuralSaturationConfig):
             raise ConfigError(
-                f"checkpoint={ckpt} holds a neural saturation, but saturation.kind={kind!r}; "
+                f"checkpoint={ckpt} holds a neural saturation, but saturation.kind={s.kind!r}; "
                 "pass checkpoint=null to evaluate saturation=tanh"
             )
         expect = {
-            "hidden": [int(h) for h in cfg.saturation.hidden],
-            "activations": [str(a) for a in cfg.saturation.activations],
-            "inputs": str(cfg.saturation.inputs),
+            "hidden": [int(h) for h in s.hidden],
+            "activations": [str(a) for a in s.activations],
+            "inputs": str(s.inputs),
         }
         trained = load_saturation(str(ckpt), expect=expect)
         return trained.to(dtype_of(cfg)), f"checkpoint {ckpt}"
     sat = build_saturation(cfg, parts)
-    if kind == "tanh":
-        return sat, f"tanh a={float(cfg.saturation.a):g} m"
-    return sat, (
-        f"neural seed={int(cfg.saturation.seed)} a_max={float(cfg.saturation.a_max):g} m "
-        "(fresh weights)"
-    )
+    if isinstance(s, TanhSaturationConfig):
+        return sat, f"tanh a={float(s.a):g} m"
+    assert isinstance(s, NeuralSaturationConfig)  # the two saturation kinds
+    return sat, f"neural seed={int(s.seed)} a_max={float(s.a_max):g} m (fresh weights)"
 
 
 def _sf(x: torch.Tensor) -> Array:
@@ -274,7 +275,7 @@ def _meta(
     return {
         "variant": variant,
         "vehicle": vehicle,
-        "actuators": str(cfg.vehicle.actuators) if vehicle == "otter" else None,
+        "actuators": cfg.vehicle.actuators if isinstance(cfg.vehicle, OtterConfig) else None,
         "scenario_set": scenario_set,
         "samples": int(arrays["t"].shape[0]),
         "horizon_s": float(arrays["t"][-1]),
@@ -337,7 +338,6 @@ def evaluate(cfg: EvaluateConfig, run_dir: str | Path) -> EvaluationResult:
     t0 = time.perf_counter()
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    validate_config(cfg)
     weights = build_loss_weights(cfg)
     torch.manual_seed(int(cfg.seed))
     random.seed(int(cfg.seed))

@@ -35,7 +35,8 @@ import gymnasium
 import numpy as np
 from gymnasium.vector import VectorEnv, VectorWrapper
 
-from safeguard_nn.config.build import tanh_saturation
+from safeguard_nn.assembly.build import tanh_saturation
+from safeguard_nn.config.schema import TanhSaturationConfig
 from safeguard_nn.errors import ConfigError
 from safeguard_nn.gym.core import EncounterBatch
 from safeguard_nn.gym.world import World
@@ -54,7 +55,7 @@ def filter_saturation(
     checkpoint: str | os.PathLike[str] | None = None,
 ) -> Saturation:
     """The filter's σ: a given :class:`~safeguard_nn.saturation.laws.Saturation`, tanh(B/a)
-    (:func:`~safeguard_nn.config.build.tanh_saturation`), or a checkpoint's σ_φ."""
+    (:func:`~safeguard_nn.assembly.build.tanh_saturation`), or a checkpoint's σ_φ."""
     if checkpoint is not None:
         if a is not None:
             raise ConfigError("the safety filter takes either a (tanh) or checkpoint, not both")
@@ -68,7 +69,10 @@ def filter_saturation(
             f"saturation must be 'tanh' (with a) or a Saturation; for a trained sigma_phi "
             f"pass checkpoint=PATH, got {saturation!r}"
         )
-    value = float(world.cfg.saturation.a) if a is None else float(a)
+    if a is None:  # the world's tanh, else the tanh kind's default slope
+        s = world.cfg.saturation
+        a = s.a if isinstance(s, TanhSaturationConfig) else TanhSaturationConfig.a
+    value = float(a)
     try:
         return tanh_saturation(world.cfg, value)
     except ValueError as err:

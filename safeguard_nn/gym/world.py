@@ -2,8 +2,8 @@
 
 :func:`build_world` composes the packaged ``conf/train.yaml`` (Hydra, exactly as ``train.py`` /
 ``evaluate.py`` do) with the vehicle, the scenario selection and any further overrides, then
-calls :func:`~safeguard_nn.config.build.build_scenarios` and
-:func:`~safeguard_nn.config.build.build_setup`: every vehicle, scenario and guidance option of
+calls :func:`~safeguard_nn.assembly.build.build_scenarios` and
+:func:`~safeguard_nn.assembly.build.build_setup`: every vehicle, scenario and guidance option of
 the package is available to the environments. The result, a :class:`World`, holds the pool of
 M encounters (their closed loop and initial states), the reference σ, the guidance parameters,
 the loss weights and the integration settings; the batched core
@@ -21,7 +21,7 @@ from pathlib import Path
 import torch
 from torch import Tensor, nn
 
-from safeguard_nn.config.build import (
+from safeguard_nn.assembly.build import (
     build_guidance,
     build_loss_weights,
     build_saturation,
@@ -30,8 +30,8 @@ from safeguard_nn.config.build import (
     otter_parts,
 )
 from safeguard_nn.config.composition import compose, to_typed
-from safeguard_nn.config.schema import VEHICLES, RunConfig
-from safeguard_nn.config.validate import validate_config
+from safeguard_nn.config.schema import RunConfig
+from safeguard_nn.config.vehicle_kinds import VEHICLES
 from safeguard_nn.errors import ConfigError
 from safeguard_nn.guidance.law import GuidanceParameters
 from safeguard_nn.saturation.laws import Saturation
@@ -161,7 +161,6 @@ def build_world(
         name = scenario
     ov = world_overrides(vehicle, name, count, seed, overrides)
     cfg = to_typed(compose("train", ov))
-    validate_config(cfg)
     parts = otter_parts(cfg)
     setup = build_setup(cfg, given, build_saturation(cfg, parts), parts)
     step = cfg.sim.step_s

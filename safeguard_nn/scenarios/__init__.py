@@ -1,5 +1,5 @@
 """Scenario sets as data: the paper's sets, encounter files, random encounters, currents and
-curved routes. Nothing here reads a config; :mod:`safeguard_nn.config.build` selects and builds
+curved routes. Nothing here reads a config; :mod:`safeguard_nn.assembly.build` selects and builds
 the set a run uses.
 """
 

@@ -152,7 +152,7 @@ def encounter_scenario_set(
     path's direction there. Obstacle lists are padded to the longest one by repeating each
     encounter's last obstacle (a duplicate never changes the max-B obstacle the safeguard acts
     on, nor any clearance). Forces and speeds are related through the configured Otter's steady
-    state, as in :func:`safeguard_nn.config.build.build_scenarios`.
+    state, as in :func:`safeguard_nn.assembly.build.build_scenarios`.
 
     Args:
         encounters: the encounters (at least one).

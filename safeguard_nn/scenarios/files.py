@@ -12,7 +12,7 @@ The schema is documented in ``docs/encounters.md``; an example is ``conf/encount
                                       # move: {center, radius, velocity: [v_n, v_e]} (m/s)
         current: {speed: 0.3, direction_deg: 90.0}   # optional, Otter only
 
-Every problem raises :class:`~safeguard_nn.config.build.ConfigError` with a message that starts with
+Every problem raises :class:`~safeguard_nn.errors.ConfigError` with a message that starts with
 ``FILE:LINE:`` (the line of the offending field; YAML and JSON alike) and names the field, e.g.
 ``encounters[2].path.radius must be > 0, got -1``. Degrees exist only in this file format (keys
 named ``_deg``); everything built from it is in radians.

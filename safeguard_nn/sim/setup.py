@@ -107,7 +107,7 @@ def apply_scenarios(
     or speeds (unicycle) and currents
     into the tensors the closed loop already holds, and x0 into ``setup.x0``: tensor identities,
     shapes and dtypes stay, so neither ``torch.compile`` nor the fused engine re-traces (the
-    training mix, :func:`safeguard_nn.config.schedule.redraw`).
+    training mix, :func:`safeguard_nn.assembly.schedule.redraw`).
 
     Raises:
         ValueError: a table of ``sc`` or x0 has another shape than the one in ``setup``, or

@@ -30,18 +30,19 @@ import os
 import random
 import sys
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import torch
 
+from safeguard_nn.assembly.build import a_min_time, build_scenarios, tanh_saturation
 from safeguard_nn.common.files import atomic_write_text
 from safeguard_nn.common.options import option, parse_options, required
 from safeguard_nn.common.rng import rng_state
 from safeguard_nn.common.tables import fmt, markdown_table
-from safeguard_nn.config.build import a_min_time, build_scenarios, tanh_saturation
 from safeguard_nn.config.composition import CONF_DIR, compose, to_typed
+from safeguard_nn.config.replace import replace_path
 from safeguard_nn.config.schema import EvaluateConfig
 from safeguard_nn.saturation.checkpoint import (
     load_checkpoint,
@@ -90,7 +91,7 @@ def current_comparison(
     }
     for speed in speeds:
         for label, base in sets.items():
-            cfg = replace(base, scenario=replace(base.scenario, speed_mps=float(speed)))
+            cfg = replace_path(base, "scenario.speed_mps", float(speed))
             sc = build_scenarios(cfg)
             if label == "currents":  # one entry per speed (the set's name holds the speed)
                 speeds_mps = sorted({round(float(v), 6) for v in sc.current.norm(dim=-1)})

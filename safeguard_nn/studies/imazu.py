@@ -28,12 +28,14 @@ from typing import Any
 import numpy as np
 import torch
 
+from safeguard_nn.assembly.build import a_min_time, build_scenarios, build_setup, imazu_cases
 from safeguard_nn.common.device import HOST
 from safeguard_nn.common.options import option, parse_options
 from safeguard_nn.common.summary import files_summary
-from safeguard_nn.config.build import a_min_time, build_scenarios, build_setup, imazu_cases
 from safeguard_nn.config.composition import compose, to_typed
-from safeguard_nn.config.schema import VEHICLES, EvaluateConfig
+from safeguard_nn.config.scenario_kinds import ImazuScenario
+from safeguard_nn.config.schema import EvaluateConfig
+from safeguard_nn.config.vehicle_kinds import VEHICLES
 from safeguard_nn.evaluation.evaluator import build_variant, trajectory_arrays
 from safeguard_nn.geometry.obstacles import ENTRY_TOLERANCE_M, entered
 from safeguard_nn.guidance.colreg import RULES, SITUATIONS, classify, compliance
@@ -266,6 +268,7 @@ def _setup(s: ImazuSettings) -> tuple[list[str], dict[str, Any]]:
     base = [f"vehicle={s.vehicle}", "scenario=imazu"]
     probe = to_typed(compose("evaluate", [*base, *s.overrides]), EvaluateConfig)
     sc = probe.scenario
+    assert isinstance(sc, ImazuScenario)  # scenario=imazu
     scale = ImazuScale(float(sc.own_speed_mps), float(sc.length_scale), float(sc.target_radius_m))
     cases = select_cases(imazu_cases(sc), None if s.cases is None else list(s.cases))
     horizon = imazu_horizon_s(cases, scale)

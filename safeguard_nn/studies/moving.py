@@ -21,7 +21,7 @@
    the best safe tanh(B/a) is bisected on the avoidable encounters
    (:func:`~safeguard_nn.studies.safety_otter.best_safe_tanh`) and rerun on all of them.
 
-Every simulation goes through :func:`safeguard_nn.config.build.build_setup` on
+Every simulation goes through :func:`safeguard_nn.assembly.build.build_setup` on
 ``conf/evaluate.yaml`` with one output sample per integrator step.
 """
 
@@ -43,10 +43,10 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
+from safeguard_nn.assembly.build import build_scenarios, tanh_saturation
 from safeguard_nn.common.files import atomic_write_text
 from safeguard_nn.common.options import option, parse_options
 from safeguard_nn.common.tables import fmt, table_lines
-from safeguard_nn.config.build import build_scenarios, tanh_saturation
 from safeguard_nn.saturation.laws import NeuralSaturation
 from safeguard_nn.scenarios.sets import ScenarioSet
 from safeguard_nn.scoring.existence import disjoint_discs, slower_obstacles

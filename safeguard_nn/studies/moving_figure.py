@@ -27,10 +27,10 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
+from safeguard_nn.assembly.build import build_scenarios, build_setup
 from safeguard_nn.common.device import HOST
 from safeguard_nn.common.files import atomic_write_bytes, atomic_write_text
 from safeguard_nn.common.options import option, parse_options
-from safeguard_nn.config.build import build_scenarios, build_setup
 from safeguard_nn.geometry.obstacles import entered
 from safeguard_nn.saturation.laws import NeuralSaturation
 from safeguard_nn.scoring.existence import disjoint_discs, slower_obstacles

@@ -39,20 +39,21 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import torch
 
-from safeguard_nn.common.device import HOST
-from safeguard_nn.common.files import atomic_write_bytes, atomic_write_text
-from safeguard_nn.common.options import option, parse_options
-from safeguard_nn.common.summary import files_summary
-from safeguard_nn.common.tables import fmt, markdown_table
-from safeguard_nn.config.build import (
+from safeguard_nn.assembly.build import (
     a_min_time,
     build_loss_weights,
     build_scenarios,
     build_setup,
     tanh_saturation,
 )
+from safeguard_nn.common.device import HOST
+from safeguard_nn.common.files import atomic_write_bytes, atomic_write_text
+from safeguard_nn.common.options import option, parse_options
+from safeguard_nn.common.summary import files_summary
+from safeguard_nn.common.tables import fmt, markdown_table
 from safeguard_nn.config.composition import CONF_DIR, compose, to_typed
 from safeguard_nn.config.schema import EvaluateConfig, RunConfig
+from safeguard_nn.config.vehicle_kinds import OtterConfig
 from safeguard_nn.evaluation.evaluator import trajectory_arrays
 from safeguard_nn.saturation.checkpoint import load_saturation
 from safeguard_nn.saturation.laws import A_FLOOR_MIN_M, Saturation, TanhSaturation
@@ -268,7 +269,7 @@ def paper_comparison(
         "scenario_set": sc.name,
         "scenarios": len(sc),
         "vehicle": cfg.vehicle.name,
-        "actuators": cfg.vehicle.actuators,
+        "actuators": cfg.vehicle.actuators if isinstance(cfg.vehicle, OtterConfig) else None,
         "speed_reached_mps": sorted({round(float(v), 4) for v in sc.speed}),
         "overrides": list(overrides),
         "horizon_s": float(cfg.sim.horizon_s),

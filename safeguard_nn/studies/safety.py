@@ -4,7 +4,7 @@ The building blocks of :mod:`safeguard_nn.studies.safety_report`
 (``python -m safeguard_nn.studies.safety_report``, docs/safety.md):
 
 - :func:`simulate_clearance` simulates a :class:`~safeguard_nn.scenarios.sets.ScenarioSet` in chunks
-  through the library's normal path (:func:`~safeguard_nn.config.build.build_setup` +
+  through the library's normal path (:func:`~safeguard_nn.assembly.build.build_setup` +
   :func:`~safeguard_nn.sim.solve.run_setup`) and keeps, per scenario, only the minimum clearance
   over the output samples, its time and whether the vehicle passed all its obstacles.
 - **Clearance** is min over samples and obstacles of |p − p_o| − r with the **true** radius r of
@@ -33,8 +33,8 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
+from safeguard_nn.assembly.build import build_loss_weights, build_setup
 from safeguard_nn.common.device import HOST
-from safeguard_nn.config.build import build_loss_weights, build_setup
 from safeguard_nn.config.replace import replace_paths
 from safeguard_nn.config.schema import RunConfig
 from safeguard_nn.geometry.obstacles import entered

@@ -30,7 +30,7 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from safeguard_nn.config.build import a_min_time, build_saturation, otter_parts, tanh_saturation
+from safeguard_nn.assembly.build import a_min_time, build_saturation, otter_parts, tanh_saturation
 from safeguard_nn.config.replace import replace_path
 from safeguard_nn.config.schema import RunConfig
 from safeguard_nn.geometry.obstacles import entered

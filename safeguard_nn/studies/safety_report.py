@@ -22,7 +22,7 @@
    avoidable ones (encounters that enter at the found margin join the candidates and the search
    repeats, at most three rounds).
 
-Every simulation goes through :func:`safeguard_nn.config.build.build_setup` and
+Every simulation goes through :func:`safeguard_nn.assembly.build.build_setup` and
 :func:`safeguard_nn.sim.solve.run_setup` on ``conf/evaluate.yaml``, with one output sample per
 integrator step (``sim.samples = T/h + 1``), so clearances are evaluated at every rk4 node.
 """
@@ -41,11 +41,12 @@ from typing import Any
 import numpy as np
 import torch
 
+from safeguard_nn.assembly.build import build_scenarios
 from safeguard_nn.common.options import option, parse_options
 from safeguard_nn.common.summary import files_summary
-from safeguard_nn.config.build import build_scenarios
 from safeguard_nn.config.composition import compose, to_typed
 from safeguard_nn.config.schema import EvaluateConfig, RunConfig
+from safeguard_nn.config.vehicle_kinds import OtterConfig
 from safeguard_nn.geometry.obstacles import ENTRY_TOLERANCE_M
 from safeguard_nn.saturation.checkpoint import load_saturation
 from safeguard_nn.saturation.laws import NeuralSaturation, Saturation
@@ -223,7 +224,7 @@ def _refine(
 def _actuators_label(cfg: RunConfig) -> str:
     """How the Otter's forces were applied (``vehicle.actuators``), for the report's heading."""
     v = cfg.vehicle
-    if v.actuators != "propellers":
+    if not isinstance(v, OtterConfig) or not v.uses_propellers:
         return "generalised forces"
     return f"propellers, {v.propellers.allocation} allocation"
 

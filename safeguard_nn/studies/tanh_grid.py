@@ -19,8 +19,8 @@ from typing import Any
 
 import torch
 
+from safeguard_nn.assembly.build import build_loss_weights, build_setup, tanh_saturation
 from safeguard_nn.common.options import option, parse_options
-from safeguard_nn.config.build import build_loss_weights, build_setup, tanh_saturation
 from safeguard_nn.config.composition import CONF_DIR, compose, to_typed
 from safeguard_nn.config.schema import RunConfig
 from safeguard_nn.geometry.obstacles import entered

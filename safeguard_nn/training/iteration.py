@@ -15,8 +15,8 @@ from typing import Any
 import torch
 from torch import Tensor
 
+from safeguard_nn.assembly.schedule import redraw
 from safeguard_nn.common.rng import rng_state, set_rng_state
-from safeguard_nn.config.schedule import redraw
 from safeguard_nn.config.schema import TrainConfig
 from safeguard_nn.errors import CheckpointError, SimulationError, TrainingError
 from safeguard_nn.geometry.obstacles import entered

@@ -11,7 +11,7 @@ import matplotlib.pyplot as plt
 from torch.utils.tensorboard import SummaryWriter
 from tqdm import tqdm
 
-from safeguard_nn.config.schema import TrainConfig
+from safeguard_nn.config.schema import NeuralSaturationConfig, SaturationConfig, TrainConfig
 from safeguard_nn.plotting.plots import plot_sigma_surface, plot_trajectories
 from safeguard_nn.saturation.laws import Saturation
 from safeguard_nn.vehicles.trajectory import Trajectory
@@ -21,13 +21,19 @@ log = logging.getLogger(__name__)
 __all__ = ["TrainLogger", "hparams_of"]
 
 
+def _network(s: SaturationConfig) -> dict[str, Any]:
+    """The network's bound and seed (a tanh has none)."""
+    if isinstance(s, NeuralSaturationConfig):
+        return {"saturation.a_max": float(s.a_max), "saturation.seed": int(s.seed)}
+    return {}
+
+
 def hparams_of(cfg: TrainConfig) -> dict[str, Any]:
     """The run's main hyper-parameters as a flat dict for TensorBoard's HPARAMS tab."""
     return {
         "vehicle": str(cfg.vehicle.name),
         "scenario": str(cfg.scenario.name),
-        "saturation.a_max": float(cfg.saturation.a_max),
-        "saturation.seed": int(cfg.saturation.seed),
+        **_network(cfg.saturation),
         "guidance.lookahead_m": float(cfg.guidance.lookahead_m),
         "guidance.mu": float(cfg.guidance.mu),
         "guidance.safety_margin_m": float(cfg.guidance.safety_margin_m),

@@ -17,7 +17,7 @@ from typing import Any
 
 import torch
 
-from safeguard_nn.config.build import (
+from safeguard_nn.assembly.build import (
     OtterParts,
     build_loss_weights,
     build_scenarios,
@@ -26,10 +26,9 @@ from safeguard_nn.config.build import (
     otter_parts,
     randomisation,
 )
+from safeguard_nn.assembly.schedule import scenario_schedule
 from safeguard_nn.config.composition import to_yaml
-from safeguard_nn.config.schedule import scenario_schedule
-from safeguard_nn.config.schema import TrainConfig
-from safeguard_nn.config.validate import validate_config
+from safeguard_nn.config.schema import NeuralSaturationConfig, TrainConfig
 from safeguard_nn.errors import ConfigError
 from safeguard_nn.saturation.laws import NeuralSaturation
 from safeguard_nn.sim.guards import check_metrics
@@ -78,7 +77,7 @@ def learning_rates(cfg: TrainConfig) -> list[float]:
     """Per-iteration learning rates from ``optim.phases``, capped by ``optim.max_iterations``."""
     lrs: list[float] = []
     for phase in cfg.optim.phases:
-        lrs += [float(phase.lr)] * int(phase.iterations)  # ranges: validate_config
+        lrs += [float(phase.lr)] * int(phase.iterations)  # ranges: OptimConfig
     cap = cfg.optim.max_iterations
     if cap is not None:
         lrs = lrs[: int(cap)]
@@ -115,10 +114,9 @@ def train(cfg: TrainConfig, run_dir: str | Path) -> TrainResult:
             (:mod:`safeguard_nn.sim.guards`); the last good checkpoint is kept.
     """
     start_wall = time.perf_counter()
-    validate_config(cfg)
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    if cfg.saturation.kind != "neural":
+    if not isinstance(cfg.saturation, NeuralSaturationConfig):
         raise ConfigError(
             f"training needs saturation=neural, got saturation.kind={cfg.saturation.kind!r}"
         )

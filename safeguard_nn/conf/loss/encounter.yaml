@@ -3,8 +3,11 @@
 # the whole horizon (the return to the path included), a passing-distance (CPA) margin and a
 # readily apparent course change, plus the penetration penalty. It does not depend on the
 # nominal set N, so two safeguards compare by it. c1-c3 score the paper's loss beside it.
+# c1-c3, turn_rate_unit and c_entry: those of loss=paper (the schema's defaults,
+# safeguard_nn.config.schema.LossConfig).
 defaults:
-  - paper
+  - encounter_schema  # the kind's fields and checks: safeguard_nn.config
+  - _self_
 kind: encounter
 w_xt: 1.0
 w_turn: 0.1

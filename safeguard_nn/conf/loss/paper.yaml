@@ -3,6 +3,9 @@
 # paper's weight converted to deg/s. With c3 = 10 deg/s the penalty is active on about a third of
 # the evasive samples of the paper's training set (the Otter turns at up to ~30 deg/s there);
 # the paper's literal c3 = 100 (rad/s or deg/s) never activates: see loss=paper_literal.
+defaults:
+  - paper_schema  # the kind's fields and checks: safeguard_nn.config
+  - _self_
 c1: 1.0
 c2: 0.3046
 c3: 10.0

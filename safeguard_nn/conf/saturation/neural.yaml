@@ -1,4 +1,7 @@
 # sigma_phi(B, y) = tanh(B / a_phi(B, y)), eq. (21); network as in section 4.3.
+defaults:
+  - neural_schema  # the kind's fields and checks: safeguard_nn.config
+  - _self_
 kind: neural
 a_max: 10.0
 a_min_time_s: 0.0  # a_phi >= a_min_time_s * speed; 0 = the paper; safeguard= sets it

@@ -8,6 +8,9 @@
 # Horizon: one for the whole set, sim.horizon_s (solver group), as for every scenario. Each
 # case's scaled t_end_s is t_end_s x time_scale: with these defaults imazu01 35 s, the other
 # 21 cases 50 s, so sim.horizon_s=50 covers the largest scaled t_end_s of any selection.
+defaults:
+  - imazu_schema  # the kind's fields and checks: safeguard_nn.config
+  - _self_
 name: imazu
 path: null  # null: the packaged cases (benchmarks/imazu.json); a file in that schema, relative to the working directory
 cases: null  # list of case names (e.g. [imazu01, imazu12]); null: all, in file order

@@ -1,4 +1,7 @@
 # 6-DOF Otter USV (eq. 23) with the course autopilot; `parameters` overrides OtterParameters.
+defaults:
+  - otter_schema  # the kind's fields and checks: safeguard_nn.config
+  - _self_
 name: otter
 parameters: {}
 autopilot:

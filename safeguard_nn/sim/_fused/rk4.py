@@ -14,7 +14,7 @@ exactly this scheme (reverse sweep over the stored stage states, one compiled VJ
 cotangent combination included), so the gradient equals autograd's through the same steps to
 rounding error. It needs output times on the step grid
 (tᵢ = t₀ + kᵢ h; :meth:`FusedRK4.solve` raises ValueError otherwise) and an autonomous closed
-loop (both of the package's are); :func:`safeguard_nn.config.build.uses_fused` sends every other
+loop (both of the package's are); :func:`safeguard_nn.assembly.build.uses_fused` sends every other
 configuration to torchdiffeq (:func:`safeguard_nn.sim.solve.simulate`). If compiling fails, the
 solver logs a warning and runs torchdiffeq's eager rk4 instead: that is, if AOTInductor itself
 fails or a compiled package differs from eager evaluation even with its wrapper as generated

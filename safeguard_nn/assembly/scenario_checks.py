@@ -1,5 +1,5 @@
 """Checks of a built :class:`~safeguard_nn.scenarios.sets.ScenarioSet` before it is simulated
-(called by :func:`safeguard_nn.config.build.build_setup`): at least one scenario, finite numbers,
+(called by :func:`safeguard_nn.assembly.build.build_setup`): at least one scenario, finite numbers,
 positive radii and speeds, and no start inside an obstacle (true radius, at t = 0 for moving
 ones). Every problem raises :class:`~safeguard_nn.errors.ConfigError` naming the scenario.
 """

@@ -1,6 +1,6 @@
 """Build the Otter's parts from a typed run config: the plant, the course autopilot, the
 actuators (``vehicle.actuators``), the force ↔ speed maps of the scenario sets, the closed loop and
-its initial state. Used by :mod:`safeguard_nn.config.build`."""
+its initial state. Used by :mod:`safeguard_nn.assembly.build`."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import torch
 from torch import Tensor
 
 from safeguard_nn.config.schema import RunConfig
-from safeguard_nn.config.validate import otter_parameters, propeller_parameters
+from safeguard_nn.config.vehicle_kinds import OtterConfig
 from safeguard_nn.errors import ConfigError
 from safeguard_nn.guidance.law import GuidanceParameters
 from safeguard_nn.saturation.laws import Saturation
@@ -34,6 +34,7 @@ __all__ = [
     "OtterParts",
     "build_actuators",
     "build_autopilot",
+    "otter_config",
     "otter_initial_state",
     "otter_model",
     "otter_parts",
@@ -58,20 +59,29 @@ class OtterParts:
 def otter_parts(cfg: RunConfig, dtype: torch.dtype = torch.float64) -> OtterParts:
     """The plant of ``vehicle.parameters`` in ``dtype``, its autopilot and its actuators (the
     propellers, when configured, built once for both)."""
-    otter = otter_model(cfg, dtype)
-    propellers = _propellers(cfg, otter) if cfg.vehicle.actuators == "propellers" else None
+    v = otter_config(cfg)
+    otter = otter_model(v, dtype)
+    propellers = _propellers(v, otter) if v.uses_propellers else None
     return OtterParts(
-        otter, build_autopilot(cfg, otter, propellers), build_actuators(cfg, otter, propellers)
+        otter, build_autopilot(v, otter, propellers), build_actuators(v, otter, propellers)
     )
 
 
-def otter_model(cfg: RunConfig, dtype: torch.dtype) -> Otter:
+def otter_config(cfg: RunConfig | OtterConfig) -> OtterConfig:
+    """The Otter of ``vehicle=otter`` (or ``cfg`` itself); with another vehicle the default
+    Otter, whose steady state relates the scenario sets' forces and speeds for every vehicle."""
+    if isinstance(cfg, OtterConfig):
+        return cfg
+    return cfg.vehicle if isinstance(cfg.vehicle, OtterConfig) else OtterConfig()
+
+
+def otter_model(cfg: RunConfig | OtterConfig, dtype: torch.dtype) -> Otter:
     """The plant of ``vehicle.parameters``."""
-    return Otter(otter_parameters(cfg.vehicle), dtype=dtype)
+    return Otter(otter_config(cfg).otter_parameters(), dtype=dtype)
 
 
 def build_autopilot(
-    cfg: RunConfig, otter: Otter, propellers: Propellers | None = None
+    cfg: RunConfig | OtterConfig, otter: Otter, propellers: Propellers | None = None
 ) -> CourseAutopilot:
     """The Otter's course autopilot of ``vehicle.autopilot`` (null gains: pole placement).
 
@@ -80,33 +90,30 @@ def build_autopilot(
     largest yaw moment of the configured propellers (``propellers``, else built from
     ``vehicle.propellers``; the same 73.6 N m unless it changes the limits or the lever arms).
     """
-    ap_cfg = {k: v for k, v in asdict(cfg.vehicle.autopilot).items() if v is not None}
-    if "u6_max" not in ap_cfg and cfg.vehicle.actuators == "propellers":
-        ap_cfg["u6_max"] = (propellers or _propellers(cfg, otter)).max_yaw_moment
+    vehicle = otter_config(cfg)
+    ap_cfg = {k: v for k, v in asdict(vehicle.autopilot).items() if v is not None}
+    if "u6_max" not in ap_cfg and vehicle.uses_propellers:
+        ap_cfg["u6_max"] = (propellers or _propellers(vehicle, otter)).max_yaw_moment
     return CourseAutopilot(otter, **{k: float(v) for k, v in ap_cfg.items()})
 
 
-def _propellers(cfg: RunConfig, otter: Otter) -> Propellers:
+def _propellers(v: OtterConfig, otter: Otter) -> Propellers:
     """The propellers of ``vehicle.propellers``."""
     try:
-        return Propellers(otter.params, propeller_parameters(cfg.vehicle))
+        return Propellers(otter.params, v.propeller_parameters())
     except ValueError as err:
         raise ConfigError(f"vehicle.propellers: {err}") from err
 
 
 def build_actuators(
-    cfg: RunConfig, otter: Otter, propellers: Propellers | None = None
+    cfg: RunConfig | OtterConfig, otter: Otter, propellers: Propellers | None = None
 ) -> Actuators:
     """The actuators of ``vehicle.actuators`` (``propellers``: ``propellers``, else built from
     ``vehicle.propellers``)."""
-    v = cfg.vehicle
-    if v.actuators == "generalized":
+    v = otter_config(cfg)
+    if not v.uses_propellers:  # generalized (OtterConfig checked the choice)
         return GeneralizedForces()
-    if v.actuators != "propellers":
-        raise ConfigError(
-            f"vehicle.actuators must be generalized or propellers, got {v.actuators!r}"
-        )
-    propellers = propellers or _propellers(cfg, otter)
+    propellers = propellers or _propellers(v, otter)
     try:
         allocation = ThrustAllocation(
             propellers, str(v.propellers.allocation), float(v.propellers.thrust_blend_newtons)
@@ -159,7 +166,7 @@ def otter_setup(
     obstacle_side: Tensor | None = None,
 ) -> tuple[OtterClosedLoop, Tensor]:
     """The Otter closed loop of ``parts`` on ``sc`` and its initial state (moving obstacles: the
-    velocities and COLREG sides of :func:`safeguard_nn.config.moving.obstacle_motion`).
+    velocities and COLREG sides of :func:`safeguard_nn.assembly.moving.obstacle_motion`).
 
     With propellers, scenarios that ask for the propellers' largest surge force or more (a
     surge force above it, or a speed above the top speed, which :func:`speed_maps` maps to it)

@@ -6,14 +6,15 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from safeguard_nn.config.build import (
+from safeguard_nn.assembly.build import (
     PAPER_SET_SIZE,
     OtterParts,
     mixed_training_set,
     otter_initial_state,
     otter_parts,
 )
-from safeguard_nn.config.moving import colreg_sides
+from safeguard_nn.assembly.moving import colreg_sides
+from safeguard_nn.config.scenario_kinds import MixedTrainScenario
 from safeguard_nn.config.schema import RunConfig
 from safeguard_nn.scenarios.sets import ScenarioSet
 from safeguard_nn.sim.setup import SimulationSetup, apply_scenarios
@@ -41,7 +42,7 @@ def scenario_schedule(cfg: RunConfig, parts: OtterParts | None = None) -> Scenar
     """The schedule of a redrawn training set (``scenario=mixed_train``), else None (the set of
     :func:`build_scenarios` every iteration); every draw takes its speed maps from ``parts``
     (the run's Otter; built from ``cfg`` when None)."""
-    if cfg.scenario.name != "mixed_train":
+    if not isinstance(cfg.scenario, MixedTrainScenario):
         return None
     parts = parts or otter_parts(cfg)
     return ScenarioSchedule(

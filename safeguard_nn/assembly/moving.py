@@ -1,16 +1,16 @@
 """The obstacles' motion in a built closed loop, from a config (docs/moving_obstacles.md):
-velocities, COLREG sides, and the random draw of moving obstacles."""
+velocities and COLREG sides."""
 
 from __future__ import annotations
 
 from torch import Tensor
 
+from safeguard_nn.config.scenario_kinds import RandomDrawScenario
 from safeguard_nn.config.schema import RunConfig
 from safeguard_nn.guidance.colreg import classify, required_side
-from safeguard_nn.scenarios.random import MovingDraw
 from safeguard_nn.scenarios.sets import ScenarioSet
 
-__all__ = ["colreg_sides", "moving_draw", "obstacle_motion"]
+__all__ = ["colreg_sides", "obstacle_motion"]
 
 
 def obstacle_motion(cfg: RunConfig, sc: ScenarioSet) -> tuple[Tensor | None, Tensor | None]:
@@ -22,7 +22,8 @@ def obstacle_motion(cfg: RunConfig, sc: ScenarioSet) -> tuple[Tensor | None, Ten
     and moving obstacles: :func:`safeguard_nn.guidance.colreg.required_side` of the situation
     each obstacle poses at t = 0 (:func:`safeguard_nn.guidance.colreg.classify`), else None.
     """
-    if not (sc.moving or float(cfg.scenario.moving_share) > 0):
+    draws_moving = isinstance(cfg.scenario, RandomDrawScenario) and cfg.scenario.moving_share > 0
+    if not (sc.moving or draws_moving):
         return None, None
     velocity = sc.obstacle_velocity
     if str(cfg.guidance.side) != "colreg":
@@ -35,10 +36,3 @@ def colreg_sides(sc: ScenarioSet) -> Tensor:
     situation at t = 0: own ship at its start, heading and speed."""
     situation = classify(sc.start, sc.heading, sc.speed, sc.obstacles, sc.obstacle_velocity)
     return required_side(situation).to(sc.obstacles.dtype)
-
-
-def moving_draw(cfg: RunConfig) -> MovingDraw:
-    """``scenario.moving_share`` and ``scenario.moving_speed_mps`` of random encounters."""
-    sc = cfg.scenario
-    lo, hi = (float(v) for v in sc.moving_speed_mps)
-    return MovingDraw(float(sc.moving_share), (lo, hi))

@@ -1,7 +1,8 @@
 """The scenario sets of the ``scenario`` group: the paper's figures, the curved and mixed
 training sets, encounter files, random encounters and the Imazu cases, with their currents.
 Forces and speeds are related through the configured Otter's steady state
-(:func:`safeguard_nn.config.otter.speed_maps`). Re-exported by :mod:`safeguard_nn.config.build`."""
+(:func:`safeguard_nn.assembly.otter.speed_maps`). Each kind's class selects its builder;
+re-exported by :mod:`safeguard_nn.assembly.build`."""
 
 from __future__ import annotations
 
@@ -12,10 +13,19 @@ from pathlib import PurePath
 import torch
 from torch import Tensor
 
-from safeguard_nn.config.composition import resolve_conf_path
-from safeguard_nn.config.moving import moving_draw
-from safeguard_nn.config.otter import OtterParts, otter_parts, speed_maps
-from safeguard_nn.config.schema import RunConfig, ScenarioConfig
+from safeguard_nn.assembly.otter import OtterParts, otter_parts, speed_maps
+from safeguard_nn.config.paths import resolve_conf_path
+from safeguard_nn.config.scenario_kinds import (
+    CurvedTrainScenario,
+    FileScenario,
+    ImazuScenario,
+    MixedTrainScenario,
+    PaperEvalScenario,
+    PaperTrainScenario,
+    RandomDrawScenario,
+    RandomEncountersScenario,
+)
+from safeguard_nn.config.schema import RunConfig
 from safeguard_nn.errors import ConfigError
 from safeguard_nn.scenarios.currents import (
     configured_currents,
@@ -60,70 +70,47 @@ def build_scenarios(cfg: RunConfig, parts: OtterParts | None = None) -> Scenario
 
 def _base_scenarios(cfg: RunConfig, parts: OtterParts) -> ScenarioSet:
     """:func:`build_scenarios` before ``scenario.currents`` / ``scenario.randomise_current``."""
-    sc = cfg.scenario
+    sc, vehicle = cfg.scenario, str(cfg.vehicle.name)
     speed, force = speed_maps(parts)
-    if sc.name == "paper_train":
+    if isinstance(sc, PaperTrainScenario):
         return paper_training_set(speed)
-    if sc.name == "curved_train":
+    if isinstance(sc, CurvedTrainScenario):
         return curved_training_set(speed)
-    if sc.name == "paper_eval":
-        assert sc.speed_mps is not None  # validate_config
+    if isinstance(sc, PaperEvalScenario):
+        assert sc.speed_mps is not None  # PaperEvalScenario
         ev = paper_evaluation_set(float(sc.speed_mps), force)
         reached = speed(ev.surge_force)  # below the asked speed where the force saturates
         return replace(ev, speed=torch.where(reached < ev.speed - 1e-9, reached, ev.speed))
-    if sc.name == "mixed_train":
+    if isinstance(sc, MixedTrainScenario):
         return mixed_training_set(cfg, 0, parts)
-    if sc.name in ("file", "random_encounters", "imazu"):
-        return _encounter_scenarios(cfg, speed, force)
-    raise ConfigError(f"unknown scenario.name {sc.name!r} (validate_config lists the names)")
+    if isinstance(sc, RandomEncountersScenario):
+        return _random_draw(sc, int(sc.seed), vehicle, speed, force)
+    if isinstance(sc, ImazuScenario):
+        return _imazu_scenarios(sc, vehicle, speed, force)
+    if isinstance(sc, FileScenario):
+        encounters = load_encounters(str(resolve_conf_path(str(sc.path))))
+        name = f"file_{PurePath(str(sc.path)).stem}"
+        return encounter_scenario_set(encounters, name, speed, force, vehicle, source=str(sc.path))
+    raise TypeError(f"no scenario set of the config kind {type(sc).__name__}")
 
 
-def imazu_cases(sc: ScenarioConfig) -> list[ImazuCase]:
+def imazu_cases(sc: ImazuScenario) -> list[ImazuCase]:
     """The Imazu cases ``scenario=imazu`` reads: ``scenario.path`` (null: the packaged cases)."""
     return load_imazu(None if sc.path is None else resolve_conf_path(str(sc.path)))
 
 
-def _encounter_scenarios(
-    cfg: RunConfig,
+def _imazu_scenarios(
+    sc: ImazuScenario,
+    vehicle: str,
     steady_speed: Callable[[Tensor], Tensor],
     force_for_speed: Callable[[Tensor], Tensor],
 ) -> ScenarioSet:
-    """``scenario=file`` (an encounter file), ``scenario=random_encounters`` or
-    ``scenario=imazu`` (the Imazu cases, scaled: docs/imazu.md)."""
-    sc, vehicle = cfg.scenario, str(cfg.vehicle.name)
-    if sc.name == "imazu":
-        cases = imazu_cases(sc)
-        scale = ImazuScale(
-            float(sc.own_speed_mps), float(sc.length_scale), float(sc.target_radius_m)
-        )
-        names = None if sc.cases is None else [str(c) for c in sc.cases]
-        encounters = imazu_encounters(cases, scale, names, str(sc.target_course))  # type: ignore[arg-type]
-        return encounter_scenario_set(
-            encounters,
-            "imazu",
-            steady_speed,
-            force_for_speed,
-            vehicle,
-            source=str(sc.path or "imazu"),
-        )
-    if sc.name == "random_encounters":
-        return random_encounter_set(
-            int(sc.count),
-            int(sc.seed),
-            float(sc.current_speed_max),
-            steady_speed,
-            force_for_speed,
-            vehicle,
-            int(sc.max_obstacles),
-            float(sc.min_gap_m),
-            moving_draw(cfg),
-        )
-    if not sc.path:  # validate_config says the same before any work
-        raise ConfigError("scenario=file needs scenario.path=FILE (a YAML or JSON encounter file)")
-    encounters = load_encounters(str(resolve_conf_path(str(sc.path))))
-    name = f"file_{PurePath(str(sc.path)).stem}"
+    """``scenario=imazu``: the Imazu cases, scaled (docs/imazu.md)."""
+    scale = ImazuScale(float(sc.own_speed_mps), float(sc.length_scale), float(sc.target_radius_m))
+    names = None if sc.cases is None else [str(c) for c in sc.cases]
+    encounters = imazu_encounters(imazu_cases(sc), scale, names, str(sc.target_course))  # type: ignore[arg-type]
     return encounter_scenario_set(
-        encounters, name, steady_speed, force_for_speed, vehicle, source=str(sc.path)
+        encounters, "imazu", steady_speed, force_for_speed, vehicle, source=str(sc.path or "imazu")
     )
 
 
@@ -137,26 +124,39 @@ def mixed_training_set(
     (:mod:`safeguard_nn.scenarios.mixed`).
     """
     sc, vehicle = cfg.scenario, str(cfg.vehicle.name)
+    if not isinstance(sc, MixedTrainScenario):
+        raise TypeError(f"the training mix needs scenario=mixed_train, got {sc.name}")
     speed, force = speed_maps(parts or otter_parts(cfg))
     paper = paper_training_set(speed)
-    drawn = random_encounter_set(
-        int(sc.count),
-        iteration_seed(int(sc.seed), iteration),
-        float(sc.current_speed_max),
-        speed,
-        force,
-        vehicle,
-        int(sc.max_obstacles),
-        float(sc.min_gap_m),
-        moving_draw(cfg),
-    )
+    drawn = _random_draw(sc, iteration_seed(int(sc.seed), iteration), vehicle, speed, force)
     name = f"mixed_train_{int(sc.count)}_seed{int(sc.seed)}_it{iteration}"
     return concat_sets([paper, drawn], name, MIX_PIECES, int(sc.max_obstacles))
 
 
+def _random_draw(
+    sc: RandomDrawScenario,
+    seed: int,
+    vehicle: str,
+    steady_speed: Callable[[Tensor], Tensor],
+    force_for_speed: Callable[[Tensor], Tensor],
+) -> ScenarioSet:
+    """``sc.count`` random encounters drawn with ``seed`` (docs/encounters.md)."""
+    return random_encounter_set(
+        int(sc.count),
+        seed,
+        float(sc.current_speed_max),
+        steady_speed,
+        force_for_speed,
+        vehicle,
+        int(sc.max_obstacles),
+        float(sc.min_gap_m),
+        sc.moving_draw,
+    )
+
+
 def randomisation(cfg: RunConfig) -> tuple[float, int] | None:
     """``(max_speed_mps, seed)`` of ``scenario.randomise_current``, or None if it is off.
-    Its range is checked by :func:`~safeguard_nn.config.validate.validate_config`.
+    Its range is checked by :class:`~safeguard_nn.config.scenario_kinds.RandomCurrentConfig`.
     """
     rnd = cfg.scenario.randomise_current
     if rnd is None:

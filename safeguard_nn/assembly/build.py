@@ -12,9 +12,8 @@ from collections.abc import Callable
 import torch
 from torch import Tensor, nn
 
-from safeguard_nn.common.device import resolve_device
-from safeguard_nn.config.moving import obstacle_motion
-from safeguard_nn.config.otter import (
+from safeguard_nn.assembly.moving import obstacle_motion
+from safeguard_nn.assembly.otter import (
     OtterParts,
     build_actuators,
     build_autopilot,
@@ -22,8 +21,8 @@ from safeguard_nn.config.otter import (
     otter_parts,
     otter_setup,
 )
-from safeguard_nn.config.scenario_checks import validate_scenarios
-from safeguard_nn.config.scenario_sets import (
+from safeguard_nn.assembly.scenario_checks import validate_scenarios
+from safeguard_nn.assembly.scenario_sets import (
     PAPER_SET_SIZE,
     build_scenarios,
     configure_currents,
@@ -31,7 +30,14 @@ from safeguard_nn.config.scenario_sets import (
     mixed_training_set,
     randomisation,
 )
-from safeguard_nn.config.schema import SATURATIONS, VEHICLES, RunConfig
+from safeguard_nn.common.device import resolve_device
+from safeguard_nn.config.schema import (
+    EncounterLossConfig,
+    NeuralSaturationConfig,
+    RunConfig,
+    TanhSaturationConfig,
+)
+from safeguard_nn.config.vehicle_kinds import OtterConfig, UnicycleConfig
 from safeguard_nn.errors import ConfigError
 from safeguard_nn.guidance.law import GuidanceParameters
 from safeguard_nn.saturation.laws import NeuralSaturation, Saturation, TanhSaturation
@@ -86,13 +92,13 @@ def time_grid(cfg: RunConfig) -> Tensor:
 
 
 def build_saturation(cfg: RunConfig, parts: OtterParts | None = None) -> Saturation:
-    """σ from the ``saturation`` group (invalid values raise :class:`ConfigError`); its speed
-    floor from the Otter of ``parts`` (:func:`a_min_time`)."""
+    """σ of the ``saturation`` kind (its class); its slope floor from the Otter of ``parts``
+    (:func:`a_min_time`)."""
     sat = cfg.saturation
     try:
-        if sat.kind == "tanh":
+        if isinstance(sat, TanhSaturationConfig):
             return tanh_saturation(cfg, float(sat.a), parts)
-        if sat.kind == "neural":
+        if isinstance(sat, NeuralSaturationConfig):
             return NeuralSaturation(
                 a_max=float(sat.a_max),
                 hidden=tuple(int(h) for h in sat.hidden),
@@ -106,7 +112,7 @@ def build_saturation(cfg: RunConfig, parts: OtterParts | None = None) -> Saturat
             ).to(dtype_of(cfg))
     except ValueError as err:
         raise ConfigError(str(err)) from err
-    raise ConfigError(f"saturation.kind must be one of {SATURATIONS}, got {sat.kind!r}")
+    raise TypeError(f"no saturation of the config kind {type(sat).__name__}")
 
 
 def a_min_time(cfg: RunConfig, parts: OtterParts | None = None) -> float:
@@ -122,7 +128,7 @@ def a_min_time(cfg: RunConfig, parts: OtterParts | None = None) -> float:
     given = cfg.saturation.a_min_time_s
     if given is not None:
         return float(given)
-    if cfg.vehicle.name != "otter":
+    if not isinstance(cfg.vehicle, OtterConfig):
         return 0.0
     e = math.radians(float(cfg.guidance.tracking_error_deg))
     if e <= 0:
@@ -169,7 +175,7 @@ def build_setup(
     torchdiffeq; the fused engine is the CPU's (:func:`uses_fused`).
 
     The scenario set is checked by
-    :func:`safeguard_nn.config.scenario_checks.validate_scenarios` (empty set, non-finite
+    :func:`safeguard_nn.assembly.scenario_checks.validate_scenarios` (empty set, non-finite
     numbers, radii and speeds ≤ 0, starts inside obstacles: ConfigError).
 
     The Otter's plant, autopilot and actuators are built once (``parts``, float64, else
@@ -182,17 +188,16 @@ def build_setup(
     sat = saturation if saturation is not None else build_saturation(cfg, parts)
     guidance = build_guidance(cfg)
     validate_scenarios(sc, str(cfg.vehicle.name), guidance.safety_margin_m)
-    name = cfg.vehicle.name
     system: nn.Module
     velocity, side = obstacle_motion(cfg, sc)
-    if name == "unicycle":
+    if isinstance(cfg.vehicle, UnicycleConfig):
         uni = UnicycleClosedLoop(sc.path, sc.speed, sat, sc.obstacles, guidance, velocity, side)
         system, x0 = uni, uni.initial_state(sc.start, sc.theta0)
-    elif name == "otter":
+    elif isinstance(cfg.vehicle, OtterConfig):
         own = parts if parts.otter.dtype == dtype else otter_parts(cfg, dtype)
         system, x0 = otter_setup(own, sc, sat, guidance, velocity, side)
     else:
-        raise ConfigError(f"vehicle.name must be one of {VEHICLES}, got {name!r}")
+        raise TypeError(f"no closed loop of the vehicle kind {type(cfg.vehicle).__name__}")
     device = device_of(cfg)
     system, x0, sc = system.to(device), x0.to(device), sc.to(device=device)
     step = cfg.sim.step_s
@@ -250,12 +255,12 @@ def _compiled(system: nn.Module) -> Callable[[Tensor, Tensor], Tensor]:
 
 
 def build_loss_weights(cfg: RunConfig) -> LossWeights:
-    """The loss weights of the ``loss`` group (with ``loss.kind=encounter`` the objective's
-    weights in :attr:`LossWeights.objective`)."""
+    """The loss weights of the ``loss`` kind (``loss=encounter``: the objective's weights in
+    :attr:`LossWeights.objective`)."""
     try:
         loss = cfg.loss
         objective = None
-        if str(loss.kind) == "encounter":
+        if isinstance(loss, EncounterLossConfig):
             objective = EncounterWeights(
                 float(loss.w_xt),
                 float(loss.w_turn),
@@ -266,8 +271,6 @@ def build_loss_weights(cfg: RunConfig) -> LossWeights:
                 float(loss.apparent_range_m),
                 float(loss.c_entry),
             )
-        elif str(loss.kind) != "paper":
-            raise ConfigError(f"loss.kind must be paper or encounter, got {loss.kind!r}")
         return LossWeights(
             float(loss.c1),
             float(loss.c2),
