@@ -3,20 +3,22 @@
 The defaults (``conf/solver/rk4.yaml``: rk4, step 0.1 s, 90 s horizon, float64) are compared at
 every output time with torchdiffeq dopri5 at rtol = atol = 1e-9 (float64), the reference the
 issue names, on four paper training scenarios — two of them exactly head-on (East = 0 m) — for
-a tanh saturation (a = 6) and for the shipped network (``pretrained/paper_otter.ckpt``).
+the composed defaults (``safeguard=otter`` with the shipped ``pretrained/otter.ckpt``, issue 33)
+and for the paper's law (``safeguard=paper`` with ``pretrained/paper_otter.ckpt``; a tanh
+a = 6 m under it is the slow case).
 
 The head-on starts are the hard case: the evasion side is decided on sgn's switching surface.
 With the paper's sgn (``guidance.side_tolerance=0``) integrator-stage noise of ~1e-6 flips the
 side inside the first steps, the solution is only first-order in h there (0.1 m error at
-h = 0.1 s) and the adaptive reference stalls; the default tie band δ = 1e-4 removes that (see
-docs/decisions.md and docs/benchmarks.md).
+h = 0.1 s) and the adaptive reference stalls; the tie band δ = 1e-4 removes that for the
+nominal side. The Otter safeguard takes the side from the vessel's course over ground, which
+first swings against a yaw moment (non-minimum-phase sway): with δ = 1e-4 that swing flipped
+the side, the rk4 and a fine rk4 evaded to opposite sides (33.6 m apart) and dopri5 did not
+finish in 600 s; the starboard band (``guidance.starboard_band_deg=1``, issue 33) decides the
+side once (docs/decisions.md and docs/benchmarks.md).
 
 The defaults run the fused integrator (``sim.engine=fused``: rk4 with AOTInductor-compiled
 stages); the reference runs torchdiffeq, uncompiled (compiling dopri5 would not pay off here).
-
-The problem is the paper's (``safeguard=paper``), the one issue 6 measured. Under the Otter
-safeguard the side decision follows the vessel's own course, and this dopri5 reference did not
-finish within 8 minutes in the issue-17 CI run (not investigated further; docs/benchmarks.md).
 """
 
 from __future__ import annotations
@@ -36,7 +38,11 @@ from safeguard_nn.sim.solve import run_setup
 from tests.hydra_config import compose_config
 
 ROOT = Path(__file__).resolve().parents[1]
-CHECKPOINT = ROOT / "pretrained" / "paper_otter.ckpt"
+#: The shipped model of each safeguard.
+CHECKPOINTS = {
+    "otter": ROOT / "pretrained" / "otter.ckpt",
+    "paper": ROOT / "pretrained" / "paper_otter.ckpt",
+}
 #: Paper training scenarios (index = 9·i_force + i_start; East = −8 + 2·i_start):
 #: (100 N, −4 m), (200 N, 0 m: head-on), (275 N, 0 m: head-on), (300 N, +4 m).
 SCENARIOS = (2, 40, 67, 78)
@@ -50,9 +56,9 @@ def _paper_set() -> ScenarioSet:
     return build_scenarios(compose_config("train"))
 
 
-def positions(sat: Saturation, idx: tuple[int, ...], reference: bool) -> Tensor:
+def positions(sat: Saturation, idx: tuple[int, ...], reference: bool, safeguard: str) -> Tensor:
     """NED positions (N, S, 2) on scenarios ``idx``: the defaults, or the dopri5 reference."""
-    overrides = ["logger=none", "safeguard=paper"]
+    overrides = ["logger=none", f"safeguard={safeguard}"]
     if reference:
         tol = f"{REFERENCE_TOL:g}"
         overrides += ["solver=dopri5", f"sim.rtol={tol}", f"sim.atol={tol}", "sim.compile=false"]
@@ -67,9 +73,18 @@ def positions(sat: Saturation, idx: tuple[int, ...], reference: bool) -> Tensor:
 
 @cache
 def default_and_reference(which: str) -> tuple[Tensor, Tensor]:
-    """Positions (default, reference) on :data:`SCENARIOS` for one saturation."""
-    sat: Saturation = TanhSaturation(6.0) if which == "tanh_a6" else load_saturation(CHECKPOINT)
-    return positions(sat, SCENARIOS, False), positions(sat, SCENARIOS, True)
+    """Positions (default, reference) on :data:`SCENARIOS` for one law: ``otter`` (the
+    composed defaults), ``paper`` or ``tanh_a6`` (the paper's safeguard)."""
+    safeguard = "otter" if which == "otter" else "paper"
+    sat: Saturation = (
+        TanhSaturation(6.0) if which == "tanh_a6" else load_saturation(CHECKPOINTS[which])
+    )
+    if which == "otter":
+        assert compose_config("train").guidance.side == "course"  # the composed defaults
+    return (
+        positions(sat, SCENARIOS, False, safeguard),
+        positions(sat, SCENARIOS, True, safeguard),
+    )
 
 
 def test_default_horizon_and_step() -> None:
@@ -82,7 +97,8 @@ def test_default_horizon_and_step() -> None:
     "which",
     [
         pytest.param("tanh_a6", marks=pytest.mark.slow),  # a second law, its own compiled stage
-        "pretrained",
+        "otter",
+        "paper",
     ],
 )
 def test_default_solver_within_1cm_of_reference(which: str) -> None:
@@ -91,11 +107,15 @@ def test_default_solver_within_1cm_of_reference(which: str) -> None:
     assert bool((err <= TOLERANCE_M).all()), f"{which}: position errors {err.tolist()} m"
 
 
-def test_head_on_starts_evade_to_port() -> None:
-    """Both solutions of the head-on starts pass the obstacle to port (West, heading North)."""
-    p_all, ref_all = default_and_reference("pretrained")
+@pytest.mark.parametrize(("which", "sign"), [("paper", -1.0), ("otter", 1.0)])
+def test_head_on_starts_evade_to_the_documented_side(which: str, sign: float) -> None:
+    """Both solutions of the head-on starts pass the obstacle on the side their law documents
+    for a tie: the paper's sgn(0) = 1 to port (West, heading North), the Otter safeguard's
+    starboard band to starboard (East)."""
+    p_all, ref_all = default_and_reference(which)
     north_obstacle = 20.0
     for j in (1, 2):
         for traj in (p_all[:, j], ref_all[:, j]):
             k = int(torch.argmin((traj[:, 0] - north_obstacle).abs()))
-            assert float(traj[k, 1]) < -1.0, f"East at the obstacle: {float(traj[k, 1]):.2f} m"
+            east = float(traj[k, 1])
+            assert sign * east > 1.0, f"{which}: East at the obstacle: {east:.2f} m"

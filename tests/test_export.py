@@ -255,6 +255,7 @@ def test_sidecar(exported: FsPath) -> None:
         "side_tolerance": 1e-4,
         "side": "nominal",  # paper_otter.ckpt: trained with safeguard=paper
         "tracking_error_deg": 0.0,
+        "starboard_band_deg": 0.0,
     }
     assert spec["model_format"] == "onnx" and spec["dtype"] == "float64"
     sess = ort.InferenceSession(str(exported / "g.onnx"), providers=["CPUExecutionProvider"])

@@ -156,6 +156,7 @@ def build_guidance(cfg: RunConfig) -> GuidanceParameters:
             float(g.side_tolerance),
             "nominal" if str(g.side) == "sgn" else str(g.side),
             math.radians(float(g.tracking_error_deg)),
+            math.radians(float(g.starboard_band_deg)),
         )
     except ValueError as err:
         raise ConfigError(str(err)) from err

@@ -148,6 +148,9 @@ class GuidanceConfig:
     # evasion side from: nominal (alias sgn; the paper, sgn of kappa_bar) | course | colreg
     side: str = "nominal"
     tracking_error_deg: float = 0.0  # course-error bound the margin is sized for [deg]
+    # the side from the vessel's course turns to port only beyond this angle from head-on, to
+    # starboard within it (0: the tie band side_tolerance), GuidanceParameters.starboard_band_rad
+    starboard_band_deg: float = 0.0
 
     def __post_init__(self) -> None:
         positive(self.lookahead_m, "guidance.lookahead_m")
@@ -156,10 +159,9 @@ class GuidanceConfig:
         if non_negative(self.side_tolerance, "guidance.side_tolerance") >= 1:
             raise ConfigError(f"guidance.side_tolerance must be < 1, got {self.side_tolerance}")
         choice(self.side, "guidance.side", (*SIDES, "sgn"))
-        if not 0 <= number(self.tracking_error_deg, "guidance.tracking_error_deg") < 90:
-            raise ConfigError(
-                f"guidance.tracking_error_deg must be in [0, 90), got {self.tracking_error_deg}"
-            )
+        for key in ("tracking_error_deg", "starboard_band_deg"):
+            if not 0 <= number(getattr(self, key), f"guidance.{key}") < 90:
+                raise ConfigError(f"guidance.{key} must be in [0, 90), got {getattr(self, key)}")
 
 
 @dataclass

@@ -9,15 +9,16 @@ Keys: ``format`` (``onnx`` | ``torchscript``, default ``torchscript``), ``out`` 
 ``guidance.onnx`` / ``guidance.pt``), ``checkpoint`` (a trained σ_φ; default the shipped
 ``pretrained/otter.ckpt`` unless ``saturation=tanh``), ``saturation`` (``neural`` with a
 checkpoint, or ``tanh`` with ``a`` [m], ``a_min_time_s`` [s], default 0, and ``floor``,
-``approach`` (default) or ``speed``), ``lookahead_m``,
-``mu``, ``safety_margin_m``, ``side_tolerance``, ``side`` (``nominal`` | ``course``) and
-``tracking_error_deg`` (default: the checkpoint's ``guidance`` config, else the library
+``approach`` (default) or ``speed``), ``lookahead_m``, ``mu``, ``safety_margin_m``,
+``side_tolerance``, ``side`` (``nominal`` | ``course``), ``tracking_error_deg`` and
+``starboard_band_deg`` (default: the checkpoint's ``guidance`` config, else the library
 defaults; the Otter safeguard of a checkpoint trained with ``safeguard=otter`` is exported with
-it, and its floor (speed or approach) travels in the network's ``saturation`` spec), and ``moving``
-(``true`` | ``false``; default ``true`` exactly for a network with ``saturation.inputs=moving``):
-the moving-obstacle law with an eighth input ``obstacle_velocity`` (B, K, 2) [m/s], the discs
-being those at the current time (docs/moving_obstacles.md). ``side=colreg`` exports the
-vehicle's default side: the COLREG classification is made once per encounter, outside the law.
+it, and its floor (speed or approach) travels in the network's ``saturation`` spec), and
+``moving`` (``true`` | ``false``; default ``true`` exactly for a network with
+``saturation.inputs=moving``): the moving-obstacle law with an eighth input
+``obstacle_velocity`` (B, K, 2) [m/s], the discs being those at the current time
+(docs/moving_obstacles.md). ``side=colreg`` exports the vehicle's default side: the COLREG
+classification is made once per encounter, outside the law.
 ``--help`` prints this text. Next to the model a JSON sidecar ``<out>.json`` records the
 input/output specification, the baked parameters and the checkpoint's SHA-256. Bad arguments or
 checkpoints print one ``ERROR`` line and exit with status 2.
@@ -77,6 +78,7 @@ _KEYS = (
     "side_tolerance",
     "side",
     "tracking_error_deg",
+    "starboard_band_deg",
     "a_min_time_s",
     "floor",
     "moving",
@@ -136,6 +138,7 @@ def spec(
             "side_tolerance": params.side_tolerance,
             "side": params.side,
             "tracking_error_deg": round(math.degrees(params.tracking_error_rad), 9),
+            "starboard_band_deg": round(math.degrees(params.starboard_band_rad), 9),
         },
         "saturation": saturation,
         "checkpoint": checkpoint,
@@ -266,6 +269,9 @@ def run(argv: Sequence[str]) -> Path:
             side=str(opts.get("side", defaults.get("side", base.side))),
             tracking_error_rad=math.radians(
                 _number(opts, "tracking_error_deg", defaults.get("tracking_error_deg", 0.0))
+            ),
+            starboard_band_rad=math.radians(
+                _number(opts, "starboard_band_deg", defaults.get("starboard_band_deg", 0.0))
             ),
         )
     except ValueError as err:

@@ -117,10 +117,11 @@ def safeguard(
         z: nominal course, unit vectors (..., 2).
         zeta: obstacle direction z_o, unit vectors (..., 2).
         s: threshold σ(B) ∈ [−1, 1], shape (...).
-        side_tolerance: tie band δ ≥ 0 of the side decision [-]: the side is +Sζ whenever
-            zᵀSζ ≥ −δ (δ = 0 is the paper's sgn with sgn(0) = 1). zᵀSζ is the sine of the angle
-            between z and −ζ, so δ = 1e-4 treats courses within 0.006° of head-on as head-on.
-            Either side satisfies ζᵀκ = s, so Theorem 2 holds for any δ; see
+        side_tolerance: offset δ of the side decision [-]: the side is +Sζ whenever
+            zᵀSζ ≥ −δ (δ = 0 is the paper's sgn with sgn(0) = 1; δ < 0 a starboard band,
+            :meth:`~safeguard_nn.guidance.law.GuidanceParameters.side_offset`). zᵀSζ is the
+            sine of the angle between z and −ζ, so δ = 1e-4 treats courses within 0.006° of
+            head-on as head-on. Either side satisfies ζᵀκ = s, so Theorem 2 holds for any δ; see
             docs/decisions.md for why the default closed loops use δ = 1e-4.
         side_reference: w (..., 2) of the side decision (only its direction matters); None is
             the paper's w = z. Either side satisfies ζᵀκ = s, so Theorem 2 holds for any w.

@@ -93,6 +93,15 @@ class GuidanceParameters:
             safeguard absorbs, 0 ≤ ē < π/2: σ = tanh(B / a + atanh(sin ē)), which is sin ē on
             the true boundary (:func:`~safeguard_nn.guidance.kappa.boundary_offset`; 0: the
             paper's σ).
+        starboard_band_rad: β ∈ [0, π/2) [rad] of the side taken from the vessel's own course
+            (``side="course"``, and ``"colreg"`` where no rule applies): the side is port (+Sζ)
+            only where the course points more than β to port of the line of centres
+            (χ̂ᵀSz_o ≥ sin β), starboard otherwise — so a course within β of head-on turns to
+            starboard (COLREG Rule 14(c): in doubt, assume head-on). The Otter's course over
+            ground first swings *against* a yaw moment (its sway response is non-minimum-phase,
+            ~0.03° here), which flipped a tie band of 1e-4 back and forth at head-on starts and
+            made the side a matter of the step size (issue 33); a band far wider than that
+            swing decides it once. 0: the tie band ``side_tolerance`` as for the nominal side.
     """
 
     lookahead_m: float = 20.0
@@ -101,6 +110,7 @@ class GuidanceParameters:
     side_tolerance: float = 1e-4
     side: str = "nominal"
     tracking_error_rad: float = 0.0
+    starboard_band_rad: float = 0.0
 
     def __post_init__(self) -> None:
         if not self.lookahead_m > 0 or self.lookahead_m != self.lookahead_m:
@@ -120,6 +130,20 @@ class GuidanceParameters:
                 f"guidance.tracking_error_deg must be in [0, 90), "
                 f"got {math.degrees(self.tracking_error_rad):g}"
             )
+        if not 0 <= self.starboard_band_rad < math.pi / 2:
+            raise ValueError(
+                f"guidance.starboard_band_deg must be in [0, 90), "
+                f"got {math.degrees(self.starboard_band_rad):g}"
+            )
+
+    def side_offset(self, from_course: bool) -> float:
+        """δ added to wᵀSζ before its sign in κ (:func:`~safeguard_nn.guidance.kappa.safeguard`):
+        the tie band ``side_tolerance`` (ties to port, the paper's sgn(0) = 1), or with the
+        side from the vessel's own course (``from_course``) and a starboard band β > 0,
+        −sin β (:attr:`starboard_band_rad`). The one place of this rule."""
+        if from_course and self.starboard_band_rad > 0:
+            return -math.sin(self.starboard_band_rad)
+        return self.side_tolerance
 
     @property
     def sigma_offset(self) -> float:
@@ -232,7 +256,8 @@ def safe_guidance(
         threshold, feasible = sigma, torch.ones_like(sigma, dtype=torch.bool)
     else:
         threshold, feasible = moving_threshold(sigma, z_o, w, v, params.tracking_error_rad)
-    course = safeguard(nom.course, z_o, threshold, params.side_tolerance, side_ref, rule)
+    side_offset = params.side_offset(side_ref is not None)
+    course = safeguard(nom.course, z_o, threshold, side_offset, side_ref, rule)
     nominal = in_nominal_set(nom.course, z_o, threshold)
     return SafeGuidance(nom, B, z_o, sigma, course, nominal, threshold, feasible)
 

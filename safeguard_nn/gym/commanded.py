@@ -199,7 +199,8 @@ class CommandedOtter(OtterClosedLoop):
             side_ref = course_direction(velocity, heading)
         clock = x[..., OtterLoopState.clock(self.actuators.n_states)] if self.moving else None
         rule = _obstacle_sides(self, xo[..., OtterState.NE], clock)
-        return self.command.apply(g, self.params.side_tolerance, side_ref, rule)
+        offset = self.params.side_offset(side_ref is not None)
+        return self.command.apply(g, offset, side_ref, rule)
 
 
 def _take(t: Tensor | None, idx: Tensor) -> Tensor | None:

@@ -37,6 +37,7 @@ otter_speed.ckpt:  # the default model of issue 17 (then otter.ckpt)
   wall_s: 259.2
   stale_keys: []
   added_keys:  # did not exist when it was trained; these values are how it was trained
+    guidance.starboard_band_deg: 0.0  # issue 33: its side had the tie band only
     loss.kind: paper  # the loss (25)-(28); issue 30 added the whole-encounter objective
     loss.w_xt: any  # this and the next six act only with loss.kind=encounter (issue 30)
     loss.w_turn: any
@@ -83,6 +84,7 @@ paper_otter.ckpt:
   wall_s: 256.6
   stale_keys: []
   added_keys:  # did not exist when it was trained; these values are how it was trained
+    guidance.starboard_band_deg: 0.0  # issue 33: its side had the tie band only
     loss.kind: paper  # the loss (25)-(28); issue 30 added the whole-encounter objective
     loss.w_xt: any  # this and the next six act only with loss.kind=encounter (issue 30)
     loss.w_turn: any
@@ -131,6 +133,7 @@ current_otter.ckpt:
   wall_s: 243.5
   stale_keys: []
   added_keys:  # did not exist when it was trained; these values are how it was trained
+    guidance.starboard_band_deg: 0.0  # issue 33: its side had the tie band only
     loss.kind: paper  # the loss (25)-(28); issue 30 added the whole-encounter objective
     loss.w_xt: any  # this and the next six act only with loss.kind=encounter (issue 30)
     loss.w_turn: any
@@ -169,6 +172,7 @@ curved_otter.ckpt:
   wall_s: 242.5
   stale_keys: []
   added_keys:  # did not exist when it was trained; these values are how it was trained
+    guidance.starboard_band_deg: 0.0  # issue 33: its side had the tie band only
     loss.kind: paper  # the loss (25)-(28); issue 30 added the whole-encounter objective
     loss.w_xt: any  # this and the next six act only with loss.kind=encounter (issue 30)
     loss.w_turn: any
@@ -205,6 +209,7 @@ moving_otter.ckpt:
   wall_s: 1642.0
   stale_keys: []
   added_keys:  # did not exist when it was trained; these values are how it was trained
+    guidance.starboard_band_deg: 0.0  # issue 33: its side had the tie band only
     loss.kind: paper  # the loss (25)-(28); issue 30 added the whole-encounter objective
     loss.w_xt: any  # this and the next six act only with loss.kind=encounter (issue 30)
     loss.w_turn: any
