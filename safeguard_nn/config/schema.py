@@ -178,6 +178,9 @@ class SimConfig:
     compile: bool = True  # compile f: AOTInductor (engine=fused) or torch.compile (torchdiffeq)
     engine: str = "fused"  # fused (rk4 + AOT-compiled stages, docs/benchmarks.md) | torchdiffeq
     dtype: str = "float64"  # float64 | float32
+    # the unicycle: the safeguard on discs enlarged by the rk4 step's margin, so that no step
+    # enters a true disc for any weights (docs/safety.md; needs rk4 with a fixed step)
+    discrete_guarantee: bool = False
 
     def __post_init__(self) -> None:
         horizon = positive(self.horizon_s, "sim.horizon_s")
@@ -191,6 +194,8 @@ class SimConfig:
         positive(self.rtol, "sim.rtol")
         positive(self.atol, "sim.atol")
         choice(self.dtype, "sim.dtype", ("float64", "float32"))
+        if self.discrete_guarantee and (self.method != "rk4" or self.step_s is None):
+            raise ConfigError("sim.discrete_guarantee needs solver=rk4 with a fixed sim.step_s")
 
 
 @dataclass
@@ -305,6 +310,8 @@ class RunConfig:
         if self.scenario.has_currents and not isinstance(self.vehicle, OtterConfig):
             keys = "scenario.currents" if self.scenario.currents else "scenario.randomise_current"
             raise ConfigError(f"{keys} needs vehicle=otter (the unicycle has no current)")
+        if self.sim.discrete_guarantee and not isinstance(self.vehicle, UnicycleConfig):
+            raise ConfigError("sim.discrete_guarantee is the unicycle's (vehicle=unicycle)")
         if self.torch_threads is not None:
             integer(self.torch_threads, "torch_threads", 1)
         try:

@@ -21,6 +21,7 @@ __all__ = [
     "barrier",
     "boundary_offset",
     "critical_obstacle",
+    "discrete_margin",
     "in_nominal_set",
     "moving_threshold",
     "obstacle_direction",
@@ -217,3 +218,19 @@ def boundary_offset(tracking_error_rad: float) -> float:
     if not 0.0 <= tracking_error_rad < math.pi / 2:
         raise ValueError(f"tracking error must be in [0, pi/2) rad, got {tracking_error_rad}")
     return math.atanh(math.sin(tracking_error_rad))
+
+
+def discrete_margin(step_s: float, speed: Tensor, radius: Tensor, slope_bound: Tensor) -> Tensor:
+    """The guidance margin m [m] that keeps the unicycle's rk4 steps out of the true disc.
+
+    m = 2hU + ā·atanh(hU/r) for step h [s], speed U [m/s], radius r [m] and ā ≥ every slope
+    parameter σ can use (a bound on a or a_φ, :meth:`~safeguard_nn.saturation.laws.Saturation.
+    slope_bound`). With the safeguard applied to the disc of radius r + m, every rk4 step from a
+    point outside the true disc ends outside it, for any weights (docs/safety.md, "The guarantee
+    in discrete time"): within hU of the true boundary every stage point lies in the margin
+    band at depth > m − 2hU, so σ > tanh((m − 2hU)/ā) = hU/r there, which leaves each stage's
+    course at less than a right angle from z_o of the step's start. Where hU ≥ r the ratio is
+    clamped just below 1 (no guarantee). Shapes broadcast: speed (S, 1), radius (S, K) → (S, K).
+    """
+    ratio = (step_s * speed / radius).clamp(max=1.0 - 1e-12)
+    return 2.0 * step_s * speed + slope_bound * torch.atanh(ratio)

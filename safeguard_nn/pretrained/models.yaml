@@ -1,26 +1,28 @@
 # Provenance of the shipped checkpoints (pretrained/README.md); tests/test_pretrained.py checks
 # that each stored config equals conf/train.yaml + overrides except exactly stale_keys.
-otter.ckpt:  # the default model since issue 30
+otter.ckpt:  # the default model since issue 30 (retrained in issue 33: the starboard band)
   command: python train.py seed=0 torch_threads=1 logger.progress=false
   selected: last.ckpt
   overrides:
   - seed=0
   - torch_threads=1
   - logger.progress=false
-  commit: 3894a21  # the code of issue 30 (its training ran on the working tree committed as 3894a21)
+  commit: a818f2f  # issue 33 point 1 (guidance.starboard_band_deg=1 in safeguard=otter)
   seed: 0
   iteration: 130
-  wall_s: 214
+  wall_s: 244  # the whole command (/usr/bin/time), beside the seed-1 run on the 2-core VM
   stale_keys: []
+  added_keys:  # did not exist when it was trained; these values are how it was trained
+    sim.discrete_guarantee: false  # issue 33: the unicycle's discrete-time margin, off
   metrics:
-    loss/total: 34096.13011904823  # the whole-encounter objective (loss.kind=encounter)
-    loss/paper_total: 123127.82930160788
-    objective/cross_track: 23648.71943057828
-    objective/turn_rate: 7236.158734417216
-    objective/cpa: 2590.8665408266597
-    objective/apparent: 620.3854132260738
+    loss/total: 33707.73073393844  # the whole-encounter objective (loss.kind=encounter)
+    loss/paper_total: 123335.79749865824
+    objective/cross_track: 23391.762694041576
+    objective/turn_rate: 7119.490648892165
+    objective/cpa: 2587.8308905775334
+    objective/apparent: 608.6465004271633
     loss/entry: 0.0
-    safety/min_clearance_m: 0.9784439025566503
+    safety/min_clearance_m: 1.1113696195167222
     safety/entered: 0.0
 otter_speed.ckpt:  # the default model of issue 17 (then otter.ckpt)
   command: python train.py safeguard=otter_speed loss=paper seed=0 torch_threads=1 logger.progress=false
@@ -37,6 +39,7 @@ otter_speed.ckpt:  # the default model of issue 17 (then otter.ckpt)
   wall_s: 259.2
   stale_keys: []
   added_keys:  # did not exist when it was trained; these values are how it was trained
+    sim.discrete_guarantee: false  # issue 33: the unicycle's discrete-time margin, off
     guidance.starboard_band_deg: 0.0  # issue 33: its side had the tie band only
     loss.kind: paper  # the loss (25)-(28); issue 30 added the whole-encounter objective
     loss.w_xt: any  # this and the next six act only with loss.kind=encounter (issue 30)
@@ -84,6 +87,7 @@ paper_otter.ckpt:
   wall_s: 256.6
   stale_keys: []
   added_keys:  # did not exist when it was trained; these values are how it was trained
+    sim.discrete_guarantee: false  # issue 33: the unicycle's discrete-time margin, off
     guidance.starboard_band_deg: 0.0  # issue 33: its side had the tie band only
     loss.kind: paper  # the loss (25)-(28); issue 30 added the whole-encounter objective
     loss.w_xt: any  # this and the next six act only with loss.kind=encounter (issue 30)
@@ -133,6 +137,7 @@ current_otter.ckpt:
   wall_s: 243.5
   stale_keys: []
   added_keys:  # did not exist when it was trained; these values are how it was trained
+    sim.discrete_guarantee: false  # issue 33: the unicycle's discrete-time margin, off
     guidance.starboard_band_deg: 0.0  # issue 33: its side had the tie band only
     loss.kind: paper  # the loss (25)-(28); issue 30 added the whole-encounter objective
     loss.w_xt: any  # this and the next six act only with loss.kind=encounter (issue 30)
@@ -172,6 +177,7 @@ curved_otter.ckpt:
   wall_s: 242.5
   stale_keys: []
   added_keys:  # did not exist when it was trained; these values are how it was trained
+    sim.discrete_guarantee: false  # issue 33: the unicycle's discrete-time margin, off
     guidance.starboard_band_deg: 0.0  # issue 33: its side had the tie band only
     loss.kind: paper  # the loss (25)-(28); issue 30 added the whole-encounter objective
     loss.w_xt: any  # this and the next six act only with loss.kind=encounter (issue 30)
@@ -209,6 +215,7 @@ moving_otter.ckpt:
   wall_s: 1642.0
   stale_keys: []
   added_keys:  # did not exist when it was trained; these values are how it was trained
+    sim.discrete_guarantee: false  # issue 33: the unicycle's discrete-time margin, off
     guidance.starboard_band_deg: 0.0  # issue 33: its side had the tie band only
     loss.kind: paper  # the loss (25)-(28); issue 30 added the whole-encounter objective
     loss.w_xt: any  # this and the next six act only with loss.kind=encounter (issue 30)

@@ -75,6 +75,11 @@ class Saturation(nn.Module):
         it better than y (a moving obstacle, :func:`slope_floor`); None: from y."""
         raise NotImplementedError
 
+    def slope_bound(self, speed: Tensor) -> Tensor:
+        """An upper bound ā [m] on the slope parameter a(B, y) at speeds ≤ ``speed`` (...),
+        for any state: σ ≥ tanh(B/ā) wherever B > 0 (and the offset is ≥ 0)."""
+        raise NotImplementedError
+
 
 class TanhSaturation(Saturation):
     """σ(B) = tanh(B / a), eq. (20), with slope parameter a > 0 [m].
@@ -111,6 +116,16 @@ class TanhSaturation(Saturation):
             a = torch.maximum(a, lo.to(B.dtype))
         x = B / a
         return torch.tanh(x + offset if offset else x)
+
+    def slope_bound(self, speed: Tensor) -> Tensor:
+        """max(a, T_a·U) (and the approach floor's least value): Ḃ ≤ U."""
+        a = self.a.to(speed.dtype)
+        if not self.a_min_time_s:
+            return a.expand_as(speed)
+        lo = self.a_min_time_s * speed
+        if self.floor == "approach":
+            lo = lo.clamp(min=A_FLOOR_MIN_M)
+        return torch.maximum(a, lo)
 
     def extra_repr(self) -> str:
         floor = ""
@@ -333,6 +348,10 @@ class NeuralSaturation(Saturation):
             raise ValueError("NeuralSaturation needs the extra input y = (z_o body (2), ν₁, ν₂)")
         x = B / self.a_phi(B, y, approach)
         return torch.tanh(x + offset if offset else x)
+
+    def slope_bound(self, speed: Tensor) -> Tensor:
+        """a_max: a_φ < a_max for any weights and any input."""
+        return torch.full_like(speed, self.a_max)
 
     def extra_repr(self) -> str:
         return (

@@ -12,6 +12,7 @@ from torch import Tensor, nn
 from safeguard_nn.geometry.paths import Path
 from safeguard_nn.geometry.plane import angle
 from safeguard_nn.guidance import record
+from safeguard_nn.guidance.kappa import discrete_margin
 from safeguard_nn.guidance.law import (
     GuidanceParameters,
     SafeGuidance,
@@ -60,6 +61,11 @@ class UnicycleClosedLoop(nn.Module):
         obstacle_velocity: (S, K, 2) constant obstacle velocities [m/s] (the obstacles are
             then the discs at t = 0, and the state carries the clock), or None (static).
         obstacle_side: (S, K) side of κ per obstacle for ``guidance.side=colreg``.
+        discrete_step_s: the rk4 step h [s] the loop is integrated with, for the discrete-time
+            guarantee (``sim.discrete_guarantee``): the safeguard then acts on discs enlarged by
+            :func:`~safeguard_nn.guidance.kappa.discrete_margin`, so that no rk4 step from
+            outside a true disc ends inside it, for any weights (static obstacles; None: the
+            paper's law on the true discs).
     """
 
     #: Inductor options of the fused engine's compiled stage from ``aoti.PARALLEL_MIN_ROWS``
@@ -81,8 +87,12 @@ class UnicycleClosedLoop(nn.Module):
         guidance: GuidanceParameters | None = None,
         obstacle_velocity: Tensor | None = None,
         obstacle_side: Tensor | None = None,
+        discrete_step_s: float | None = None,
     ) -> None:
         super().__init__()
+        if discrete_step_s is not None and obstacle_velocity is not None:
+            raise ValueError("the discrete-time margin holds for static obstacles only")
+        self.discrete_step_s = discrete_step_s
         self.path = path
         self.saturation = saturation if saturation is not None else TanhSaturation(3.0)
         self.params = guidance if guidance is not None else GuidanceParameters()
@@ -104,6 +114,8 @@ class UnicycleClosedLoop(nn.Module):
         v = self.speed.to(x.dtype).expand_as(theta)
         vel = torch.stack((v, torch.zeros_like(v)), dim=-1)
         obs = None if self.obstacles is None else self.obstacles.to(x.dtype)
+        if obs is not None and self.discrete_step_s is not None:
+            obs = self._with_discrete_margin(obs)
         w, clock = None, None
         if self.obstacle_velocity is not None:
             w, clock = self.obstacle_velocity.to(x.dtype), x[..., UnicycleState.CLOCK]
@@ -111,6 +123,16 @@ class UnicycleClosedLoop(nn.Module):
         return safe_guidance(
             self.path, obs, self.saturation, self.params, p, theta, v, None, vel, w, clock, side
         )
+
+    def _with_discrete_margin(self, obs: Tensor) -> Tensor:
+        """The discs (S, K, 3) enlarged by :func:`~safeguard_nn.guidance.kappa.discrete_margin`
+        for the rk4 step ``discrete_step_s``, so that no step enters a true disc."""
+        assert self.discrete_step_s is not None
+        speed = self.speed.to(obs.dtype).unsqueeze(-1)  # (S, 1)
+        radius = obs[..., 2]
+        bound = self.saturation.slope_bound(speed)
+        margin = discrete_margin(self.discrete_step_s, speed, radius, bound)
+        return torch.cat((obs[..., :2], (radius + margin).unsqueeze(-1)), dim=-1)
 
     def _apply(self, fn: Callable[[Tensor], Tensor], recurse: bool = True) -> UnicycleClosedLoop:
         """``nn.Module._apply`` plus the tables held as plain attributes (``.to(device)``
