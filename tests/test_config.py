@@ -135,6 +135,14 @@ def test_a_key_of_another_kind_cannot_be_written(overrides: list[str]) -> None:
         compose_config("train", overrides)
 
 
+def test_propeller_keys_need_the_propellers() -> None:
+    """The propellers' keys are the Otter's actuators' kind: under generalised forces they
+    would be unused, so setting one without ``vehicle.actuators=propellers`` is refused."""
+    with pytest.raises(ConfigError, match=r"vehicle\.propellers\.\* act only with"):
+        compose_config("train", ["vehicle.propellers.T_n=0.2"])
+    compose_config("train", ["vehicle.actuators=propellers", "vehicle.propellers.T_n=0.2"])
+
+
 def test_a_kinds_tag_names_its_class() -> None:
     """The tag of a kind cannot describe another kind; the message says how to choose one."""
     with pytest.raises(ConfigError, match=r"scenario\.name=file does not fit .*scenario=file"):

@@ -137,6 +137,11 @@ class OtterConfig(VehicleConfig):
         except ValueError as err:
             raise ConfigError(f"vehicle.parameters: {err}") from err
         choice(self.actuators, "vehicle.actuators", ACTUATORS)
+        if not self.uses_propellers and self.propellers != PropellerConfig():
+            raise ConfigError(
+                "vehicle.propellers.* act only with vehicle.actuators=propellers "
+                f"(vehicle.actuators={self.actuators}): set both, or neither"
+            )
         propellers = self.propellers.parameters()
         try:  # the resolved lever arms and limits
             Propellers(params, propellers)
