@@ -4,8 +4,8 @@ The defaults (``conf/solver/rk4.yaml``: rk4, step 0.1 s, 90 s horizon, float64) 
 every output time with torchdiffeq dopri5 at rtol = atol = 1e-9 (float64), the reference the
 issue names, on four paper training scenarios — two of them exactly head-on (East = 0 m) — for
 the composed defaults (``safeguard=otter`` with the shipped ``pretrained/otter.ckpt``, issue 33)
-and for the paper's law (``safeguard=paper`` with ``pretrained/paper_otter.ckpt``; a tanh
-a = 6 m under it is the slow case).
+and for the paper's law (``safeguard=paper`` with ``pretrained/paper_otter.ckpt``, and a tanh
+a = 6 m under it: the slow tier, each its own compiled stage; the suite's budget, issue 28).
 
 The head-on starts are the hard case: the evasion side is decided on sgn's switching surface.
 With the paper's sgn (``guidance.side_tolerance=0``) integrator-stage noise of ~1e-6 flips the
@@ -97,8 +97,8 @@ def test_default_horizon_and_step() -> None:
     "which",
     [
         pytest.param("tanh_a6", marks=pytest.mark.slow),  # a second law, its own compiled stage
-        "otter",
-        "paper",
+        "otter",  # the composed defaults
+        pytest.param("paper", marks=pytest.mark.slow),  # issue 6's problem, its own stage
     ],
 )
 def test_default_solver_within_1cm_of_reference(which: str) -> None:
@@ -107,7 +107,9 @@ def test_default_solver_within_1cm_of_reference(which: str) -> None:
     assert bool((err <= TOLERANCE_M).all()), f"{which}: position errors {err.tolist()} m"
 
 
-@pytest.mark.parametrize(("which", "sign"), [("paper", -1.0), ("otter", 1.0)])
+@pytest.mark.parametrize(
+    ("which", "sign"), [pytest.param("paper", -1.0, marks=pytest.mark.slow), ("otter", 1.0)]
+)
 def test_head_on_starts_evade_to_the_documented_side(which: str, sign: float) -> None:
     """Both solutions of the head-on starts pass the obstacle on the side their law documents
     for a tie: the paper's sgn(0) = 1 to port (West, heading North), the Otter safeguard's
