@@ -6,8 +6,9 @@ Underactuated Marine Vehicles" (equation numbers in docstrings refer to that pap
 The names below are the public API; they are imported on first use, so ``import safeguard_nn``
 stays cheap and a submodule import does not load the whole package. The layers behind them
 (docs/architecture.md, lowest first): ``errors``, ``common`` → ``geometry`` → ``saturation``,
-``guidance`` → ``vehicles``, ``export`` → ``scenarios`` → ``sim`` → ``scoring`` → ``plotting``
-→ ``config`` → ``training``, ``evaluation`` → ``studies`` → ``cli``.
+``guidance`` → ``vehicles``, ``export`` → ``scenarios`` → ``sim``, ``config`` (the run config as
+typed data) → ``scoring`` → ``plotting`` → ``assembly`` (objects from a config) → ``training``,
+``evaluation`` → ``studies``, ``gym`` → ``cli``.
 """
 
 from __future__ import annotations
