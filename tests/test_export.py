@@ -335,6 +335,7 @@ def test_cli_defaults_export_the_shipped_model_as_torchscript(
     assert spec_json["checkpoint_sha256"] == hashlib.sha256(default.read_bytes()).hexdigest()
     assert spec_json["guidance"]["side"] == "course"
     assert spec_json["guidance"]["tracking_error_deg"] == 30.0
+    assert spec_json["guidance"]["starboard_band_deg"] == 1.0  # trained with it (issue 33)
     assert spec_json["saturation"]["a_min_time_s"] > 0
     printed = capsys.readouterr().out
     assert f"Output folder: {tmp_path}" in printed and "look at it:" in printed
