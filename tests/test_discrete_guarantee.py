@@ -62,7 +62,9 @@ def _boundary_starts(path: Path, count: int, seed: int) -> Path:
     return path
 
 
-def _worst_clearance(file: Path, saturation: list[str], guarantee: bool, horizon_s: float) -> float:
+def _worst_clearance(
+    file: Path, saturation: list[str], guarantee: bool, horizon_s: float, compiled: bool = False
+) -> float:
     samples = round(horizon_s / STEP_S) + 1  # every rk4 node is an output sample
     cfg = compose_config(
         "evaluate",
@@ -75,11 +77,12 @@ def _worst_clearance(file: Path, saturation: list[str], guarantee: bool, horizon
             f"sim.horizon_s={horizon_s}",
             f"sim.samples={samples}",
             f"sim.step_s={STEP_S}",
-            "sim.compile=false",
+            f"sim.compile={str(compiled).lower()}",  # true: the fused engine
             f"sim.discrete_guarantee={str(guarantee).lower()}",
         ],
     )
     setup = build_setup(cfg)
+    assert (setup.fused is not None) == compiled
     with torch.no_grad():
         traj = run_setup(setup)
     obs = setup.scenarios.obstacles  # the true discs
@@ -111,3 +114,11 @@ def test_no_rk4_step_enters_from_a_boundary_start(
 def test_without_the_margin_the_same_starts_enter(tmp_path: Path) -> None:
     file = _boundary_starts(tmp_path / "boundary.yaml", 300, seed=33)
     assert _worst_clearance(file, STEEP, False, 2.0) < -1e-8
+
+
+@pytest.mark.slow
+def test_the_fused_engine_keeps_the_margin(tmp_path: Path) -> None:
+    """The default engine (rk4 with AOT-compiled stages) traces the enlarged discs too."""
+    file = _boundary_starts(tmp_path / "boundary.yaml", 200, seed=33)
+    assert _worst_clearance(file, STEEP, True, 2.0, compiled=True) >= -1e-9
+    assert _worst_clearance(file, STEEP, False, 2.0, compiled=True) < -1e-8
