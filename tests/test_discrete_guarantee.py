@@ -3,7 +3,7 @@
 Theorem 2 is a continuous-time statement; rk4 at the default step only approximates it, and a
 steep σ made steps from the boundary end up to µm inside (measured: 163 of 300 boundary starts
 of a fresh network with a_max = 0.5 m, −2.2e-6 m). With ``sim.discrete_guarantee=true`` the
-safeguard acts on discs enlarged by m = 2hU + ā·atanh(hU/r)
+safeguard acts on discs enlarged by m = 4hU + ā·atanh(3hU/r)
 (:func:`~safeguard_nn.guidance.kappa.discrete_margin`, the argument in docs/safety.md): from
 any point outside a true disc every rk4 step ends outside it, for any weights.
 
@@ -31,11 +31,12 @@ STEP_S = 0.02  # the unicycle's default rk4 step (conf/vehicle/unicycle.yaml)
 
 
 def test_margin_is_the_formula() -> None:
-    """m = 2hU + ā·atanh(hU/r), by hand for h = 0.02 s, U = 2 m/s, r = 8.5 m, ā = 10 m."""
+    """m = 4hU + ā·atanh(3hU/r) (the 3/8-rule rk4: stages up to 3hU from the start), by hand
+    for h = 0.02 s, U = 2 m/s, r = 8.5 m, ā = 10 m."""
     f64 = torch.float64
     speed, radius = torch.tensor([[2.0]], dtype=f64), torch.tensor([[8.5]], dtype=f64)
     m = discrete_margin(0.02, speed, radius, torch.tensor(10.0, dtype=f64))
-    assert float(m) == pytest.approx(0.08 + 10.0 * math.atanh(0.04 / 8.5), rel=1e-12)
+    assert float(m) == pytest.approx(0.16 + 10.0 * math.atanh(0.12 / 8.5), rel=1e-12)
 
 
 def _boundary_starts(path: Path, count: int, seed: int) -> Path:

@@ -223,14 +223,17 @@ def boundary_offset(tracking_error_rad: float) -> float:
 def discrete_margin(step_s: float, speed: Tensor, radius: Tensor, slope_bound: Tensor) -> Tensor:
     """The guidance margin m [m] that keeps the unicycle's rk4 steps out of the true disc.
 
-    m = 2hU + ā·atanh(hU/r) for step h [s], speed U [m/s], radius r [m] and ā ≥ every slope
+    m = 4hU + ā·atanh(3hU/r) for step h [s], speed U [m/s], radius r [m] and ā ≥ every slope
     parameter σ can use (a bound on a or a_φ, :meth:`~safeguard_nn.saturation.laws.Saturation.
-    slope_bound`). With the safeguard applied to the disc of radius r + m, every rk4 step from a
-    point outside the true disc ends outside it, for any weights (docs/safety.md, "The guarantee
-    in discrete time"): within hU of the true boundary every stage point lies in the margin
-    band at depth > m − 2hU, so σ > tanh((m − 2hU)/ā) = hU/r there, which leaves each stage's
-    course at less than a right angle from z_o of the step's start. Where hU ≥ r the ratio is
-    clamped just below 1 (no guarantee). Shapes broadcast: speed (S, 1), radius (S, K) → (S, K).
+    slope_bound`). The rk4 is torchdiffeq's (and the fused engine's) 3/8 rule, whose stage points
+    lie up to 3hU from the step's start (p + hk₁/3, p + h(k₂ − k₁/3), p + h(k₁ − k₂ + k₃), times
+    U) and whose weights (1, 3, 3, 1)/8 are positive. With the safeguard applied to the disc of
+    radius r + m, every rk4 step from a point outside the true disc ends outside it, for any
+    weights (docs/safety.md, "The guarantee in discrete time"): within hU of the true boundary
+    every stage point lies in the margin band at depth > m − 4hU, so σ > tanh((m − 4hU)/ā) =
+    3hU/r there, which leaves each stage's course at less than a right angle from z_o of the
+    step's start. Needs 3hU < r; otherwise the ratio is clamped just below 1 (no guarantee).
+    Shapes broadcast: speed (S, 1), radius (S, K) → (S, K).
     """
-    ratio = (step_s * speed / radius).clamp(max=1.0 - 1e-12)
-    return 2.0 * step_s * speed + slope_bound * torch.atanh(ratio)
+    ratio = (3.0 * step_s * speed / radius).clamp(max=1.0 - 1e-12)
+    return 4.0 * step_s * speed + slope_bound * torch.atanh(ratio)

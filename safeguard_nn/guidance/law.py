@@ -99,7 +99,7 @@ class GuidanceParameters:
             (χ̂ᵀSz_o ≥ sin β), starboard otherwise — so a course within β of head-on turns to
             starboard (COLREG Rule 14(c): in doubt, assume head-on). The Otter's course over
             ground first swings *against* a yaw moment (its sway response is non-minimum-phase,
-            ~0.03° here), which flipped a tie band of 1e-4 back and forth at head-on starts and
+            ~0.01° here), which flipped a tie band of 1e-4 back and forth at head-on starts and
             made the side a matter of the step size (issue 33); a band far wider than that
             swing decides it once. 0: the tie band ``side_tolerance`` as for the nominal side.
     """

@@ -232,7 +232,9 @@ def select_loop(
     if isinstance(pool, UnicycleClosedLoop):
         speed = pool.speed[idx]
         uni = (path, speed, saturation, obstacles, pool.params, velocity, side)
-        return UnicycleClosedLoop(*uni) if mode is None else CommandedUnicycle(*uni, mode)
+        loop = UnicycleClosedLoop(*uni) if mode is None else CommandedUnicycle(*uni, mode)
+        loop.discrete_step_s = pool.discrete_step_s  # sim.discrete_guarantee travels with it
+        return loop
     force, current = pool.surge_force[idx], _take(pool.current, idx)
     args = (pool.otter, pool.autopilot, path, force, saturation, obstacles, pool.params)
     otter = (*args, current, pool.actuators, velocity, side)

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import torch
+from hydra.errors import ConfigCompositionException
 from torch import Tensor, nn
 
 from safeguard_nn.assembly.build import (
@@ -160,7 +161,10 @@ def build_world(
     else:
         name = scenario
     ov = world_overrides(vehicle, name, count, seed, overrides)
-    cfg = to_typed(compose("train", ov))
+    try:
+        cfg = to_typed(compose("train", ov))
+    except ConfigCompositionException as err:  # e.g. count/seed on a set without a draw
+        raise ConfigError(f"the environment's config {ov}: {err}") from err
     parts = otter_parts(cfg)
     setup = build_setup(cfg, given, build_saturation(cfg, parts), parts)
     step = cfg.sim.step_s

@@ -10,7 +10,7 @@ guidance:
   side: course
   tracking_error_deg: 30.0
   # within 1 deg of head-on the side is starboard (COLREG Rule 14(c)); the course over ground's
-  # first swing against a yaw moment (~0.03 deg) cannot flip it (issue 33, docs/otter_safety.md)
+  # first swing against a yaw moment (~0.01 deg) cannot flip it (issue 33, docs/otter_safety.md)
   starboard_band_deg: 1.0
 saturation:
   a_min_time_s: null
