@@ -193,11 +193,12 @@ def build_setup(
     velocity, side = obstacle_motion(cfg, sc)
     if isinstance(cfg.vehicle, UnicycleConfig):
         step = cfg.sim.step_s if cfg.sim.discrete_guarantee else None
-        if step is not None and velocity is not None:
-            raise ConfigError("sim.discrete_guarantee holds for static obstacles only")
-        uni = UnicycleClosedLoop(
-            sc.path, sc.speed, sat, sc.obstacles, guidance, velocity, side, step
-        )
+        try:  # the closed loop holds the rule (static obstacles only)
+            uni = UnicycleClosedLoop(
+                sc.path, sc.speed, sat, sc.obstacles, guidance, velocity, side, step
+            )
+        except ValueError as err:
+            raise ConfigError(f"sim.discrete_guarantee: {err}") from err
         system, x0 = uni, uni.initial_state(sc.start, sc.theta0)
     elif isinstance(cfg.vehicle, OtterConfig):
         own = parts if parts.otter.dtype == dtype else otter_parts(cfg, dtype)
