@@ -12,7 +12,7 @@ command line) and measures, as medians over ``--repeats`` after one warm-up:
   (``unicycle_max_position_error_m`` ...) on the first ``--unicycle-accuracy-count`` of them
   against dopri5 at rtol = atol = 1e-9;
 * ``propeller_train_iteration_s`` (and ``propeller_forward_s``, ``propeller_first_iteration_s``):
-  the same with ``vehicle.actuators=propellers`` (``--no-propellers`` skips it);
+  the same with ``vehicle/actuators=propellers`` (``--no-propellers`` skips it);
 * ``peak_rss_mb``: ``resource.getrusage`` ``ru_maxrss`` after the training measurements
   (``peak_rss_mb_whole_bench``: at the end, incl. the unicycles and the references).
 
@@ -310,9 +310,9 @@ def full_training(overrides: list[str], threads: int | None) -> dict[str, Any]:
 
 
 def propellers(base: list[str], repeats: int, warmup: int) -> dict[str, Any]:
-    """``propeller_*``: the same problem with ``vehicle.actuators=propellers`` (docs/propellers.md):
+    """``propeller_*``: the same problem with ``vehicle/actuators=propellers`` (docs/propellers.md):
     build, first iteration (compile), forward and training iteration [s]."""
-    cfg = compose_cfg([*base, "vehicle.actuators=propellers"])
+    cfg = compose_cfg([*base, "vehicle/actuators=propellers"])
     t0 = time.perf_counter()
     setup = build_setup(cfg)
     out: dict[str, Any] = {"propeller_build_s": time.perf_counter() - t0}
@@ -345,7 +345,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--no-accuracy", action="store_true")
     ap.add_argument(
-        "--no-propellers", action="store_true", help="skip the vehicle.actuators=propellers times"
+        "--no-propellers", action="store_true", help="skip the vehicle/actuators=propellers times"
     )
     ap.add_argument("--no-unicycle", action="store_true")
     ap.add_argument(

@@ -1,7 +1,7 @@
 """Measurements of the propeller model (docs/propellers.md), printed as one JSON object.
 
 * ``blend``: the smooth inverse of the thrust map near zero thrust
-  (``vehicle.propellers.thrust_blend_newtons`` ε ∈ {0, 1, 4} N) on the 81 paper training scenarios
+  (``vehicle.actuators.thrust_blend_newtons`` ε ∈ {0, 1, 4} N) on the 81 paper training scenarios
   with ``pretrained/otter.ckpt`` and the default settings: total loss, whether the gradient of the
   loss w.r.t. the network is finite, its cosine against ε = 0, and the largest position difference
   against ε = 0;
@@ -32,7 +32,7 @@ from safeguard_nn.saturation.laws import TanhSaturation
 from safeguard_nn.scoring.loss import evaluate_loss
 from safeguard_nn.sim.solve import run_setup
 
-PROPELLERS = ["vehicle.actuators=propellers", "logger=none"]
+PROPELLERS = ["vehicle/actuators=propellers", "logger=none"]
 
 
 def _cfg(overrides: list[str]) -> TrainConfig:
@@ -43,7 +43,7 @@ def blend(values: tuple[float, ...] = (0.0, 1.0, 4.0)) -> dict[str, Any]:
     """Loss, gradient and trajectory for each ε [N] (see the module docstring)."""
     runs: dict[float, dict[str, Any]] = {}
     for eps in values:
-        cfg = _cfg([f"vehicle.propellers.thrust_blend_newtons={eps}"])
+        cfg = _cfg([f"vehicle.actuators.thrust_blend_newtons={eps}"])
         sat = load_saturation("pretrained/otter.ckpt")
         setup = build_setup(cfg, saturation=sat)
         traj, lb = evaluate_loss(setup, build_loss_weights(cfg))

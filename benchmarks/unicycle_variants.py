@@ -4,7 +4,10 @@ not settings (docs/benchmarks.md, "What is still missed").
 Times the fused solver alone (no trajectory assembly) on the bench's 10,000 random unicycle
 encounters over 60 s, medians of ``--repeats`` after a warm-up, for:
 
-* ``default``: the project's defaults (neural σ, float64);
+* ``default``: the project's defaults (neural σ, float64; since issue 33 the safeguard on discs
+  enlarged by the rk4 step's discrete-time margin, ``safeguard=unicycle``);
+* ``paper_law``: ``safeguard=paper`` (the same law on the true discs), so default − paper_law
+  is the margin's cost;
 * ``tanh``: ``saturation=tanh`` (eq. 20, no network), so default − tanh is the network's cost;
 * ``net_float32``: the network's weights in float32, everything else float64.
 
@@ -67,10 +70,12 @@ def main(argv: list[str] | None = None) -> int:
         "count": args.count,
         "threads": torch.get_num_threads(),
         "default_s": solve_time(base, args.repeats),
+        "paper_law_s": solve_time([*base, "safeguard=paper"], args.repeats),
         "tanh_s": solve_time([*base, "saturation=tanh"], args.repeats),
         "net_float32_s": solve_time(base, args.repeats, net_float32=True),
     }
     res["network_s"] = res["default_s"] - res["tanh_s"]
+    res["margin_s"] = res["default_s"] - res["paper_law_s"]
     if args.json:
         print(json.dumps(res))
     else:

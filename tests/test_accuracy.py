@@ -14,7 +14,7 @@ h = 0.1 s) and the adaptive reference stalls; the tie band δ = 1e-4 removes tha
 nominal side. The Otter safeguard takes the side from the vessel's course over ground, which
 first swings against a yaw moment (non-minimum-phase sway): with δ = 1e-4 that swing flipped
 the side, the rk4 and a fine rk4 evaded to opposite sides (33.6 m apart) and dopri5 did not
-finish in 600 s; the starboard band (``guidance.starboard_band_deg=1``, issue 33) decides the
+finish in 600 s; the starboard band (``safeguard.starboard_band_deg=1``, issue 33) decides the
 side once (docs/decisions.md and docs/benchmarks.md).
 
 The defaults run the fused integrator (``sim.engine=fused``: rk4 with AOTInductor-compiled
@@ -80,7 +80,7 @@ def default_and_reference(which: str) -> tuple[Tensor, Tensor]:
         TanhSaturation(6.0) if which == "tanh_a6" else load_saturation(CHECKPOINTS[which])
     )
     if which == "otter":
-        assert compose_config("train").guidance.side == "course"  # the composed defaults
+        assert compose_config("train").safeguard.side == "course"  # the composed defaults
     return (
         positions(sat, SCENARIOS, False, safeguard),
         positions(sat, SCENARIOS, True, safeguard),

@@ -48,11 +48,11 @@ def built(monkeypatch: pytest.MonkeyPatch) -> Counter[str]:
 @pytest.mark.parametrize(
     ("overrides", "composed", "expected"),
     [
-        # the default Otter: generalised forces, the neural σ_φ with its speed floor
-        # (OtterConfig checks vehicle.propellers, used or not: the lever arms need the hull)
-        ([], {"otter_parameters": 1, "Propellers": 1}, {"Otter": 1, "CourseAutopilot": 1}),
-        (
-            ["vehicle.actuators=propellers", "saturation=tanh"],
+        # the default Otter: generalised forces, the neural σ_φ with its speed floor (no
+        # propellers anywhere: since the actuators are a kind, only theirs checks them)
+        ([], {"otter_parameters": 1}, {"Otter": 1, "CourseAutopilot": 1}),
+        (  # the propellers' kind checks its lever arms on the hull once, when composed
+            ["vehicle/actuators=propellers", "saturation=tanh"],
             {"otter_parameters": 1, "Propellers": 1},
             {"Otter": 1, "CourseAutopilot": 1, "Propellers": 1},
         ),
@@ -61,7 +61,7 @@ def built(monkeypatch: pytest.MonkeyPatch) -> Counter[str]:
         (
             ["vehicle=unicycle"],
             {},
-            {"Otter": 1, "CourseAutopilot": 1, "otter_parameters": 1, "Propellers": 1},
+            {"Otter": 1, "CourseAutopilot": 1, "otter_parameters": 1},
         ),
     ],
 )

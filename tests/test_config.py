@@ -16,7 +16,18 @@ from safeguard_nn.config.vehicle_kinds import UnicycleConfig
 from safeguard_nn.errors import ConfigError
 from tests.hydra_config import CONF, SHRINK, compose_config
 
-GROUPS = ["vehicle", "scenario", "saturation", "guidance", "solver", "loss", "optim", "logger"]
+GROUPS = [
+    "vehicle",
+    "vehicle/actuators",
+    "scenario",
+    "saturation",
+    "safeguard",
+    "guidance",
+    "solver",
+    "loss",
+    "optim",
+    "logger",
+]
 
 
 def options(group: str) -> list[str]:
@@ -36,7 +47,10 @@ PRIMARY_GROUPS = [("train", g) for g in GROUPS] + [
 
 
 #: What an option needs to be complete (``scenario=file`` has no file of its own).
-NEEDS = {("scenario", "file"): ["scenario.path=conf/encounters/example.yaml"]}
+NEEDS = {
+    ("scenario", "file"): ["scenario.path=conf/encounters/example.yaml"],
+    ("safeguard", "unicycle"): ["vehicle=unicycle"],  # its discrete-time margin is the unicycle's
+}
 
 
 @pytest.mark.parametrize(("primary", "group"), PRIMARY_GROUPS)
@@ -101,7 +115,12 @@ KIND_CLASSES = {
         },
     ),
     "vehicle": ("name", {"otter": "OtterConfig", "unicycle": "UnicycleConfig"}),
+    "vehicle/actuators": (
+        "kind",
+        {"generalized": "GeneralizedActuatorsConfig", "propellers": "PropellerActuatorsConfig"},
+    ),
     "saturation": ("kind", {"tanh": "TanhSaturationConfig", "neural": "NeuralSaturationConfig"}),
+    "safeguard": ("kind", {"paper": "PaperSafeguardConfig", "otter": "OtterSafeguardConfig"}),
     "loss": ("kind", {"paper": "LossConfig", "encounter": "EncounterLossConfig"}),
 }
 
@@ -111,7 +130,9 @@ def test_every_option_is_composed_as_its_kinds_class(group: str) -> None:
     tag, classes = KIND_CLASSES[group]
     for option in options(group):
         cfg = compose_config("evaluate", [f"{group}={option}", *NEEDS.get((group, option), [])])
-        node = getattr(cfg, group)
+        node: object = cfg
+        for part in group.split("/"):
+            node = getattr(node, part)
         assert type(node).__name__ == classes[getattr(node, tag)], (group, option)
 
 
@@ -123,7 +144,12 @@ def test_every_option_is_composed_as_its_kinds_class(group: str) -> None:
         ["scenario=random_encounters", "scenario.speed_mps=2.0"],  # paper_eval's
         ["saturation=tanh", "saturation.hidden=[4]"],  # the network's
         ["saturation=neural", "saturation.a=2.0"],  # the tanh's
-        ["vehicle=unicycle", "vehicle.actuators=propellers"],  # the Otter's
+        ["vehicle=unicycle", "vehicle/actuators=propellers"],  # the Otter's
+        ["vehicle.actuators.T_n=0.2"],  # the propellers' (generalised forces by default)
+        ["vehicle.actuators=propellers"],  # a kind is chosen as a group: vehicle/actuators=
+        ["safeguard=paper", "safeguard.floor=approach"],  # the Otter safeguard's
+        ["safeguard=otter", "safeguard.discrete_guarantee=true"],  # the paper safeguard's
+        ["guidance.side=course"],  # the side rule is the safeguard's (issue 29)
         ["vehicle=unicycle", "+vehicle.parameters.m_payload=40"],
         ["loss=paper", "loss.w_cpa=1.0"],  # the objective's
     ],
@@ -135,12 +161,11 @@ def test_a_key_of_another_kind_cannot_be_written(overrides: list[str]) -> None:
         compose_config("train", overrides)
 
 
-def test_propeller_keys_need_the_propellers() -> None:
-    """The propellers' keys are the Otter's actuators' kind: under generalised forces they
-    would be unused, so setting one without ``vehicle.actuators=propellers`` is refused."""
-    with pytest.raises(ConfigError, match=r"vehicle\.propellers\.\* act only with"):
-        compose_config("train", ["vehicle.propellers.T_n=0.2"])
-    compose_config("train", ["vehicle.actuators=propellers", "vehicle.propellers.T_n=0.2"])
+def test_propeller_keys_compose_with_the_propellers() -> None:
+    """The propellers' keys are their kind's: with ``vehicle/actuators=propellers`` they
+    compose (and reach the parameters); under generalised forces they do not exist (above)."""
+    cfg = compose_config("train", ["vehicle/actuators=propellers", "vehicle.actuators.T_n=0.2"])
+    assert cfg.vehicle.actuators.propeller_parameters().T_n == 0.2
 
 
 def test_a_kinds_tag_names_its_class() -> None:
@@ -149,6 +174,10 @@ def test_a_kinds_tag_names_its_class() -> None:
         compose_config("train", ["scenario.name=file"])
     with pytest.raises(ConfigError, match=r"loss\.kind=encounter does not fit .*loss=encounter"):
         compose_config("train", ["loss=paper", "loss.kind=encounter"])
+    with pytest.raises(ConfigError, match=r"does not fit .*vehicle/actuators=propellers"):
+        compose_config("train", ["vehicle.actuators.kind=propellers"])
+    with pytest.raises(ConfigError, match=r"safeguard\.kind=paper does not fit .*safeguard=paper"):
+        compose_config("train", ["safeguard.kind=paper"])
 
 
 def test_a_variant_is_checked_when_it_is_made() -> None:

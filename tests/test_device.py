@@ -108,9 +108,9 @@ def _meta_run(overrides: list[str]) -> None:
     [
         ["vehicle=unicycle"],
         ["vehicle=unicycle", "scenario=random_encounters", "scenario.count=6",
-         "scenario.moving_share=1.0", "guidance.side=colreg", "saturation.inputs=moving"],
+         "scenario.moving_share=1.0", "safeguard.side=colreg", "saturation.inputs=moving"],
         ["vehicle=otter"],
-        ["vehicle=otter", "vehicle.actuators=propellers", "scenario=paper_train_current"],
+        ["vehicle=otter", "vehicle/actuators=propellers", "scenario=paper_train_current"],
         ["vehicle=otter", "scenario=random_encounters", "scenario.count=6",
          "scenario.moving_share=0.5", "scenario.current_speed_max=0.3"],
     ],

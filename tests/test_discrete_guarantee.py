@@ -2,8 +2,9 @@
 
 Theorem 2 is a continuous-time statement; rk4 at the default step only approximates it, and a
 steep σ made steps from the boundary end up to µm inside (measured: 163 of 300 boundary starts
-of a fresh network with a_max = 0.5 m, −2.2e-6 m). With ``sim.discrete_guarantee=true`` the
-safeguard acts on discs enlarged by m = 4hU + ā·atanh(3hU/r)
+of a fresh network with a_max = 0.5 m, −2.2e-6 m). With ``safeguard.discrete_guarantee=true``
+(the unicycle's default, ``safeguard=unicycle``; ``safeguard=paper`` is the law as published)
+the safeguard acts on discs enlarged by m = 4hU + ā·atanh(3hU/r)
 (:func:`~safeguard_nn.guidance.kappa.discrete_margin`, the argument in docs/safety.md): from
 any point outside a true disc every rk4 step ends outside it, for any weights.
 
@@ -22,7 +23,7 @@ import numpy as np
 import pytest
 import torch
 
-from safeguard_nn.assembly.build import build_setup
+from safeguard_nn.assembly.build import build_setup, discrete_step
 from safeguard_nn.guidance.kappa import discrete_margin
 from safeguard_nn.sim.solve import run_setup
 from tests.hydra_config import compose_config
@@ -64,8 +65,13 @@ def _boundary_starts(path: Path, count: int, seed: int) -> Path:
 
 
 def _worst_clearance(
-    file: Path, saturation: list[str], guarantee: bool, horizon_s: float, compiled: bool = False
+    file: Path,
+    saturation: list[str],
+    guarantee: bool | None,
+    horizon_s: float,
+    compiled: bool = False,
 ) -> float:
+    """The worst clearance over every rk4 node; ``guarantee`` None: the composed default."""
     samples = round(horizon_s / STEP_S) + 1  # every rk4 node is an output sample
     cfg = compose_config(
         "evaluate",
@@ -79,7 +85,7 @@ def _worst_clearance(
             f"sim.samples={samples}",
             f"sim.step_s={STEP_S}",
             f"sim.compile={str(compiled).lower()}",  # true: the fused engine
-            f"sim.discrete_guarantee={str(guarantee).lower()}",
+            *([] if guarantee is None else [f"safeguard.discrete_guarantee={guarantee}".lower()]),
         ],
     )
     setup = build_setup(cfg)
@@ -108,13 +114,51 @@ STEEP = ["saturation=neural", "saturation.seed=3", "saturation.a_max=0.5"]
 def test_no_rk4_step_enters_from_a_boundary_start(
     tmp_path: Path, saturation: list[str], count: int, horizon_s: float
 ) -> None:
+    """Under the composed default (``vehicle=unicycle``: ``safeguard=unicycle``)."""
     file = _boundary_starts(tmp_path / "boundary.yaml", count, seed=33)
-    assert _worst_clearance(file, saturation, True, horizon_s) >= -1e-9
+    assert _worst_clearance(file, saturation, None, horizon_s) >= -1e-9
 
 
 def test_without_the_margin_the_same_starts_enter(tmp_path: Path) -> None:
     file = _boundary_starts(tmp_path / "boundary.yaml", 300, seed=33)
     assert _worst_clearance(file, STEEP, False, 2.0) < -1e-8
+
+
+def test_the_margin_is_sized_for_the_step_the_law_runs_at() -> None:
+    """On by default for the unicycle, sized for the configured rk4 step; under dopri5 the
+    default rk4 step's (the same law, so dopri5 references the default rk4); none for moving
+    discs (the proof is for static ones) or for the paper's law as published."""
+    base = ["vehicle=unicycle", "checkpoint=null"]
+    uni = compose_config("evaluate", base)
+    assert discrete_step(uni, moving=False) == STEP_S
+    assert discrete_step(uni, moving=True) is None
+    coarse = compose_config("evaluate", [*base, "sim.step_s=0.05"])
+    assert discrete_step(coarse, moving=False) == 0.05
+    dopri = compose_config("evaluate", [*base, "solver=dopri5"])
+    assert discrete_step(dopri, moving=False) == STEP_S
+    paper = compose_config("evaluate", [*base, "safeguard=paper"])
+    assert discrete_step(paper, moving=False) is None
+
+
+def test_where_the_claim_does_not_hold_the_setup_warns(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """A disc with 3hU ≥ r (r = 0.1 m at 2 m/s, h = 0.02 s) and two discs whose enlarged
+    copies overlap (0.2 m apart): the margin acts, the claim is not claimed (a warning)."""
+    f = tmp_path / "tight.yaml"
+    f.write_text(
+        "obstacles: [{center: [30.0, 0.0], radius: 0.1}, {center: [50.0, 0.0], radius: 5.0},\n"
+        "            {center: [50.0, 10.2], radius: 5.0}]\n"
+        "encounters:\n  - {start: [0.0, 0.0], speed: 2.0, "
+        "path: {type: line, origin: [0.0, 0.0], heading_deg: 0.0}}\n"
+    )
+    cfg = compose_config(
+        "evaluate", ["vehicle=unicycle", "scenario=file", f"scenario.path={f}", "checkpoint=null"]
+    )
+    with caplog.at_level("WARNING", logger="safeguard_nn"):
+        loop = build_setup(cfg).system
+    assert loop.discrete_claim_failures() == (1, 1)
+    assert "does not cover 1 disc(s) with 3hU >= r and 1 overlapping pair" in caplog.text
 
 
 @pytest.mark.slow

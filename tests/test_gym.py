@@ -228,12 +228,12 @@ def test_zero_offset_under_the_filter_is_the_package_law(env_id: str) -> None:
 def test_zero_offset_with_a_moving_obstacle_and_colreg_is_the_package_law(
     env_id: str, tmp_path: Path
 ) -> None:
-    """The same with a moving obstacle, head-on, and ``guidance.side=colreg``: the filter takes
+    """The same with a moving obstacle, head-on, and ``safeguard.side=colreg``: the filter takes
     the law's COLREG side (starboard, East), not the paper's side (port)."""
     path = tmp_path / "head_on.yaml"
     path.write_text(HEAD_ON_FILE)
     vec = gymnasium.make_vec(
-        env_id, num_envs=1, scenario=str(path), overrides=["guidance.side=colreg"]
+        env_id, num_envs=1, scenario=str(path), overrides=["safeguard.side=colreg"]
     )
     states = _same_as_the_law(VectorSafetyFilter(vec), 16)
     core = vec.unwrapped.core

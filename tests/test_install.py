@@ -58,6 +58,13 @@ for kind in sys.argv[1:]:
         cfg = to_typed(compose("evaluate", [f"scenario={kind}"]), EvaluateConfig)
         assert build_scenarios(cfg).start.shape[0] > 0, kind
         print(kind)
+# the nested actuator kinds and the safeguard kinds come from the package's conf/ too
+cfg = to_typed(compose("evaluate", ["vehicle/actuators=propellers"]), EvaluateConfig)
+assert type(cfg.vehicle.actuators).__name__ == "PropellerActuatorsConfig"
+for option, kind in (("paper", "Paper"), ("unicycle", "Paper"), ("otter_speed", "Otter")):
+    vehicle = ["vehicle=unicycle"] if option == "unicycle" else []
+    cfg = to_typed(compose("evaluate", [f"safeguard={option}", *vehicle]), EvaluateConfig)
+    assert type(cfg.safeguard).__name__ == f"{kind}SafeguardConfig", option
 """
 
 

@@ -584,7 +584,7 @@ def test_colreg_side_turns_to_starboard_for_a_head_on_vessel(tmp_path: FilePath,
         "sim.samples=721",
         "sim.step_s=0.05",
     ]
-    setup = build_setup(compose_config("evaluate", [*args, f"guidance.side={side}"]))
+    setup = build_setup(compose_config("evaluate", [*args, f"safeguard.side={side}"]))
     system = setup.system
     assert isinstance(system, UnicycleClosedLoop)
     if side == "colreg":
@@ -592,7 +592,7 @@ def test_colreg_side_turns_to_starboard_for_a_head_on_vessel(tmp_path: FilePath,
         assert torch.equal(system.obstacle_side, torch.full((1, 1), -1.0, dtype=F64))  # Rule 14
     else:
         assert system.obstacle_side is None
-        alias = build_setup(compose_config("evaluate", [*args, "guidance.side=sgn"])).system
+        alias = build_setup(compose_config("evaluate", [*args, "safeguard.side=sgn"])).system
         assert isinstance(alias, UnicycleClosedLoop) and alias.params == system.params
     with torch.no_grad():
         traj = run_setup(setup)

@@ -84,8 +84,8 @@ def test_fresh_networks_never_enter_with_the_otter_safeguard(
     """Fresh networks, and fresh networks whose weights are scaled up (their a_φ then jumps
     between its floor and a_max across the state space), under the default safeguard."""
     cfg = _config(f"saturation.seed={seed}")
-    assert cfg.guidance.side == "course" and cfg.guidance.tracking_error_deg > 0
-    assert cfg.saturation.floor == "approach"
+    assert cfg.safeguard.side == "course" and cfg.safeguard.tracking_error_deg > 0
+    assert cfg.safeguard.floor == "approach"
     sat = build_saturation(cfg)
     with torch.no_grad():
         for p in sat.parameters():

@@ -6,7 +6,9 @@ defaults, declared in pretrained/README.md). The stored config must differ from 
 in exactly those keys: a change of a default fails here until the model is retrained or the
 README and the manifest say honestly what differs. ``added_keys`` are keys introduced after the
 model was trained whose value today is the behaviour it was trained with (e.g.
-``vehicle.actuators: generalized``): not stale, and checked to keep that value.
+``vehicle.actuators.kind: generalized``): not stale, and checked to keep that value. Keys
+that moved since a model was trained (issue 29: the safeguard's and the actuators' keys became
+typed kinds) are read under today's names (:data:`RENAMED`).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import pytest
 import yaml
 
 from safeguard_nn.config.composition import to_yaml
+from safeguard_nn.config.safeguard_kinds import PaperSafeguardConfig, safeguard_floor
 from safeguard_nn.saturation.checkpoint import PRETRAINED_DIR, load_checkpoint
 from tests.hydra_config import compose_config
 
@@ -66,9 +69,45 @@ def _added(added: dict[str, Any], stored: dict[str, Any], composed: dict[str, An
     return out
 
 
+#: Keys that moved in issue 29 (old flat key → today's), prefixes ending in ``.``.
+RENAMED: dict[str, str] = {
+    "guidance.side": "safeguard.side",
+    "guidance.tracking_error_deg": "safeguard.tracking_error_deg",
+    "guidance.starboard_band_deg": "safeguard.starboard_band_deg",
+    "saturation.a_min_time_s": "safeguard.a_min_time_s",
+    "saturation.floor": "safeguard.floor",
+    "saturation.output": "safeguard.output",
+    "sim.discrete_guarantee": "safeguard.discrete_guarantee",
+    "vehicle.actuators": "vehicle.actuators.kind",
+    "vehicle.propellers.": "vehicle.actuators.",
+}
+
+
+def _renamed(key: str) -> str:
+    for old, new in RENAMED.items():
+        if key == old or (old.endswith(".") and key.startswith(old)):
+            return new + key[len(old) :]
+    return key
+
+
 #: What the flat schema before issue 29 stored for every kind: keys of the other kinds at their
-#: defaults. A stored key the composed kind has not is allowed only with that value.
+#: defaults (under today's names). A stored key the composed kind has not is allowed only with
+#: that value: the paper's safeguard has no floor, tracking margin or band (T_a = 0, the
+#: logistic map), the Otter's no discrete-time margin, generalised forces no propellers.
+_PAPER_FLOOR = safeguard_floor(PaperSafeguardConfig())  # the paper kind's fixed floor
 FLAT_SCHEMA_DEFAULTS: dict[str, Any] = {
+    "safeguard.tracking_error_deg": 0.0,  # tracking_error(): 0 for the paper kind
+    "safeguard.starboard_band_deg": 0.0,  # build_guidance(): 0 for the paper kind
+    "safeguard.a_min_time_s": _PAPER_FLOOR.a_min_time_s,
+    "safeguard.floor": _PAPER_FLOOR.floor,
+    "safeguard.output": _PAPER_FLOOR.output,
+    "safeguard.discrete_guarantee": False,
+    **{
+        f"vehicle.actuators.{k}": None
+        for k in ("T_n", "k_pos", "k_neg", "n_max", "n_min", "l1", "l2")
+    },
+    "vehicle.actuators.allocation": "yaw_first",
+    "vehicle.actuators.thrust_blend_newtons": 1.0,
     "scenario.speed_mps": None,
     "scenario.path": None,
     "scenario.count": 100,
@@ -100,7 +139,7 @@ def _other_kinds(stored: dict[str, Any], composed: dict[str, Any]) -> set[str]:
 def test_stored_config_is_defaults_plus_recorded_overrides(name: str) -> None:
     entry = _manifest()[name]
     state = load_checkpoint(PRETRAINED_DIR / name)
-    stored = _flat(yaml.safe_load(state["config"]))
+    stored = {_renamed(k): v for k, v in _flat(yaml.safe_load(state["config"])).items()}
     composed = _flat(yaml.safe_load(to_yaml(compose_config("train", list(entry["overrides"])))))
     differ = {
         k

@@ -1,4 +1,4 @@
-"""The Otter with its propellers (``vehicle.actuators=propellers``): turns, steady states, engines.
+"""The Otter with its propellers (``vehicle/actuators=propellers``): turns, steady states, engines.
 
 References are the thrust limits and the shaft lag in closed form (docs/propellers.md): one
 propeller gives T ∈ [−½ F_rev g, ½ F_fwd g] = [−66.708, 119.682] N at lever arm 0.395 m, its shaft
@@ -51,13 +51,13 @@ ARM = 0.395  # lever arm of each propeller [m]
 N_MAX_YAW = ARM * (T_MAX - T_MIN)  # 73.624 N m
 X_FULL = 2 * T_MAX  # 239.364 N: both propellers at full forward thrust
 T_N = 0.1  # shaft-speed time constant [s]
-PROPELLERS = "vehicle.actuators=propellers"
+PROPELLERS = "vehicle/actuators=propellers"
 
 
 def _actuators(mode: str | None) -> Actuators:
     if mode is None:
         return GeneralizedForces()
-    overrides = [PROPELLERS, f"vehicle.propellers.allocation={mode}"]
+    overrides = [PROPELLERS, f"vehicle.actuators.allocation={mode}"]
     return build_actuators(compose_config("train", overrides), Otter())
 
 
@@ -166,14 +166,15 @@ def test_speeds_above_the_top_speed_run_at_it(caplog: pytest.LogCaptureFixture) 
 
 
 def test_propellers_are_an_otter_setting() -> None:
-    with pytest.raises(ConfigCompositionException, match=r"vehicle\.actuators"):
-        compose_config("train", ["vehicle=unicycle", PROPELLERS])  # the unicycle has no such key
+    with pytest.raises(ConfigCompositionException, match=r"vehicle/actuators"):
+        compose_config("train", ["vehicle=unicycle", PROPELLERS])  # the unicycle has no such group
+    with pytest.raises(ConfigCompositionException, match=r"jets"):
+        compose_config("train", ["vehicle/actuators=jets"])  # no such kind
     for extra, match in (
-        (["vehicle.propellers.allocation=both"], "allocation"),
-        (["vehicle.propellers.T_n=0"], "T_n"),
-        (["vehicle.propellers.thrust_blend_newtons=-1"], "thrust_blend_newtons"),
-        (["vehicle.actuators=jets"], "vehicle.actuators"),
-        (["vehicle.propellers.l2=-0.1"], "l1 < 0 < l2"),
+        (["vehicle.actuators.allocation=both"], "allocation"),
+        (["vehicle.actuators.T_n=0"], "T_n"),
+        (["vehicle.actuators.thrust_blend_newtons=-1"], "thrust_blend_newtons"),
+        (["vehicle.actuators.l2=-0.1"], "l1 < 0 < l2"),
     ):
         with pytest.raises(ConfigError, match=match):
             compose_config("train", [PROPELLERS, *extra])
@@ -275,7 +276,7 @@ def test_train_and_evaluate_with_propellers(tmp_path: Path) -> None:
     assert result.status == "completed" and math.isfinite(result.best_loss)
     ckpt = tmp_path / "train" / "last.ckpt"
     stored = yaml.safe_load(torch.load(ckpt, weights_only=True)["config"])
-    assert stored["vehicle"]["actuators"] == "propellers"
+    assert stored["vehicle"]["actuators"]["kind"] == "propellers"
     ev = compose_config(
         "evaluate", [*SHRINK, PROPELLERS, f"checkpoint={ckpt}", "scenario=paper_eval_2_2"]
     )

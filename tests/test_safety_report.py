@@ -54,6 +54,7 @@ def unicycle_file_cfg(tmp_path: Path, step: float, horizon: float = 20.0, a: flo
         "evaluate",
         [
             "vehicle=unicycle",
+            "safeguard=paper",  # the law on the true discs: coarse steps enter (the margin's case)
             "scenario=file",
             f"scenario.path={f}",
             "saturation=tanh",

@@ -4,7 +4,7 @@ A vessel heading straight at an obstacle's centre is on the switching surface of
 decision in κ (eq. 14). Each safeguard decides it by a documented rule, not by round-off: a
 head-on start moved by ±1e-9 m sideways evades to the same side as the exact one, at two step
 sizes. The sides are the documented ones: the paper's sgn(0) = 1 (the unicycle, the nominal
-side) evades to port; the Otter safeguard's starboard band (``guidance.starboard_band_deg``)
+side) evades to port; the Otter safeguard's starboard band (``safeguard.starboard_band_deg``)
 and COLREG's head-on rule (Rule 14) to starboard.
 
 Before issue 33 the Otter's side came from its course over ground with a tie band of 1e-4: the
@@ -20,6 +20,7 @@ import pytest
 import torch
 
 from safeguard_nn.assembly.build import build_setup
+from safeguard_nn.config.safeguard_kinds import OtterSafeguardConfig
 from safeguard_nn.sim.solve import run_setup
 from tests.hydra_config import compose_config
 
@@ -68,7 +69,7 @@ def _east_at_end(overrides: list[str], step_s: float) -> list[float]:
     ("overrides", "moving", "starboard"),
     [
         (["vehicle=otter"], False, True),  # the default safeguard: the starboard band
-        (["vehicle=otter", "guidance.side=colreg"], True, True),  # Rule 14, a moving vessel
+        (["vehicle=otter", "safeguard.side=colreg"], True, True),  # Rule 14, a moving vessel
         (["vehicle=unicycle"], False, False),  # the paper's law: sgn(0) = 1, port
     ],
     ids=["otter", "otter-colreg-moving", "unicycle"],
@@ -87,5 +88,6 @@ def test_a_head_on_start_evades_to_one_side_whatever_the_round_off(
 
 def test_the_otter_default_has_the_starboard_band() -> None:
     """The band is the composed default's (``safeguard=otter``), not only a test setting."""
-    g = compose_config("train").guidance
+    g = compose_config("train").safeguard
+    assert isinstance(g, OtterSafeguardConfig)
     assert g.side == "course" and g.starboard_band_deg > 0

@@ -208,7 +208,7 @@ def test_comparison_scores_learned_and_tanh(tmp_path: Path) -> None:
     from safeguard_nn.scoring.loss import evaluate_loss
 
     # the same law under the Otter safeguard's floor
-    sat = TanhSaturation(3.0, a_min_time(cfg), cfg.saturation.floor)
+    sat = TanhSaturation(3.0, a_min_time(cfg), cfg.safeguard.floor)
     _, lb = evaluate_loss(build_setup(cfg, saturation=sat), build_loss_weights(cfg))
     assert rows[1]["loss_total"] == pytest.approx(float(lb.total), rel=1e-12)
     assert rows[2]["min_clearance_m"] >= rows[1]["min_clearance_m"]

@@ -5,6 +5,10 @@ A freshly initialised network on random unicycle encounters never enters any obs
 vehicle sliding along a boundary stays below the entry tolerance, so ``entered`` (one definition,
 :func:`safeguard_nn.geometry.obstacles.entered`) reports none. At the former 0.1 s step the same
 runs leave the disc by more than the tolerance: the step is what makes the difference.
+
+Both run the paper's law on the true discs (``safeguard=paper``): the unicycle's default
+(``safeguard=unicycle``, issue 33) adds the discrete-time margin, under which no rk4 step enters
+at any step (tests/test_discrete_guarantee.py); here the step alone is tested.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from tests.hydra_config import compose_config
 
 BASE = [
     "vehicle=unicycle",
+    "safeguard=paper",
     "checkpoint=null",
     "scenario=random_encounters",
     "scenario.count=60",
@@ -30,7 +35,7 @@ BASE = [
 
 def test_default_step_keeps_rk4_error_below_the_entry_tolerance() -> None:
     cfg = compose_config("evaluate", BASE)
-    assert cfg.sim.step_s == 0.02 and cfg.guidance.side == "nominal"  # safeguard=unicycle
+    assert cfg.sim.step_s == 0.02 and cfg.safeguard.side == "nominal"
     sc = build_scenarios(cfg)
     r = simulate_clearance(cfg, sc, build_saturation(cfg))
     assert r.entries == 0
@@ -43,7 +48,8 @@ def test_default_evaluation_set_enters_only_at_the_old_coarse_step() -> None:
     set; the steep σ makes the vehicle slide along the boundary): no entry at the default step;
     at 0.1 s the rk4 error (< 1 cm) crosses the tolerance."""
     base = [
-        *("vehicle=unicycle", "checkpoint=null", "saturation=tanh", "saturation.a=0.5"),
+        *("vehicle=unicycle", "safeguard=paper", "checkpoint=null"),
+        *("saturation=tanh", "saturation.a=0.5"),
         *("sim.compile=false", "sim.horizon_s=40"),
     ]
     fine = compose_config("evaluate", [*base, "sim.samples=2001"])

@@ -6,6 +6,7 @@ directly with configs composed from ``conf/``.
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Callable
 
@@ -31,6 +32,11 @@ from safeguard_nn.assembly.scenario_sets import (
     randomisation,
 )
 from safeguard_nn.common.device import resolve_device
+from safeguard_nn.config.safeguard_kinds import (
+    OtterSafeguardConfig,
+    PaperSafeguardConfig,
+    safeguard_floor,
+)
 from safeguard_nn.config.schema import (
     EncounterLossConfig,
     NeuralSaturationConfig,
@@ -47,6 +53,8 @@ from safeguard_nn.scoring.loss import LossWeights
 from safeguard_nn.sim.setup import SimulationSetup, fused_engine, on_step_grid
 from safeguard_nn.vehicles.unicycle import UnicycleClosedLoop
 
+log = logging.getLogger(__name__)
+
 __all__ = [
     "PAPER_SET_SIZE",
     "ConfigError",
@@ -62,6 +70,7 @@ __all__ = [
     "build_setup",
     "configure_currents",
     "device_of",
+    "discrete_step",
     "dtype_of",
     "imazu_cases",
     "mixed_training_set",
@@ -70,6 +79,7 @@ __all__ = [
     "randomisation",
     "tanh_saturation",
     "time_grid",
+    "tracking_error",
 ]
 
 
@@ -94,7 +104,7 @@ def time_grid(cfg: RunConfig) -> Tensor:
 def build_saturation(cfg: RunConfig, parts: OtterParts | None = None) -> Saturation:
     """σ of the ``saturation`` kind (its class); its slope floor from the Otter of ``parts``
     (:func:`a_min_time`)."""
-    sat = cfg.saturation
+    sat, floor = cfg.saturation, safeguard_floor(cfg.safeguard)
     try:
         if isinstance(sat, TanhSaturationConfig):
             return tanh_saturation(cfg, float(sat.a), parts)
@@ -106,8 +116,8 @@ def build_saturation(cfg: RunConfig, parts: OtterParts | None = None) -> Saturat
                 seed=int(sat.seed),
                 a_min_time_s=a_min_time(cfg, parts),
                 inputs=str(sat.inputs),
-                floor=str(sat.floor),
-                output=str(sat.output),
+                floor=floor.floor,
+                output=floor.output,
                 init_a_m=float(sat.init_a_m),
             ).to(dtype_of(cfg))
     except ValueError as err:
@@ -116,24 +126,24 @@ def build_saturation(cfg: RunConfig, parts: OtterParts | None = None) -> Saturat
 
 
 def a_min_time(cfg: RunConfig, parts: OtterParts | None = None) -> float:
-    """T_a [s] of σ's slope floor (``saturation.a_min_time_s``; the floor is T_a·U or
-    T_a·max(Ḃ, 0) by ``saturation.floor``).
+    """T_a [s] of σ's slope floor (``safeguard.a_min_time_s``; the floor is T_a·U or
+    T_a·max(Ḃ, 0) by ``safeguard.floor``; the paper's safeguard: 0).
 
     null derives it from the closed loop: the Otter's course autopilot lags a course command
     turning at ω by ≈ τ·ω (τ = :attr:`CourseAutopilot.ramp_lag_s`), and σ_φ turns the
     command at most at ≈ U/a_φ, so T_a = τ/ē keeps that lag below
-    ē = ``guidance.tracking_error_deg`` (docs/otter_safety.md). The unicycle follows its
+    ē = ``safeguard.tracking_error_deg`` (docs/otter_safety.md). The unicycle follows its
     command without lag: 0. ``parts``: the Otter's autopilot (built from ``cfg`` when None).
     """
-    given = cfg.saturation.a_min_time_s
+    given = safeguard_floor(cfg.safeguard).a_min_time_s
     if given is not None:
         return float(given)
     if not isinstance(cfg.vehicle, OtterConfig):
         return 0.0
-    e = math.radians(float(cfg.guidance.tracking_error_deg))
+    e = tracking_error(cfg)
     if e <= 0:
         raise ConfigError(
-            "saturation.a_min_time_s=null derives the floor from guidance.tracking_error_deg, "
+            "safeguard.a_min_time_s=null derives the floor from safeguard.tracking_error_deg, "
             "which must then be > 0"
         )
     return (parts or otter_parts(cfg)).autopilot.ramp_lag_s / e
@@ -141,25 +151,60 @@ def a_min_time(cfg: RunConfig, parts: OtterParts | None = None) -> float:
 
 def tanh_saturation(cfg: RunConfig, a: float, parts: OtterParts | None = None) -> TanhSaturation:
     """tanh(B/a) under the configured safeguard (its slope floor: :func:`a_min_time`,
-    ``saturation.floor``)."""
-    return TanhSaturation(a, a_min_time(cfg, parts), str(cfg.saturation.floor))
+    ``safeguard.floor``)."""
+    return TanhSaturation(a, a_min_time(cfg, parts), safeguard_floor(cfg.safeguard).floor)
+
+
+def tracking_error(cfg: RunConfig) -> float:
+    """ē [rad], the course-tracking error the safeguard absorbs on the boundary
+    (``safeguard.tracking_error_deg``; the paper's safeguard: 0)."""
+    sg = cfg.safeguard
+    return (
+        math.radians(float(sg.tracking_error_deg)) if isinstance(sg, OtterSafeguardConfig) else 0.0
+    )
 
 
 def build_guidance(cfg: RunConfig) -> GuidanceParameters:
-    """Δ, μ and the guidance margin from the ``guidance`` group."""
-    g = cfg.guidance
+    """Δ, μ and the guidance margin of the ``guidance`` group, κ's side rule of the
+    ``safeguard`` (its kind: the Otter's tracking margin and starboard band, else none)."""
+    g, sg = cfg.guidance, cfg.safeguard
+    band = sg.starboard_band_deg if isinstance(sg, OtterSafeguardConfig) else 0.0
     try:
         return GuidanceParameters(
             float(g.lookahead_m),
             float(g.mu),
             float(g.safety_margin_m),
             float(g.side_tolerance),
-            "nominal" if str(g.side) == "sgn" else str(g.side),
-            math.radians(float(g.tracking_error_deg)),
-            math.radians(float(g.starboard_band_deg)),
+            "nominal" if str(sg.side) == "sgn" else str(sg.side),
+            tracking_error(cfg),
+            math.radians(float(band)),
         )
     except ValueError as err:
         raise ConfigError(str(err)) from err
+
+
+def discrete_step(cfg: RunConfig, moving: bool) -> float | None:
+    """The rk4 step h [s] the unicycle's discrete-time margin is sized for, or None (no margin).
+
+    ``safeguard.discrete_guarantee`` enlarges static discs by the margin of docs/safety.md ("The
+    guarantee in discrete time"): h is ``sim.step_s`` under rk4 at a fixed step (where the
+    proof holds); under any other solver the vehicle's default rk4 step
+    (``vehicle.rk4_step_s``), so that the law — and hence a dopri5 reference of the default
+    rk4 — does not depend on the solver. Moving discs keep the continuous-time law (logged): the
+    proof is for static ones.
+    """
+    sg = cfg.safeguard
+    if not (isinstance(sg, PaperSafeguardConfig) and sg.discrete_guarantee):
+        return None
+    if moving:
+        log.info(
+            "safeguard.discrete_guarantee: not applied (moving obstacles); the discrete-time "
+            "margin is proved for static discs, the continuous-time law runs"
+        )
+        return None
+    if cfg.sim.method == "rk4" and cfg.sim.step_s is not None:
+        return float(cfg.sim.step_s)
+    return float(cfg.vehicle.rk4_step_s)
 
 
 def build_setup(
@@ -192,13 +237,20 @@ def build_setup(
     system: nn.Module
     velocity, side = obstacle_motion(cfg, sc)
     if isinstance(cfg.vehicle, UnicycleConfig):
-        step = cfg.sim.step_s if cfg.sim.discrete_guarantee else None
-        try:  # the closed loop holds the rule (static obstacles only)
-            uni = UnicycleClosedLoop(
-                sc.path, sc.speed, sat, sc.obstacles, guidance, velocity, side, step
+        step = discrete_step(cfg, moving=velocity is not None)
+        uni = UnicycleClosedLoop(
+            sc.path, sc.speed, sat, sc.obstacles, guidance, velocity, side, step
+        )
+        steep, overlaps = uni.discrete_claim_failures()
+        if steep or overlaps:
+            log.warning(
+                "safeguard.discrete_guarantee: the discrete-time claim does not cover %d disc(s) "
+                "with 3hU >= r and %d overlapping pair(s) of enlarged discs (h = %g s); the "
+                "margin acts there without the guarantee (docs/safety.md)",
+                steep,
+                overlaps,
+                step,
             )
-        except ValueError as err:
-            raise ConfigError(f"sim.discrete_guarantee: {err}") from err
         system, x0 = uni, uni.initial_state(sc.start, sc.theta0)
     elif isinstance(cfg.vehicle, OtterConfig):
         own = parts if parts.otter.dtype == dtype else otter_parts(cfg, dtype)

@@ -18,7 +18,7 @@ def obstacle_motion(cfg: RunConfig, sc: ScenarioSet) -> tuple[Tensor | None, Ten
 
     Velocities (S, K, 2) when any obstacle of ``sc`` moves or the scenario config draws moving
     obstacles (``scenario.moving_share`` > 0: every redraw of a training mix keeps the clock
-    state), else None (the static law, bit for bit). Sides (S, K) with ``guidance.side=colreg``
+    state), else None (the static law, bit for bit). Sides (S, K) with ``safeguard.side=colreg``
     and moving obstacles: :func:`safeguard_nn.guidance.colreg.required_side` of the situation
     each obstacle poses at t = 0 (:func:`safeguard_nn.guidance.colreg.classify`), else None.
     """
@@ -26,7 +26,7 @@ def obstacle_motion(cfg: RunConfig, sc: ScenarioSet) -> tuple[Tensor | None, Ten
     if not (sc.moving or draws_moving):
         return None, None
     velocity = sc.obstacle_velocity
-    if str(cfg.guidance.side) != "colreg":
+    if str(cfg.safeguard.side) != "colreg":
         return velocity, None
     return velocity, colreg_sides(sc)
 

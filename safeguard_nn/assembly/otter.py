@@ -1,5 +1,5 @@
 """Build the Otter's parts from a typed run config: the plant, the course autopilot, the
-actuators (``vehicle.actuators``), the force ↔ speed maps of the scenario sets, the closed loop and
+actuators (``vehicle/actuators``), the force ↔ speed maps of the scenario sets, the closed loop and
 its initial state. Used by :mod:`safeguard_nn.assembly.build`."""
 
 from __future__ import annotations
@@ -12,7 +12,11 @@ import torch
 from torch import Tensor
 
 from safeguard_nn.config.schema import RunConfig
-from safeguard_nn.config.vehicle_kinds import OtterConfig
+from safeguard_nn.config.vehicle_kinds import (
+    GeneralizedActuatorsConfig,
+    OtterConfig,
+    PropellerActuatorsConfig,
+)
 from safeguard_nn.errors import ConfigError
 from safeguard_nn.guidance.law import GuidanceParameters
 from safeguard_nn.saturation.laws import Saturation
@@ -61,7 +65,9 @@ def otter_parts(cfg: RunConfig, dtype: torch.dtype = torch.float64) -> OtterPart
     propellers, when configured, built once for both)."""
     v = otter_config(cfg)
     otter = otter_model(v, dtype)
-    propellers = _propellers(v, otter) if v.uses_propellers else None
+    propellers = (
+        _propellers(v, otter) if isinstance(v.actuators, PropellerActuatorsConfig) else None
+    )
     return OtterParts(
         otter, build_autopilot(v, otter, propellers), build_actuators(v, otter, propellers)
     )
@@ -72,7 +78,11 @@ def otter_config(cfg: RunConfig | OtterConfig) -> OtterConfig:
     Otter, whose steady state relates the scenario sets' forces and speeds for every vehicle."""
     if isinstance(cfg, OtterConfig):
         return cfg
-    return cfg.vehicle if isinstance(cfg.vehicle, OtterConfig) else OtterConfig()
+    return (
+        cfg.vehicle
+        if isinstance(cfg.vehicle, OtterConfig)
+        else OtterConfig(actuators=GeneralizedActuatorsConfig())
+    )
 
 
 def otter_model(cfg: RunConfig | OtterConfig, dtype: torch.dtype) -> Otter:
@@ -88,38 +98,42 @@ def build_autopilot(
     A null ``u6_max`` is the bollard-pull limit
     :func:`~safeguard_nn.vehicles.otter.autopilot.max_yaw_moment`; with propellers it is the
     largest yaw moment of the configured propellers (``propellers``, else built from
-    ``vehicle.propellers``; the same 73.6 N m unless it changes the limits or the lever arms).
+    ``vehicle.actuators``; the same 73.6 N m unless it changes the limits or the lever arms).
     """
     vehicle = otter_config(cfg)
     ap_cfg = {k: v for k, v in asdict(vehicle.autopilot).items() if v is not None}
-    if "u6_max" not in ap_cfg and vehicle.uses_propellers:
+    if "u6_max" not in ap_cfg and isinstance(vehicle.actuators, PropellerActuatorsConfig):
         ap_cfg["u6_max"] = (propellers or _propellers(vehicle, otter)).max_yaw_moment
     return CourseAutopilot(otter, **{k: float(v) for k, v in ap_cfg.items()})
 
 
 def _propellers(v: OtterConfig, otter: Otter) -> Propellers:
-    """The propellers of ``vehicle.propellers``."""
+    """The propellers of ``vehicle/actuators=propellers``."""
+    assert isinstance(v.actuators, PropellerActuatorsConfig)
     try:
-        return Propellers(otter.params, v.propeller_parameters())
+        return Propellers(otter.params, v.actuators.propeller_parameters())
     except ValueError as err:
-        raise ConfigError(f"vehicle.propellers: {err}") from err
+        raise ConfigError(f"vehicle.actuators: {err}") from err
 
 
 def build_actuators(
     cfg: RunConfig | OtterConfig, otter: Otter, propellers: Propellers | None = None
 ) -> Actuators:
-    """The actuators of ``vehicle.actuators`` (``propellers``: ``propellers``, else built from
-    ``vehicle.propellers``)."""
+    """The actuators of the ``vehicle.actuators`` kind (propellers: ``propellers``, else built
+    from its fields)."""
     v = otter_config(cfg)
-    if not v.uses_propellers:  # generalized (OtterConfig checked the choice)
+    kind = v.actuators
+    if isinstance(kind, GeneralizedActuatorsConfig):
         return GeneralizedForces()
+    if not isinstance(kind, PropellerActuatorsConfig):
+        raise TypeError(f"no actuators of the config kind {type(kind).__name__}")
     propellers = propellers or _propellers(v, otter)
     try:
         allocation = ThrustAllocation(
-            propellers, str(v.propellers.allocation), float(v.propellers.thrust_blend_newtons)
+            propellers, str(kind.allocation), float(kind.thrust_blend_newtons)
         )
     except ValueError as err:
-        raise ConfigError(f"vehicle.propellers: {err}") from err
+        raise ConfigError(f"vehicle.actuators: {err}") from err
     return PropellerActuators(propellers, allocation)
 
 
@@ -175,7 +189,7 @@ def otter_setup(
     otter, autopilot, actuators = parts.otter, parts.autopilot, parts.actuators
     if isinstance(actuators, PropellerActuators) and actuators.allocation.mode == "pvs":
         log.warning(
-            "vehicle.propellers.allocation=pvs: Fossen's allocation (forward map for both signs, "
+            "vehicle.actuators.allocation=pvs: Fossen's allocation (forward map for both signs, "
             "exact square root with an infinite slope at zero thrust): for comparisons with "
             "the reference, not for training (docs/propellers.md)"
         )

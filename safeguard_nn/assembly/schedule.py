@@ -53,7 +53,7 @@ def scenario_schedule(cfg: RunConfig, parts: OtterParts | None = None) -> Scenar
 def redraw(setup: SimulationSetup, sc: ScenarioSet) -> None:
     """Put the scenario set ``sc`` (same shapes) into ``setup`` in place, with its initial state
     (:func:`~safeguard_nn.sim.setup.apply_scenarios`; the compiled closed loop is reused), with
-    the COLREG sides of the new draw when the closed loop has them (``guidance.side=colreg``)."""
+    the COLREG sides of the new draw when the closed loop has them (``safeguard.side=colreg``)."""
     system = setup.system
     sc = sc.to(setup.x0.dtype, setup.x0.device)
     if isinstance(system, OtterClosedLoop):

@@ -2,7 +2,8 @@
 
 The run config is typed data: one dataclass per group, and for the groups with kinds one class
 per kind, each holding only its own fields — scenarios (:mod:`safeguard_nn.config.scenario_kinds`),
-vehicles (:mod:`safeguard_nn.config.vehicle_kinds`), saturations (:class:`TanhSaturationConfig`,
+vehicles and their actuators (:mod:`safeguard_nn.config.vehicle_kinds`), safeguards
+(:mod:`safeguard_nn.config.safeguard_kinds`), saturations (:class:`TanhSaturationConfig`,
 :class:`NeuralSaturationConfig`) and losses (:class:`LossConfig`, :class:`EncounterLossConfig`).
 Every YAML option under ``conf/`` names its kind's schema first in its defaults, so a misspelt
 key, a key of another kind or a value of the wrong type fails when the config is composed, with
@@ -27,16 +28,25 @@ from safeguard_nn.config.checks import (
     integer,
     kind_of,
     non_negative,
-    number,
     positive,
     solver_methods,
 )
+from safeguard_nn.config.safeguard_kinds import (
+    PaperSafeguardConfig,
+    SafeguardConfig,
+    safeguard_kinds,
+)
 from safeguard_nn.config.scenario_kinds import ScenarioConfig, scenario_kinds
-from safeguard_nn.config.vehicle_kinds import OtterConfig, UnicycleConfig, VehicleConfig
+from safeguard_nn.config.vehicle_kinds import (
+    ActuatorsConfig,
+    OtterConfig,
+    UnicycleConfig,
+    VehicleConfig,
+    actuator_kinds,
+)
 from safeguard_nn.errors import CheckpointError, ConfigError
-from safeguard_nn.guidance.law import SIDES
 from safeguard_nn.saturation.checkpoint import resolve_checkpoint
-from safeguard_nn.saturation.laws import FLOORS, INPUTS, OUTPUTS, NeuralSaturation
+from safeguard_nn.saturation.laws import INPUTS, NeuralSaturation
 
 __all__ = [
     "LOSSES",
@@ -65,29 +75,15 @@ LOSSES = ("paper", "encounter")
 
 @dataclass
 class SaturationConfig:
-    """What every saturation has under a safeguard: its kind, the slope floor and the output
-    map a safeguard sets with it (``safeguard=...`` sets all three for either kind)."""
+    """What every saturation has: its kind (the slope floor under it is the safeguard's,
+    :mod:`safeguard_nn.config.safeguard_kinds`)."""
 
     KIND: ClassVar[str] = ""
 
     kind: str = MISSING  # the kind (choose it with saturation=NAME)
-    # rate T_a [s] of the slope floor (saturation.floor); 0: the paper's; null: derived from the
-    # autopilot and guidance.tracking_error_deg (CourseAutopilot.ramp_lag_s / ē)
-    a_min_time_s: float | None = 0.0
-    # the slope floor a_lo(y): speed (T_a·U, issue 17) | approach (T_a·max(Bdot, 0), at least
-    # 0.3 m), docs/otter_safety.md
-    floor: str = "speed"
-    # how a network's output maps onto (a_lo, a_max): algebraic (gradient decays only
-    # algebraically) | logistic (the paper's, clamped). Set by the safeguard with the floor, as
-    # one parameterisation of a above it; a tanh has no network and leaves it unused.
-    output: str = "logistic"
 
     def __post_init__(self) -> None:
         kind_of(self.kind, "saturation.kind", self.KIND, SATURATIONS, "saturation")
-        if self.a_min_time_s is not None:
-            non_negative(self.a_min_time_s, "saturation.a_min_time_s")
-        choice(self.floor, "saturation.floor", FLOORS)
-        choice(self.output, "saturation.output", OUTPUTS)
 
 
 @dataclass
@@ -139,18 +135,13 @@ class NeuralSaturationConfig(SaturationConfig):
 
 @dataclass
 class GuidanceConfig:
-    """LOS guidance, eqs. (5)–(9), and the guidance-only obstacle margin."""
+    """LOS guidance, eqs. (5)–(9), the guidance-only obstacle margin and κ's tie band (the
+    side rule itself is the safeguard's, ``safeguard.side``)."""
 
     lookahead_m: float = 20.0  # Δ [m]
     mu: float = 0.5  # μ [1/s]
     safety_margin_m: float = 0.0  # added to obstacle radii for guidance only [m]
     side_tolerance: float = 1e-4  # tie band of the evasion side in kappa, eq. (14) [-]
-    # evasion side from: nominal (alias sgn; the paper, sgn of kappa_bar) | course | colreg
-    side: str = "nominal"
-    tracking_error_deg: float = 0.0  # course-error bound the margin is sized for [deg]
-    # the side from the vessel's course turns to port only beyond this angle from head-on, to
-    # starboard within it (0: the tie band side_tolerance), GuidanceParameters.starboard_band_rad
-    starboard_band_deg: float = 0.0
 
     def __post_init__(self) -> None:
         positive(self.lookahead_m, "guidance.lookahead_m")
@@ -158,10 +149,6 @@ class GuidanceConfig:
         non_negative(self.safety_margin_m, "guidance.safety_margin_m")
         if non_negative(self.side_tolerance, "guidance.side_tolerance") >= 1:
             raise ConfigError(f"guidance.side_tolerance must be < 1, got {self.side_tolerance}")
-        choice(self.side, "guidance.side", (*SIDES, "sgn"))
-        for key in ("tracking_error_deg", "starboard_band_deg"):
-            if not 0 <= number(getattr(self, key), f"guidance.{key}") < 90:
-                raise ConfigError(f"guidance.{key} must be in [0, 90), got {getattr(self, key)}")
 
 
 @dataclass
@@ -178,9 +165,6 @@ class SimConfig:
     compile: bool = True  # compile f: AOTInductor (engine=fused) or torch.compile (torchdiffeq)
     engine: str = "fused"  # fused (rk4 + AOT-compiled stages, docs/benchmarks.md) | torchdiffeq
     dtype: str = "float64"  # float64 | float32
-    # the unicycle: the safeguard on discs enlarged by the rk4 step's margin, so that no step
-    # enters a true disc for any weights (docs/safety.md; needs rk4 with a fixed step)
-    discrete_guarantee: bool = False
 
     def __post_init__(self) -> None:
         horizon = positive(self.horizon_s, "sim.horizon_s")
@@ -194,8 +178,6 @@ class SimConfig:
         positive(self.rtol, "sim.rtol")
         positive(self.atol, "sim.atol")
         choice(self.dtype, "sim.dtype", ("float64", "float32"))
-        if self.discrete_guarantee and (self.method != "rk4" or self.step_s is None):
-            raise ConfigError("sim.discrete_guarantee needs solver=rk4 with a fixed sim.step_s")
 
 
 @dataclass
@@ -290,13 +272,14 @@ class LoggerConfig:
 class RunConfig:
     """What ``train.py`` and ``evaluate.py`` share: the closed loop, its scenarios and the loss.
 
-    The groups with kinds (vehicle, scenario, saturation, loss) have no default here: the
-    primary YAML selects one option of each, whose schema fixes the class.
+    The groups with kinds (vehicle, scenario, saturation, safeguard, loss) have no default
+    here: the primary YAML selects one option of each, whose schema fixes the class.
     """
 
     vehicle: VehicleConfig = MISSING
     scenario: ScenarioConfig = MISSING
     saturation: SaturationConfig = MISSING
+    safeguard: SafeguardConfig = MISSING
     guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
     sim: SimConfig = field(default_factory=SimConfig)
     loss: LossConfig = MISSING
@@ -310,8 +293,10 @@ class RunConfig:
         if self.scenario.has_currents and not isinstance(self.vehicle, OtterConfig):
             keys = "scenario.currents" if self.scenario.currents else "scenario.randomise_current"
             raise ConfigError(f"{keys} needs vehicle=otter (the unicycle has no current)")
-        if self.sim.discrete_guarantee and not isinstance(self.vehicle, UnicycleConfig):
-            raise ConfigError("sim.discrete_guarantee is the unicycle's (vehicle=unicycle)")
+        sg = self.safeguard
+        discrete = isinstance(sg, PaperSafeguardConfig) and sg.discrete_guarantee
+        if discrete and not isinstance(self.vehicle, UnicycleConfig):
+            raise ConfigError("safeguard.discrete_guarantee is the unicycle's (vehicle=unicycle)")
         if self.torch_threads is not None:
             integer(self.torch_threads, "torch_threads", 1)
         try:
@@ -363,6 +348,16 @@ def _rank_suffix() -> str:
     return "" if rank in ("", "0") else f"_rank{rank}"
 
 
+_Kind = (
+    ScenarioConfig
+    | VehicleConfig
+    | ActuatorsConfig
+    | SaturationConfig
+    | SafeguardConfig
+    | LossConfig
+)
+
+
 def register_configs() -> None:
     """Register the schemas with Hydra's ConfigStore (idempotent).
 
@@ -377,12 +372,12 @@ def register_configs() -> None:
     cs = ConfigStore.instance()
     cs.store(name="train_schema", node=TrainConfig)
     cs.store(name="evaluate_schema", node=EvaluateConfig)
-    kinds: dict[
-        str, tuple[type[ScenarioConfig | VehicleConfig | SaturationConfig | LossConfig], ...]
-    ] = {
+    kinds: dict[str, tuple[type[_Kind], ...]] = {
         "scenario": scenario_kinds(),
         "vehicle": (OtterConfig, UnicycleConfig),
+        "vehicle/actuators": actuator_kinds(),
         "saturation": (TanhSaturationConfig, NeuralSaturationConfig),
+        "safeguard": safeguard_kinds(),
         "loss": (LossConfig, EncounterLossConfig),
     }
     for group, classes in kinds.items():

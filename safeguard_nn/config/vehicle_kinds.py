@@ -1,10 +1,14 @@
 """The ``vehicle`` group as typed data: :class:`OtterConfig` (``vehicle=otter``, eq. 23) and
-:class:`UnicycleConfig` (``vehicle=unicycle``, eq. 1), each with only its own fields.
+:class:`UnicycleConfig` (``vehicle=unicycle``, eq. 1), each with only its own fields; the
+Otter's actuators are a nested group of kinds, :class:`GeneralizedActuatorsConfig`
+(``vehicle/actuators=generalized``, the paper's τ) and :class:`PropellerActuatorsConfig`
+(``vehicle/actuators=propellers``, its fields the propellers' and the allocation's).
 
-Registered as ``vehicle/<name>_schema``; each checks its values when it is built. The Otter's
-plant parameters and propellers are resolved and checked here once
-(:meth:`OtterConfig.otter_parameters`, :meth:`OtterConfig.propeller_parameters`), and
-:mod:`safeguard_nn.assembly.otter` builds the plant, autopilot and actuators from them.
+Registered as ``vehicle/<name>_schema`` and ``vehicle/actuators/<kind>_schema``; each checks
+its values when it is built. The Otter's plant parameters and propellers are resolved and
+checked here once (:meth:`OtterConfig.otter_parameters`,
+:meth:`PropellerActuatorsConfig.propeller_parameters`), and :mod:`safeguard_nn.assembly.otter`
+builds the plant, autopilot and actuators from them.
 """
 
 from __future__ import annotations
@@ -23,11 +27,14 @@ from safeguard_nn.vehicles.otter.propellers import PropellerParameters, Propelle
 
 __all__ = [
     "VEHICLES",
+    "ActuatorsConfig",
     "AutopilotConfig",
+    "GeneralizedActuatorsConfig",
     "OtterConfig",
-    "PropellerConfig",
+    "PropellerActuatorsConfig",
     "UnicycleConfig",
     "VehicleConfig",
+    "actuator_kinds",
 ]
 
 #: The ``vehicle.name`` values.
@@ -61,10 +68,34 @@ class AutopilotConfig:
 
 
 @dataclass
-class PropellerConfig:
-    """``vehicle.actuators=propellers`` (Otter): the two propellers and the allocation
+class ActuatorsConfig:
+    """How (u₁, u₆) reach the Otter's hull (docs/propellers.md): the kind, chosen with
+    ``vehicle/actuators=NAME``."""
+
+    KIND: ClassVar[str] = ""
+
+    kind: str = MISSING  # the kind (choose it with vehicle/actuators=NAME)
+
+    def __post_init__(self) -> None:
+        kind_of(self.kind, "vehicle.actuators.kind", self.KIND, ACTUATORS, "vehicle/actuators")
+
+
+@dataclass
+class GeneralizedActuatorsConfig(ActuatorsConfig):
+    """``vehicle/actuators=generalized``: τ = (u₁, 0, 0, 0, 0, u₆) applied directly (the
+    paper's setting), no actuator state."""
+
+    KIND: ClassVar[str] = "generalized"
+    kind: str = "generalized"
+
+
+@dataclass
+class PropellerActuatorsConfig(ActuatorsConfig):
+    """``vehicle/actuators=propellers``: the two propellers and the allocation
     (docs/propellers.md); defaults = Fossen's ``otter.py``."""
 
+    KIND: ClassVar[str] = "propellers"
+    kind: str = "propellers"
     # null: Fossen's values (PropellerParameters): 0.1 s, 0.01108 and 0.006445 N·s²/rad²
     T_n: float | None = None  # shaft-speed time constant [s]
     k_pos: float | None = None  # forward thrust coefficient, T = k_pos n|n| [N·s²/rad²]
@@ -77,17 +108,26 @@ class PropellerConfig:
     thrust_blend_newtons: float = 1.0  # ε of the smooth √ near zero thrust [N] (0: exact)
 
     def __post_init__(self) -> None:
-        choice(self.allocation, "vehicle.propellers.allocation", ALLOCATIONS)
-        non_negative(self.thrust_blend_newtons, "vehicle.propellers.thrust_blend_newtons")
-
-    def parameters(self) -> PropellerParameters:
-        """The :class:`PropellerParameters` of the given (non-null) fields."""
+        super().__post_init__()
+        choice(self.allocation, "vehicle.actuators.allocation", ALLOCATIONS)
+        non_negative(self.thrust_blend_newtons, "vehicle.actuators.thrust_blend_newtons")
         keys = ("T_n", "k_pos", "k_neg", "n_max", "n_min", "l1", "l2")
         given = {k: getattr(self, k) for k in keys}
         try:
-            return PropellerParameters.from_dict({k: x for k, x in given.items() if x is not None})
+            self._parameters = PropellerParameters.from_dict(
+                {k: x for k, x in given.items() if x is not None}
+            )
         except ValueError as err:
-            raise ConfigError(f"vehicle.propellers: {err}") from err
+            raise ConfigError(f"vehicle.actuators: {err}") from err
+
+    def propeller_parameters(self) -> PropellerParameters:
+        """The :class:`PropellerParameters` of the given (non-null) fields."""
+        return self._parameters
+
+
+def actuator_kinds() -> tuple[type[ActuatorsConfig], ...]:
+    """Every actuator kind's class (``vehicle/actuators/<KIND>_schema``)."""
+    return (GeneralizedActuatorsConfig, PropellerActuatorsConfig)
 
 
 @dataclass
@@ -124,40 +164,30 @@ class OtterConfig(VehicleConfig):
     # Overrides of OtterParameters fields, e.g. {m_payload: 40.0}.
     parameters: dict[str, Any] = field(default_factory=dict)
     autopilot: AutopilotConfig = field(default_factory=AutopilotConfig)
-    # How (u₁, u₆) reach the hull: generalized (τ applied directly, the paper's) or
-    # propellers (allocation + shaft dynamics + thrust limits, ``propellers``).
-    actuators: str = "generalized"
-    propellers: PropellerConfig = field(default_factory=PropellerConfig)
+    # How (u₁, u₆) reach the hull (vehicle/actuators=generalized | propellers): no default
+    # here, so that the option's schema fixes the class (conf/vehicle/otter.yaml: generalized).
+    actuators: ActuatorsConfig = MISSING
 
     def __post_init__(self) -> None:
         super().__post_init__()
         finite_leaves(dict(self.parameters), "vehicle.parameters")
         try:
-            params = OtterParameters.from_dict({str(k): x for k, x in self.parameters.items()})
+            self._parameters = OtterParameters.from_dict(
+                {str(k): x for k, x in self.parameters.items()}
+            )
         except ValueError as err:
             raise ConfigError(f"vehicle.parameters: {err}") from err
-        choice(self.actuators, "vehicle.actuators", ACTUATORS)
-        if not self.uses_propellers and self.propellers != PropellerConfig():
+        if not isinstance(self.actuators, ActuatorsConfig):
             raise ConfigError(
-                "vehicle.propellers.* act only with vehicle.actuators=propellers "
-                f"(vehicle.actuators={self.actuators}): set both, or neither"
+                "vehicle.actuators must be an actuator kind (GeneralizedActuatorsConfig or "
+                f"PropellerActuatorsConfig; vehicle/actuators=NAME), got {self.actuators!r}"
             )
-        propellers = self.propellers.parameters()
-        try:  # the resolved lever arms and limits
-            Propellers(params, propellers)
-        except ValueError as err:
-            raise ConfigError(f"vehicle.propellers: {err}") from err
-        self._resolved = (params, propellers)
+        if isinstance(self.actuators, PropellerActuatorsConfig):
+            try:  # the resolved lever arms and limits on this hull
+                Propellers(self._parameters, self.actuators.propeller_parameters())
+            except ValueError as err:
+                raise ConfigError(f"vehicle.actuators: {err}") from err
 
     def otter_parameters(self) -> OtterParameters:
         """The :class:`OtterParameters` of ``parameters`` (checked when the config was built)."""
-        return self._resolved[0]
-
-    def propeller_parameters(self) -> PropellerParameters:
-        """The :class:`PropellerParameters` of ``propellers`` (checked when it was built)."""
-        return self._resolved[1]
-
-    @property
-    def uses_propellers(self) -> bool:
-        """``actuators=propellers``."""
-        return self.actuators == "propellers"
+        return self._parameters

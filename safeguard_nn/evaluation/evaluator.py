@@ -145,7 +145,7 @@ def trajectory_arrays(traj: Trajectory, scenarios: ScenarioSet, vehicle: str) ->
     ``start`` (S, 2) m; ``start_heading`` (S,) rad, the scenario's initial heading (the unicycle's
     ``heading`` at t = 0 is already the safeguarded course); ``surge_force`` (S,) N;
     ``speed_setpoint`` (S,) m/s; ``current`` (S, 2) m/s NED; ``labels`` (S,) str; ``vehicle`` ()
-    str; with ``vehicle.actuators=propellers`` also ``shaft_speed`` (S, N, 2) rad/s, the actual (n₁,
+    str; with ``vehicle/actuators=propellers`` also ``shaft_speed`` (S, N, 2) rad/s, the actual (n₁,
     n₂), and ``u`` holds the force and moment the propellers deliver. ``obstacle_velocity`` (S, K,
     2) m/s: each obstacle's constant velocity (zeros: static), so that the disc at t is
     ``obstacles`` + t·``obstacle_velocity``; with moving obstacles also ``threshold`` (S, N), the
@@ -275,7 +275,7 @@ def _meta(
     return {
         "variant": variant,
         "vehicle": vehicle,
-        "actuators": cfg.vehicle.actuators if isinstance(cfg.vehicle, OtterConfig) else None,
+        "actuators": cfg.vehicle.actuators.kind if isinstance(cfg.vehicle, OtterConfig) else None,
         "scenario_set": scenario_set,
         "samples": int(arrays["t"].shape[0]),
         "horizon_s": float(arrays["t"][-1]),

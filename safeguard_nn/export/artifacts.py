@@ -11,7 +11,7 @@ Keys: ``format`` (``onnx`` | ``torchscript``, default ``torchscript``), ``out`` 
 checkpoint, or ``tanh`` with ``a`` [m], ``a_min_time_s`` [s], default 0, and ``floor``,
 ``approach`` (default) or ``speed``), ``lookahead_m``, ``mu``, ``safety_margin_m``,
 ``side_tolerance``, ``side`` (``nominal`` | ``course``), ``tracking_error_deg`` and
-``starboard_band_deg`` (default: the checkpoint's ``guidance`` config, else the library
+``starboard_band_deg`` (default: the checkpoint's ``guidance`` and ``safeguard``, else the library
 defaults; the Otter safeguard of a checkpoint trained with ``safeguard=otter`` is exported with
 it, and its floor (speed or approach) travels in the network's ``saturation`` spec), and
 ``moving`` (``true`` | ``false``; default ``true`` exactly for a network with
@@ -236,10 +236,16 @@ def _number(opts: dict[str, str], key: str, default: float) -> float:
 
 
 def _checkpoint_guidance(path: str) -> dict[str, Any]:
+    """The guidance parameters a checkpoint was trained with: its ``guidance`` group and its
+    ``safeguard``'s side rule (checkpoints before issue 29 kept side, tracking_error_deg and
+    starboard_band_deg in ``guidance``)."""
     state = load_checkpoint(path)
     cfg = yaml.safe_load(state.get("config") or "") or {}
-    guidance = cfg.get("guidance") if isinstance(cfg, dict) else None
-    return dict(guidance) if isinstance(guidance, dict) else {}
+    out: dict[str, Any] = {}
+    for group in ("guidance", "safeguard"):
+        node = cfg.get(group) if isinstance(cfg, dict) else None
+        out |= dict(node) if isinstance(node, dict) else {}
+    return out
 
 
 def run(argv: Sequence[str]) -> Path:

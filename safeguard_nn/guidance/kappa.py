@@ -232,8 +232,12 @@ def discrete_margin(step_s: float, speed: Tensor, radius: Tensor, slope_bound: T
     weights (docs/safety.md, "The guarantee in discrete time"): within hU of the true boundary
     every stage point lies in the margin band at depth > m − 4hU, so σ > tanh((m − 4hU)/ā) =
     3hU/r there, which leaves each stage's course at less than a right angle from z_o of the
-    step's start. Needs 3hU < r; otherwise the ratio is clamped just below 1 (no guarantee).
-    Shapes broadcast: speed (S, 1), radius (S, K) → (S, K).
+    step's start. Needs 3hU < r: a disc with 3hU ≥ r gets no margin (no margin can give the
+    guarantee there; the continuous-time law acts on it). Shapes broadcast: speed (S, 1),
+    radius (S, K) → (S, K).
     """
-    ratio = (3.0 * step_s * speed / radius).clamp(max=1.0 - 1e-12)
-    return 4.0 * step_s * speed + slope_bound * torch.atanh(ratio)
+    ratio = 3.0 * step_s * speed / radius
+    covered = ratio < 1.0
+    ratio = torch.where(covered, ratio, torch.zeros_like(ratio))  # no inf (nor its gradient)
+    margin = 4.0 * step_s * speed + slope_bound * torch.atanh(ratio)
+    return torch.where(covered, margin, torch.zeros_like(margin))

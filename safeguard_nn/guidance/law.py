@@ -124,15 +124,15 @@ class GuidanceParameters:
                 f"guidance.side_tolerance must be in [0, 1), got {self.side_tolerance}"
             )
         if self.side not in SIDES:
-            raise ValueError(f"guidance.side must be one of {SIDES}, got {self.side!r}")
+            raise ValueError(f"safeguard.side must be one of {SIDES}, got {self.side!r}")
         if not 0 <= self.tracking_error_rad < math.pi / 2:
             raise ValueError(
-                f"guidance.tracking_error_deg must be in [0, 90), "
+                f"safeguard.tracking_error_deg must be in [0, 90), "
                 f"got {math.degrees(self.tracking_error_rad):g}"
             )
         if not 0 <= self.starboard_band_rad < math.pi / 2:
             raise ValueError(
-                f"guidance.starboard_band_deg must be in [0, 90), "
+                f"safeguard.starboard_band_deg must be in [0, 90), "
                 f"got {math.degrees(self.starboard_band_rad):g}"
             )
 

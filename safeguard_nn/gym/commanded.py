@@ -65,7 +65,7 @@ def commanded_course(mode: str, value: Tensor, nominal_course: Tensor) -> Tensor
 def _obstacle_sides(
     loop: UnicycleClosedLoop | OtterClosedLoop, p: Tensor, clock: Tensor | None
 ) -> Tensor | None:
-    """The COLREG side of the critical obstacle (``guidance.side=colreg``), as the law takes it
+    """The COLREG side of the critical obstacle (``safeguard.side=colreg``), as the law takes it
     (:func:`~safeguard_nn.guidance.law.safe_guidance`: the discs with the guidance margin, at
     the clock's time), or None for every other side rule."""
     side_table, obstacles = loop.obstacle_side, loop.obstacles
@@ -150,7 +150,7 @@ class CommandedUnicycle(UnicycleClosedLoop):
 class CommandedOtter(OtterClosedLoop):
     """The Otter whose autopilot follows the command z (unfiltered) or κ(z, z_o, s) (filtered).
 
-    With ``guidance.side`` ``course``/``colreg`` the side of κ comes from the course over
+    With ``safeguard.side`` ``course``/``colreg`` the side of κ comes from the course over
     ground (:func:`~safeguard_nn.guidance.law.course_direction`), as in the package's Otter
     safeguard. Args: those of
     :class:`~safeguard_nn.vehicles.otter_closed_loop.OtterClosedLoop` and ``mode``.
@@ -233,7 +233,7 @@ def select_loop(
         speed = pool.speed[idx]
         uni = (path, speed, saturation, obstacles, pool.params, velocity, side)
         loop = UnicycleClosedLoop(*uni) if mode is None else CommandedUnicycle(*uni, mode)
-        loop.discrete_step_s = pool.discrete_step_s  # sim.discrete_guarantee travels with it
+        loop.discrete_step_s = pool.discrete_step_s  # safeguard.discrete_guarantee travels with it
         return loop
     force, current = pool.surge_force[idx], _take(pool.current, idx)
     args = (pool.otter, pool.autopilot, path, force, saturation, obstacles, pool.params)

@@ -1,5 +1,6 @@
 # Provenance of the shipped checkpoints (pretrained/README.md); tests/test_pretrained.py checks
-# that each stored config equals conf/train.yaml + overrides except exactly stale_keys.
+# that each stored config equals conf/train.yaml + overrides except exactly stale_keys (keys
+# renamed since a model was trained are read under today's names: RENAMED there).
 otter.ckpt:  # the default model since issue 30 (retrained in issue 33: the starboard band)
   command: python train.py seed=0 torch_threads=1 logger.progress=false
   selected: last.ckpt
@@ -13,7 +14,7 @@ otter.ckpt:  # the default model since issue 30 (retrained in issue 33: the star
   wall_s: 244  # the whole command (/usr/bin/time), beside the seed-1 run on the 2-core VM
   stale_keys: []
   added_keys:  # did not exist when it was trained; these values are how it was trained
-    sim.discrete_guarantee: false  # issue 33: the unicycle's discrete-time margin, off
+    safeguard.kind: otter  # issue 29: the safeguard is a typed kind (its keys moved there)
   metrics:
     loss/total: 33707.73073393844  # the whole-encounter objective (loss.kind=encounter)
     loss/paper_total: 123335.79749865824
@@ -39,8 +40,8 @@ otter_speed.ckpt:  # the default model of issue 17 (then otter.ckpt)
   wall_s: 259.2
   stale_keys: []
   added_keys:  # did not exist when it was trained; these values are how it was trained
-    sim.discrete_guarantee: false  # issue 33: the unicycle's discrete-time margin, off
-    guidance.starboard_band_deg: 0.0  # issue 33: its side had the tie band only
+    safeguard.kind: otter  # issue 29: the safeguard is a typed kind (its keys moved there)
+    safeguard.starboard_band_deg: 0.0  # issue 33: its side had the tie band only
     loss.kind: paper  # the loss (25)-(28); issue 30 added the whole-encounter objective
     loss.w_xt: any  # this and the next six act only with loss.kind=encounter (issue 30)
     loss.w_turn: any
@@ -49,12 +50,11 @@ otter_speed.ckpt:  # the default model of issue 17 (then otter.ckpt)
     loss.w_apparent: any
     loss.apparent_deg: any
     loss.apparent_range_m: any
-    saturation.floor: speed  # the floor T_a*U (issue 17); issue 30 added the approach floor
-    saturation.output: logistic  # the clamped logistic output map
-    saturation.init_a_m: any  # acts only with saturation.output=algebraic
+    safeguard.floor: speed  # the floor T_a*U (issue 17); issue 30 added the approach floor
+    safeguard.output: logistic  # the clamped logistic output map
+    saturation.init_a_m: any  # acts only with safeguard.output=algebraic
     device: cpu  # every shipped model was trained on the CPU (issue 20)
-    vehicle.actuators: generalized
-    vehicle.propellers.*: any  # act only with vehicle.actuators=propellers (issue 18)
+    vehicle.actuators.kind: generalized
     scenario.moving_share: 0.0  # static obstacles (issue 19)
     scenario.moving_speed_mps: [0.3, 1.5]  # acts only with moving_share > 0
     scenario.cases: null  # scenario=imazu only (this and the next four)
@@ -87,8 +87,8 @@ paper_otter.ckpt:
   wall_s: 256.6
   stale_keys: []
   added_keys:  # did not exist when it was trained; these values are how it was trained
-    sim.discrete_guarantee: false  # issue 33: the unicycle's discrete-time margin, off
-    guidance.starboard_band_deg: 0.0  # issue 33: its side had the tie band only
+    safeguard.kind: paper  # issue 29: the safeguard is a typed kind (its keys moved there)
+    safeguard.discrete_guarantee: false  # issue 33: the unicycle's discrete-time margin, off
     loss.kind: paper  # the loss (25)-(28); issue 30 added the whole-encounter objective
     loss.w_xt: any  # this and the next six act only with loss.kind=encounter (issue 30)
     loss.w_turn: any
@@ -97,12 +97,9 @@ paper_otter.ckpt:
     loss.w_apparent: any
     loss.apparent_deg: any
     loss.apparent_range_m: any
-    saturation.floor: speed  # the floor T_a*U (issue 17); issue 30 added the approach floor
-    saturation.output: logistic  # the clamped logistic output map
-    saturation.init_a_m: any  # acts only with saturation.output=algebraic
+    saturation.init_a_m: any  # acts only with safeguard.output=algebraic
     device: cpu  # every shipped model was trained on the CPU (issue 20)
-    vehicle.actuators: generalized
-    vehicle.propellers.*: any  # act only with vehicle.actuators=propellers (issue 18)
+    vehicle.actuators.kind: generalized
     scenario.moving_share: 0.0  # static obstacles (issue 19)
     scenario.moving_speed_mps: [0.3, 1.5]  # acts only with moving_share > 0
     scenario.cases: null  # scenario=imazu only (this and the next four)
@@ -137,8 +134,8 @@ current_otter.ckpt:
   wall_s: 243.5
   stale_keys: []
   added_keys:  # did not exist when it was trained; these values are how it was trained
-    sim.discrete_guarantee: false  # issue 33: the unicycle's discrete-time margin, off
-    guidance.starboard_band_deg: 0.0  # issue 33: its side had the tie band only
+    safeguard.kind: otter  # issue 29: the safeguard is a typed kind (its keys moved there)
+    safeguard.starboard_band_deg: 0.0  # issue 33: its side had the tie band only
     loss.kind: paper  # the loss (25)-(28); issue 30 added the whole-encounter objective
     loss.w_xt: any  # this and the next six act only with loss.kind=encounter (issue 30)
     loss.w_turn: any
@@ -147,9 +144,9 @@ current_otter.ckpt:
     loss.w_apparent: any
     loss.apparent_deg: any
     loss.apparent_range_m: any
-    saturation.floor: speed  # the floor T_a*U (issue 17); issue 30 added the approach floor
-    saturation.output: logistic  # the clamped logistic output map
-    saturation.init_a_m: any  # acts only with saturation.output=algebraic
+    safeguard.floor: speed  # the floor T_a*U (issue 17); issue 30 added the approach floor
+    safeguard.output: logistic  # the clamped logistic output map
+    saturation.init_a_m: any  # acts only with safeguard.output=algebraic
   metrics:  # the stored metrics: the evaluation of iteration 39 on that iteration's current draw
     loss/total: 238883.6149473411
     loss/cross_track: 206094.04932469167
@@ -177,8 +174,8 @@ curved_otter.ckpt:
   wall_s: 242.5
   stale_keys: []
   added_keys:  # did not exist when it was trained; these values are how it was trained
-    sim.discrete_guarantee: false  # issue 33: the unicycle's discrete-time margin, off
-    guidance.starboard_band_deg: 0.0  # issue 33: its side had the tie band only
+    safeguard.kind: otter  # issue 29: the safeguard is a typed kind (its keys moved there)
+    safeguard.starboard_band_deg: 0.0  # issue 33: its side had the tie band only
     loss.kind: paper  # the loss (25)-(28); issue 30 added the whole-encounter objective
     loss.w_xt: any  # this and the next six act only with loss.kind=encounter (issue 30)
     loss.w_turn: any
@@ -187,9 +184,9 @@ curved_otter.ckpt:
     loss.w_apparent: any
     loss.apparent_deg: any
     loss.apparent_range_m: any
-    saturation.floor: speed  # the floor T_a*U (issue 17); issue 30 added the approach floor
-    saturation.output: logistic  # the clamped logistic output map
-    saturation.init_a_m: any  # acts only with saturation.output=algebraic
+    safeguard.floor: speed  # the floor T_a*U (issue 17); issue 30 added the approach floor
+    safeguard.output: logistic  # the clamped logistic output map
+    saturation.init_a_m: any  # acts only with safeguard.output=algebraic
   metrics:
     loss/total: 443689.4183500648
     loss/cross_track: 432382.3877300819
@@ -215,8 +212,8 @@ moving_otter.ckpt:
   wall_s: 1642.0
   stale_keys: []
   added_keys:  # did not exist when it was trained; these values are how it was trained
-    sim.discrete_guarantee: false  # issue 33: the unicycle's discrete-time margin, off
-    guidance.starboard_band_deg: 0.0  # issue 33: its side had the tie band only
+    safeguard.kind: otter  # issue 29: the safeguard is a typed kind (its keys moved there)
+    safeguard.starboard_band_deg: 0.0  # issue 33: its side had the tie band only
     loss.kind: paper  # the loss (25)-(28); issue 30 added the whole-encounter objective
     loss.w_xt: any  # this and the next six act only with loss.kind=encounter (issue 30)
     loss.w_turn: any
@@ -225,9 +222,9 @@ moving_otter.ckpt:
     loss.w_apparent: any
     loss.apparent_deg: any
     loss.apparent_range_m: any
-    saturation.floor: speed  # the floor T_a*U (issue 17); issue 30 added the approach floor
-    saturation.output: logistic  # the clamped logistic output map
-    saturation.init_a_m: any  # acts only with saturation.output=algebraic
+    safeguard.floor: speed  # the floor T_a*U (issue 17); issue 30 added the approach floor
+    safeguard.output: logistic  # the clamped logistic output map
+    saturation.init_a_m: any  # acts only with safeguard.output=algebraic
     device: cpu  # every shipped model was trained on the CPU (issue 20)
   metrics:
     loss/total: 1141486.5984877073

@@ -183,9 +183,9 @@ def slope_floor(
 
 def _check_floor(a_min_time_s: float, floor: str) -> None:
     if not (math.isfinite(a_min_time_s) and a_min_time_s >= 0.0):
-        raise ValueError(f"saturation.a_min_time_s must be >= 0, got {a_min_time_s}")
+        raise ValueError(f"safeguard.a_min_time_s must be >= 0, got {a_min_time_s}")
     if floor not in FLOORS:
-        raise ValueError(f"saturation.floor must be one of {FLOORS}, got {floor!r}")
+        raise ValueError(f"safeguard.floor must be one of {FLOORS}, got {floor!r}")
 
 
 _ACTIVATIONS: dict[str, type[nn.Module]] = {"swish": Swish, "logcosh": LogCosh}
@@ -268,7 +268,7 @@ class NeuralSaturation(Saturation):
             raise ValueError(f"saturation.a_max must be positive and finite, got {a_max}")
         _check_floor(a_min_time_s, floor)
         if output not in OUTPUTS:
-            raise ValueError(f"saturation.output must be one of {OUTPUTS}, got {output!r}")
+            raise ValueError(f"safeguard.output must be one of {OUTPUTS}, got {output!r}")
         if output == "algebraic" and not 0.0 < init_a_m < A_LO_CAP * a_max:
             raise ValueError(f"saturation.init_a_m must be in (0, 0.9 a_max), got {init_a_m}")
         if len(hidden) != len(activations):

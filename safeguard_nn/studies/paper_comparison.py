@@ -52,6 +52,7 @@ from safeguard_nn.common.options import option, parse_options
 from safeguard_nn.common.summary import files_summary
 from safeguard_nn.common.tables import fmt, markdown_table
 from safeguard_nn.config.composition import CONF_DIR, compose, to_typed
+from safeguard_nn.config.safeguard_kinds import safeguard_floor
 from safeguard_nn.config.schema import EvaluateConfig, RunConfig
 from safeguard_nn.config.vehicle_kinds import OtterConfig
 from safeguard_nn.evaluation.evaluator import trajectory_arrays
@@ -216,11 +217,11 @@ def tanh_values(
     """The a values of the comparison [m]: ``a_min·(1 + k·step)``, k = 0 … count−1; under a
     speed floor T_a (:func:`a_min_time`) with a_min below T_a·min U (U the scenarios' steady
     speeds), a_min then T_a·min U·(1 + k·step), k = 1 … count−1 (the values below the floor are
-    one law). Under the approach floor (``saturation.floor=approach``, whose floor is
+    one law). Under the approach floor (``safeguard.floor=approach``, whose floor is
     :data:`~safeguard_nn.saturation.laws.A_FLOOR_MIN_M` where the vessel does not approach) the
     values above a_min are geometric, max(0.3 m, a_min)·(1 + step)^k, k = 1 … count−1
     (``count=16``: up to 8.5 m from 0.3 m)."""
-    if a_min_time(cfg) > 0 and cfg.saturation.floor == "approach":
+    if a_min_time(cfg) > 0 and safeguard_floor(cfg.safeguard).floor == "approach":
         base = max(A_FLOOR_MIN_M, a_min)  # above a_min: a safe a_min > 0.3 m starts the grid
         return [a_min] + [base * (1.0 + step) ** k for k in range(1, count)]
     floor = a_min_time(cfg) * float(scenarios.speed.min())
@@ -269,7 +270,7 @@ def paper_comparison(
         "scenario_set": sc.name,
         "scenarios": len(sc),
         "vehicle": cfg.vehicle.name,
-        "actuators": cfg.vehicle.actuators if isinstance(cfg.vehicle, OtterConfig) else None,
+        "actuators": cfg.vehicle.actuators.kind if isinstance(cfg.vehicle, OtterConfig) else None,
         "speed_reached_mps": sorted({round(float(v), 4) for v in sc.speed}),
         "overrides": list(overrides),
         "horizon_s": float(cfg.sim.horizon_s),

@@ -80,7 +80,7 @@ class ClearanceResult:
             samples within ``near_m`` of an obstacle's true boundary (clearance below ``near_m``) at
             which the vessel closes on it (the clearance fell since the previous sample; since issue
             30: a vessel that opens the range after the CPA may lag a command that turned back to
-            the path, which (A1) does not concern), which ``guidance.tracking_error_deg`` bounds by
+            the path, which (A1) does not concern), which ``safeguard.tracking_error_deg`` bounds by
             assumption (docs/otter_safety.md, Proposition 1); 0 where no sample comes that near, and
             always 0 for the unicycle.
         loss: the total loss (25)–(28) of each scenario on the report's sample grid

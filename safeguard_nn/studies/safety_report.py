@@ -46,7 +46,7 @@ from safeguard_nn.common.options import option, parse_options
 from safeguard_nn.common.summary import files_summary
 from safeguard_nn.config.composition import compose, to_typed
 from safeguard_nn.config.schema import EvaluateConfig, RunConfig
-from safeguard_nn.config.vehicle_kinds import OtterConfig
+from safeguard_nn.config.vehicle_kinds import OtterConfig, PropellerActuatorsConfig
 from safeguard_nn.geometry.obstacles import ENTRY_TOLERANCE_M
 from safeguard_nn.saturation.checkpoint import load_saturation
 from safeguard_nn.saturation.laws import NeuralSaturation, Saturation
@@ -224,9 +224,9 @@ def _refine(
 def _actuators_label(cfg: RunConfig) -> str:
     """How the Otter's forces were applied (``vehicle.actuators``), for the report's heading."""
     v = cfg.vehicle
-    if not isinstance(v, OtterConfig) or not v.uses_propellers:
+    if not isinstance(v, OtterConfig) or not isinstance(v.actuators, PropellerActuatorsConfig):
         return "generalised forces"
-    return f"propellers, {v.propellers.allocation} allocation"
+    return f"propellers, {v.actuators.allocation} allocation"
 
 
 def otter_sections(

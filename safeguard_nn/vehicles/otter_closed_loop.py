@@ -77,7 +77,7 @@ class OtterClosedLoop(nn.Module):
         actuators: how (u₁, u₆) reach the hull; default generalised forces (the paper's).
         obstacle_velocity: (S, K, 2) constant obstacle velocities [m/s] (the obstacles are
             then the discs at t = 0, and the state carries the clock), or None (static).
-        obstacle_side: (S, K) side of κ per obstacle for ``guidance.side=colreg``.
+        obstacle_side: (S, K) side of κ per obstacle for ``safeguard.side=colreg``.
     """
 
     def __init__(

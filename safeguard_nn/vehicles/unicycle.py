@@ -60,12 +60,13 @@ class UnicycleClosedLoop(nn.Module):
         guidance: Δ, μ and the guidance margin.
         obstacle_velocity: (S, K, 2) constant obstacle velocities [m/s] (the obstacles are
             then the discs at t = 0, and the state carries the clock), or None (static).
-        obstacle_side: (S, K) side of κ per obstacle for ``guidance.side=colreg``.
-        discrete_step_s: the rk4 step h [s] the loop is integrated with, for the discrete-time
-            guarantee (``sim.discrete_guarantee``): the safeguard then acts on discs enlarged by
-            :func:`~safeguard_nn.guidance.kappa.discrete_margin`, so that no rk4 step from
-            outside a true disc ends inside it, for any weights (static obstacles; None: the
-            paper's law on the true discs).
+        obstacle_side: (S, K) side of κ per obstacle for ``safeguard.side=colreg``.
+        discrete_step_s: the rk4 step h [s] the discrete-time margin is sized for (the step
+            the loop is integrated with, for the claim to hold), for the discrete-time
+            guarantee (``safeguard.discrete_guarantee``): the safeguard then acts on discs
+            enlarged by :func:`~safeguard_nn.guidance.kappa.discrete_margin`, so that no rk4
+            step from outside a true disc ends inside it, for any weights (static obstacles;
+            None: the paper's law on the true discs).
     """
 
     #: Inductor options of the fused engine's compiled stage from ``aoti.PARALLEL_MIN_ROWS``
@@ -133,6 +134,23 @@ class UnicycleClosedLoop(nn.Module):
         bound = self.saturation.slope_bound(speed)
         margin = discrete_margin(self.discrete_step_s, speed, radius, bound)
         return torch.cat((obs[..., :2], (radius + margin).unsqueeze(-1)), dim=-1)
+
+    def discrete_claim_failures(self) -> tuple[int, int]:
+        """Where the discrete-time claim's hypotheses fail (docs/safety.md): the number of
+        discs with 3hU ≥ r, and of pairs of distinct enlarged discs of one encounter that
+        overlap (the margin then still acts, without the guarantee; the copies that pad an
+        encounter's obstacle list are one disc). (0, 0) without the margin."""
+        if self.obstacles is None or self.discrete_step_s is None:
+            return 0, 0
+        obs = self.obstacles
+        speed = self.speed.to(obs.dtype).unsqueeze(-1)  # (S, 1)
+        steep = int((3.0 * self.discrete_step_s * speed >= obs[..., 2]).sum())
+        big = self._with_discrete_margin(obs)
+        apart = torch.cdist(big[..., :2], big[..., :2])
+        gap = apart - big[..., 2, None] - big[..., None, 2]
+        same = (apart == 0) & (obs[..., 2, None] == obs[..., None, 2])  # a padding copy
+        pairs = torch.triu((gap < 0) & ~same, diagonal=1)
+        return steep, int(pairs.sum())
 
     def _apply(self, fn: Callable[[Tensor], Tensor], recurse: bool = True) -> UnicycleClosedLoop:
         """``nn.Module._apply`` plus the tables held as plain attributes (``.to(device)``

@@ -5,9 +5,3 @@ safety_margin_m: 0.0
 # Tie band of the evasion side in kappa (eq. 14): side +S(z_o) while kappa_bar^T S z_o >= -tol.
 # 0 = the paper's sgn; 1e-4 makes exactly head-on starts immune to rounding (docs/decisions.md).
 side_tolerance: 1.0e-4
-# Evasion side of kappa from: nominal (the paper: sgn(kappa_bar^T S z_o)) or course (the
-# vessel's own course over ground; cannot flip while evasive; docs/otter_safety.md).
-side: nominal
-# With the side from the course: port only beyond this angle from head-on, starboard within it
-# (0: the tie band above; safeguard=otter sets 1.0, issue 33).
-starboard_band_deg: 0.0

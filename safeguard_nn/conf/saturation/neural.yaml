@@ -4,7 +4,6 @@ defaults:
   - _self_
 kind: neural
 a_max: 10.0
-a_min_time_s: 0.0  # a_phi >= a_min_time_s * speed; 0 = the paper; safeguard= sets it
 seed: ${seed}  # weight initialisation seed (default: the run's top-level seed)
 hidden: [30, 30, 10]
 activations: [swish, swish, logcosh]

@@ -8,6 +8,3 @@ adjoint: false
 compile: true
 engine: fused  # fused (rk4 + AOT-compiled stages + discrete adjoint, docs/benchmarks.md) | torchdiffeq
 dtype: float64
-# vehicle=unicycle: the safeguard on discs enlarged by the step's margin, so that no rk4 step
-# enters a true disc for any weights (docs/safety.md, issue 33); static obstacles only.
-discrete_guarantee: false

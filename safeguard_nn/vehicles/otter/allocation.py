@@ -42,7 +42,7 @@ from safeguard_nn.vehicles.otter.propellers import Propellers
 
 __all__ = ["ALLOCATIONS", "ThrustAllocation"]
 
-#: The allocation priorities (``vehicle.propellers.allocation``).
+#: The allocation priorities (``vehicle.actuators.allocation``).
 ALLOCATIONS = ("yaw_first", "surge_first", "pvs")
 
 
