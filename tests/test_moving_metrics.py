@@ -47,7 +47,7 @@ def test_metrics_classify_a_head_on_vessel_from_the_start_heading(
             "saturation.a=4",
             "scenario=file",
             f"scenario.path={path}",
-            f"guidance.side={side}",
+            f"safeguard.side={side}",
             "sim.horizon_s=30",
             "sim.samples=1501",
             "sim.compile=false",

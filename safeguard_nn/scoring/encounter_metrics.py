@@ -1,9 +1,20 @@
-"""The trajectory-only metrics of issue 30, from the ``trajectories.npz`` arrays.
+"""The trajectory-only metrics of issues 30 and 31, from the ``trajectories.npz`` arrays.
 
 Beside :mod:`safeguard_nn.scoring.metrics` (which aggregates them): the clearance at every
-sample, the return time after the closest approach, and the whole-encounter objective
-(:mod:`safeguard_nn.scoring.encounter`) per scenario. None of them reads the nominal set 𝒩,
-so two safeguards compare by them. Arrays are scenario-first (S, N, ...), float64.
+sample, the return time after the closest approach, the whole-encounter objective
+(:mod:`safeguard_nn.scoring.encounter`) per scenario, and what collision-avoidance studies
+score by (issue 31): each target's closest point of approach and whether it was a near miss
+(:func:`target_passes`), and the course changes and whether each was readily apparent
+(:func:`course_changes`). None of them reads the nominal set 𝒩, so two safeguards compare by
+them. Arrays are scenario-first (S, N, ...), float64.
+
+Thresholds, scaled to the Otter (L = 2.0 m, 1–3.5 m/s): a **near miss** is a pass closer than
+:data:`NEAR_MISS_M` = 2 m to a target's disc (one hull length; the objective's ``d_cpa_m``);
+a **course change** is a maximal run of samples turning one way faster than
+:data:`STEADY_RATE_DEG_S` = 1 °/s (the Otter's autopilot holds a course to well below it), its
+size the course turned over the run; it is **apparent** from :data:`APPARENT_DEG` = 20° (COLREG
+Rule 8(b) asks a change "large enough to be readily apparent"; 20–30° is the usual reading, and
+the objective's ``apparent_deg``).
 """
 
 from __future__ import annotations
@@ -18,12 +29,29 @@ from numpy.typing import NDArray
 from safeguard_nn.geometry.obstacles import clearance
 from safeguard_nn.scoring.encounter import EncounterWeights, encounter_objective
 
-__all__ = ["RETURN_THRESHOLD_M", "clearance_series", "objective_parts", "return_after_cpa_s"]
+__all__ = [
+    "APPARENT_DEG",
+    "NEAR_MISS_M",
+    "RETURN_THRESHOLD_M",
+    "STEADY_RATE_DEG_S",
+    "clearance_series",
+    "course_changes",
+    "distinct_obstacles",
+    "objective_parts",
+    "return_after_cpa_s",
+    "target_passes",
+]
 
 Array = NDArray[Any]
 
 #: |ε₂| below which the vehicle counts as back on its path [m].
 RETURN_THRESHOLD_M = 0.5
+#: Passing clearance to a target's disc below which the pass is a near miss [m].
+NEAR_MISS_M = 2.0
+#: Course rate above which the vessel counts as changing course [°/s].
+STEADY_RATE_DEG_S = 1.0
+#: Smallest readily apparent course change [°].
+APPARENT_DEG = 20.0
 
 
 def return_after_cpa_s(
@@ -88,3 +116,87 @@ def objective_parts(arrays: Mapping[str, Array], weights: EncounterWeights) -> d
         "entry": e.entry,
     }
     return {k: v.numpy() for k, v in parts.items()}
+
+
+def distinct_obstacles(obstacles: Array, velocity: Array) -> list[list[int]]:
+    """Per scenario, the indices of its distinct obstacles (S, K, 3) with velocities (S, K, 2):
+    the padding repeats an encounter's last obstacle, and a repeat is one target."""
+    out = []
+    for s in range(obstacles.shape[0]):
+        keep: list[int] = []
+        seen: list[tuple[float, ...]] = []
+        for k in range(obstacles.shape[1]):
+            key = (*obstacles[s, k].tolist(), *velocity[s, k].tolist())
+            if key not in seen:
+                seen.append(key)
+                keep.append(k)
+        out.append(keep)
+    return out
+
+
+def target_passes(
+    t: Array, p: Array, obstacles: Array, velocity: Array | None, near_miss_m: float = NEAR_MISS_M
+) -> list[list[dict[str, Any]]]:
+    """Per scenario, per distinct target (the padding's copies once): the closest point of
+    approach — centre distance ``cpa_m`` [m] at ``tcpa_s`` [s] over the samples —, the passing
+    clearance to its disc ``passing_m`` = cpa − r [m] and ``near_miss`` (< ``near_miss_m``)."""
+    w = np.zeros((*obstacles.shape[:-1], 2)) if velocity is None else velocity
+    centre = obstacles[None, :, :, :2] + t[:, None, None, None] * w[None]  # (N, S, K, 2)
+    dist = np.linalg.norm(p.transpose(1, 0, 2)[:, :, None, :] - centre, axis=-1)  # (N, S, K)
+    k_min = np.argmin(dist, axis=0)  # (S, K)
+    out = []
+    for s, distinct in enumerate(distinct_obstacles(obstacles, w)):
+        rows = []
+        for k in distinct:
+            cpa = float(dist[k_min[s, k], s, k])
+            passing = cpa - float(obstacles[s, k, 2])
+            rows.append(
+                {
+                    "target": k,
+                    "cpa_m": cpa,
+                    "tcpa_s": float(t[k_min[s, k]]),
+                    "passing_m": passing,
+                    "near_miss": bool(passing < near_miss_m),
+                }
+            )
+        out.append(rows)
+    return out
+
+
+def course_changes(
+    t: Array,
+    course: Array,
+    rate_deg_s: float = STEADY_RATE_DEG_S,
+    apparent_deg: float = APPARENT_DEG,
+) -> list[dict[str, Any]]:
+    """Per scenario: the course changes (maximal runs of sample intervals turning one way
+    faster than ``rate_deg_s``), each ``{start_s, end_s, change_deg, apparent}``, and their
+    ``count`` and ``apparent_count``. ``course`` (S, N) [rad], unwrapped here."""
+    chi = np.degrees(np.unwrap(course, axis=1))
+    rate = np.diff(chi, axis=1) / np.diff(t)[None, :]  # (S, N − 1) per interval
+    turning = np.where(rate >= rate_deg_s, 1, np.where(rate <= -rate_deg_s, -1, 0))
+    out = []
+    n = turning.shape[1]
+    for s in range(course.shape[0]):
+        cut = np.flatnonzero(np.diff(turning[s]) != 0) + 1  # where a run of one sign ends
+        changes = []
+        for k, end in zip(np.r_[0, cut], np.r_[cut, n], strict=True):
+            if turning[s, k] == 0:
+                continue
+            change = float(chi[s, end] - chi[s, k])  # intervals k … end − 1: samples k … end
+            changes.append(
+                {
+                    "start_s": float(t[k]),
+                    "end_s": float(t[end]),
+                    "change_deg": change,
+                    "apparent": bool(abs(change) >= apparent_deg),
+                }
+            )
+        out.append(
+            {
+                "count": len(changes),
+                "apparent_count": sum(c["apparent"] for c in changes),
+                "changes": changes,
+            }
+        )
+    return out

@@ -32,9 +32,17 @@ Definitions (t_k, k = 0 … N−1, evenly spaced by Δt = (t_{N−1} − t_0)/(N
 - ``colreg`` (moving obstacles only): per distinct obstacle ``{obstacle, situation, rule,
   complied}``: the COLREG situation at t = 0 from the start, the scenario's initial heading
   (``start_heading``) and the speed setpoint (:func:`safeguard_nn.guidance.colreg.classify`,
-  the classification ``guidance.side=colreg`` steers by), the rule applied and whether the
+  the classification ``safeguard.side=colreg`` steers by), the rule applied and whether the
   trajectory complied (:func:`~safeguard_nn.guidance.colreg.compliance`; null where no rule
   applies).
+- ``targets`` (issue 31): per distinct obstacle ``{target, cpa_m, tcpa_s, passing_m,
+  near_miss}``: the closest point of approach (centre distance and its time), the passing
+  clearance to the disc and whether it is a near miss (< 2 m, one Otter hull length);
+  ``course_changes``: ``{count, apparent_count, changes}``, each change a maximal run turning one
+  way faster than 1 °/s with its size and whether it is readily apparent (≥ 20°, COLREG Rule
+  8(b)); :mod:`safeguard_nn.scoring.encounter_metrics` states where the thresholds come from.
+  The summary counts ``near_miss_count``, ``course_change_count``,
+  ``apparent_course_change_count``.
 - ``loss``: the loss (25)–(27) per scenario (``total``, ``cross_track``, ``turn_rate``,
   ``entry``) by :func:`safeguard_nn.scoring.loss.closed_loop_loss` (samples k ≥ 1, as in eq. 25).
 - ``objective``: the whole-encounter objective per scenario (``total``, ``cross_track``,
@@ -60,8 +68,11 @@ from safeguard_nn.scoring.encounter import EncounterWeights
 from safeguard_nn.scoring.encounter_metrics import (
     RETURN_THRESHOLD_M,
     clearance_series,
+    course_changes,
+    distinct_obstacles,
     objective_parts,
     return_after_cpa_s,
+    target_passes,
 )
 from safeguard_nn.scoring.loss import LossWeights, closed_loop_loss
 from safeguard_nn.vehicles.trajectory import Trajectory
@@ -212,7 +223,7 @@ def colreg_rows(arrays: Mapping[str, Array]) -> list[list[dict[str, Any]]] | Non
         return torch.from_numpy(np.ascontiguousarray(np.asarray(arrays[name], dtype=np.float64)))
 
     obs, vel = f64("obstacles"), torch.from_numpy(np.asarray(w, dtype=np.float64))
-    # the scenario's heading (what guidance.side=colreg classifies with), not the first
+    # the scenario's heading (what safeguard.side=colreg classifies with), not the first
     # sample's: the unicycle's course at t = 0 is already the safeguarded one
     heading0 = f64("start_heading") if "start_heading" in arrays else f64("heading")[:, 0]
     situation = classify(f64("start"), heading0, f64("speed_setpoint"), obs, vel)
@@ -220,13 +231,9 @@ def colreg_rows(arrays: Mapping[str, Array]) -> list[list[dict[str, Any]]] | Non
     course = f64("course").transpose(0, 1).contiguous()
     complied = compliance(f64("t"), p, course, obs, vel, situation)
     out = []
-    for s in range(obs.shape[0]):
-        rows, seen = [], []
-        for k in range(obs.shape[1]):
-            key = (*obs[s, k].tolist(), *vel[s, k].tolist())
-            if key in seen:  # the padding repeats an obstacle
-                continue
-            seen.append(key)
+    for s, distinct in enumerate(distinct_obstacles(obs.numpy(), vel.numpy())):
+        rows = []
+        for k in distinct:
             code, c = int(situation[s, k]), float(complied[s, k])
             rows.append(
                 {
@@ -274,6 +281,8 @@ def scenario_metrics(arrays: Mapping[str, Array], weights: LossWeights) -> list[
         ew = weights.objective or EncounterWeights(c_entry=weights.c_entry)
         objective = objective_parts(arrays, ew)
     rules = colreg_rows(arrays)
+    passes = target_passes(t, p, arrays["obstacles"], arrays.get("obstacle_velocity"))
+    turns = course_changes(t, arrays["course"]) if "course" in arrays else None
     rows = []
     for s, label in enumerate(arrays["labels"].tolist()):
         row: dict[str, Any] = {
@@ -288,6 +297,9 @@ def scenario_metrics(arrays: Mapping[str, Array], weights: LossWeights) -> list[
             row["infeasible_time_s"] = float(bad.sum() * sample_spacing_s(t))
         if rules is not None:
             row["colreg"] = rules[s]
+        row["targets"] = passes[s]
+        if turns is not None:
+            row["course_changes"] = turns[s]
         row["loss"] = {k: _value(loss[k][s]) for k in LOSS_PARTS}
         if objective is not None:
             row["objective"] = {k: _value(objective[k][s]) for k in OBJECTIVE_PARTS}
@@ -332,6 +344,13 @@ def summarize(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         "no_solution_count": sum(bool(r.get("no_solution", False)) for r in rows),
         "colreg_complied": _complied(rows, True),
         "colreg_not_complied": _complied(rows, False),
+        "near_miss_count": sum(c["near_miss"] for r in rows for c in r.get("targets", ())),
+        "course_change_count": sum(
+            r["course_changes"]["count"] for r in rows if "course_changes" in r
+        ),
+        "apparent_course_change_count": sum(
+            r["course_changes"]["apparent_count"] for r in rows if "course_changes" in r
+        ),
         "loss_sum": {
             k: (
                 None

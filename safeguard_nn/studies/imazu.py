@@ -8,8 +8,9 @@ best safe tanh(B/a), the learned network with moving inputs) and one reference p
 the targets removed. Per case and variant (:func:`case_rows`): collision, CPA per target,
 minimum clearance, extra path and time against the reference, max |ε₂|, no solution, and the
 COLREG situation, rule and compliance of each target; totals per variant (:func:`totals`),
-the hypotheses of the guarantee per case (:mod:`safeguard_nn.scoring.existence`) and, for the
-Otter, the avoidability oracle's verdict per case (:mod:`safeguard_nn.scoring.avoidability`).
+the hypotheses of the guarantee per case (:mod:`safeguard_nn.scoring.existence`) and the
+avoidability oracle's verdict per case (the Otter's :mod:`safeguard_nn.scoring.avoidability`,
+the unicycle's :mod:`safeguard_nn.scoring.unicycle_avoidability`).
 :mod:`safeguard_nn.studies.imazu_render` writes ``report.json``, ``report.md`` and
 ``imazu.png``. ``quick=true``: imazu01, imazu02 and imazu05, bisection tolerance 1 m.
 """
@@ -20,7 +21,7 @@ import logging
 import math
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -28,7 +29,13 @@ from typing import Any
 import numpy as np
 import torch
 
-from safeguard_nn.assembly.build import a_min_time, build_scenarios, build_setup, imazu_cases
+from safeguard_nn.assembly.build import (
+    a_min_time,
+    build_scenarios,
+    build_setup,
+    imazu_cases,
+    tracking_error,
+)
 from safeguard_nn.common.device import HOST
 from safeguard_nn.common.options import option, parse_options
 from safeguard_nn.common.summary import files_summary
@@ -37,8 +44,8 @@ from safeguard_nn.config.scenario_kinds import ImazuScenario
 from safeguard_nn.config.schema import EvaluateConfig
 from safeguard_nn.config.vehicle_kinds import VEHICLES
 from safeguard_nn.evaluation.evaluator import build_variant, trajectory_arrays
-from safeguard_nn.geometry.obstacles import ENTRY_TOLERANCE_M, entered
-from safeguard_nn.guidance.colreg import RULES, SITUATIONS, classify, compliance
+from safeguard_nn.geometry.obstacles import ENTRY_TOLERANCE_M
+from safeguard_nn.guidance.colreg import classify
 from safeguard_nn.scenarios.imazu import (
     ImazuScale,
     imazu_horizon_s,
@@ -47,8 +54,10 @@ from safeguard_nn.scenarios.imazu import (
 )
 from safeguard_nn.scenarios.sets import ScenarioSet
 from safeguard_nn.scoring.existence import disjoint_discs, slower_obstacles
+from safeguard_nn.scoring.unicycle_avoidability import unicycle_avoidability
 from safeguard_nn.sim.solve import run_setup
 from safeguard_nn.studies.imazu_render import machine, save_study, totals
+from safeguard_nn.studies.imazu_rows import case_rows, lengths, search_tanh
 from safeguard_nn.studies.safety_otter import avoidability_section
 
 log = logging.getLogger(__name__)
@@ -113,7 +122,7 @@ def variant_list(vehicle: str, checkpoint_moving: str | None) -> list[Variant]:
     else:
         default = ("saturation=tanh", "saturation.a=3.0", "checkpoint=null")
         rows = [Variant("paper", "paper law", default)]
-    rows.append(Variant("colreg", "COLREG side", (*default, "guidance.side=colreg")))
+    rows.append(Variant("colreg", "COLREG side", (*default, "safeguard.side=colreg")))
     rows.append(Variant("tanh", "best safe tanh", ("saturation=tanh", "checkpoint=null")))
     if checkpoint_moving:
         learned = (f"checkpoint={checkpoint_moving}", "saturation.inputs=moving")
@@ -137,100 +146,6 @@ def simulate(cfg: EvaluateConfig, sc: ScenarioSet) -> Arrays:
     with torch.no_grad():
         traj = run_setup(setup).to(HOST)
     return trajectory_arrays(traj, setup.scenarios.to(device=HOST), str(cfg.vehicle.name))
-
-
-def _lengths(p: np.ndarray) -> np.ndarray:
-    """Cumulative polyline length (S, N) [m] of positions (S, N, 2), 0 at the first sample."""
-    seg = np.linalg.norm(np.diff(p, axis=1), axis=-1)
-    return np.concatenate((np.zeros_like(seg[:, :1]), np.cumsum(seg, axis=1)), axis=1)
-
-
-def _interp(x: float, xs: np.ndarray, ys: np.ndarray) -> float:
-    """ys at x by linear interpolation in increasing xs, extrapolated linearly past the end."""
-    if x <= xs[-1]:
-        return float(np.interp(x, xs, ys))
-    slope = (ys[-1] - ys[-2]) / max(xs[-1] - xs[-2], 1e-300)
-    return float(ys[-1] + (x - xs[-1]) * slope)
-
-
-def _colreg(complied: np.ndarray, situation: np.ndarray) -> list[dict[str, Any]]:
-    return [
-        {"situation": SITUATIONS[int(c)], "rule": RULES[int(c)], "complied": float(ok)}
-        for c, ok in zip(situation, complied, strict=True)
-    ]
-
-
-def case_rows(
-    arr: Arrays, ref: Arrays, targets: Sequence[int], situation: np.ndarray
-) -> list[dict[str, Any]]:
-    """Per case s the figures of one variant (docs/imazu.md defines each); ``targets[s]`` is
-    the number of real targets (the rows after it are padding), ``situation`` (S, K) codes."""
-    t, p, obs, w = arr["t"], arr["p"], arr["obstacles"], arr["obstacle_velocity"]
-    centre = obs[:, None, :, :2] + t[None, :, None, None] * w[:, None]  # (S, N, K, 2)
-    dist = np.linalg.norm(p[:, :, None] - centre, axis=-1)  # (S, N, K)
-    pt, ct = torch.from_numpy(p.swapaxes(0, 1)), torch.from_numpy(arr["course"].T)
-    ts, ws = torch.from_numpy(t), torch.from_numpy(w)
-    ok = compliance(ts, pt, ct, torch.from_numpy(obs), ws, torch.from_numpy(situation)).numpy()
-    length, ref_length = _lengths(p), _lengths(ref["p"])
-    along, ref_along = (a["theta"] + a["eps"][..., 0] for a in (arr, ref))  # θ + ε₁
-    rows = []
-    for s, k in enumerate(targets):
-        d = dist[s, :, :k]
-        clearance = float((d - obs[s, :k, 2]).min())
-        t_ref = _interp(float(along[s, -1]), np.maximum.accumulate(ref_along[s]), t)
-        colreg = _colreg(ok[s, :k], situation[s, :k])
-        applicable = [c["complied"] for c in colreg if not math.isnan(c["complied"])]
-        rows.append(
-            {
-                "collision": bool(entered(np.array(clearance))),
-                "min_clearance_m": clearance,
-                "cpa_m": d.min(axis=0).tolist(),
-                "cpa_time_s": t[d.argmin(axis=0)].tolist(),
-                "path_m": float(length[s, -1]),
-                "extra_path_m": float(length[s, -1] - _interp(t_ref, t, ref_length[s])),
-                "extra_path_horizon_m": float(length[s, -1] - ref_length[s, -1]),
-                "extra_time_s": float(t[-1] - t_ref),
-                "max_cross_track_m": float(np.abs(arr["eps"][s, :, 1]).max()),
-                "no_solution": bool(arr["infeasible"][s].any()) if "infeasible" in arr else False,
-                "colreg": colreg,
-                "colreg_complied": bool(all(c == 1.0 for c in applicable)) if applicable else None,
-            }
-        )
-    return rows
-
-
-def search_tanh(
-    run: Callable[[float], tuple[int, float]], lo: float, hi: float, tol: float
-) -> dict[str, Any]:
-    """Smallest a in [lo, hi] with no collision, ``run(a) = (collisions, min clearance)``.
-
-    ``hi`` first: if it collides, the doubling grid lo, 2lo, ... , hi is evaluated and the a
-    with the fewest collisions (then the largest clearance) is taken (``collision_free``
-    False). Otherwise lo, and if lo collides the bracket [lo, hi] is halved until it is
-    narrower than ``tol``; the answer is its safe upper end (assumes "safe" monotone in a)."""
-    seen: dict[float, tuple[int, float]] = {}
-
-    def probe(a: float) -> int:
-        if a not in seen:
-            seen[a] = run(a)
-            log.info("tanh a=%.4g m: %d collisions, min clearance %.3g m", a, *seen[a])
-        return seen[a][0]
-
-    def out(a: float, free: bool) -> dict[str, Any]:
-        history = [{"a_m": k, "collisions": c, "min_clearance_m": m} for k, (c, m) in seen.items()]
-        return {"a_m": a, "collision_free": free, "history": history}
-
-    if probe(hi) > 0:
-        grid = [lo * 2.0**k for k in range(64) if lo * 2.0**k < hi]
-        for a in grid:
-            probe(a)
-        return out(min(seen, key=lambda a: (seen[a][0], -seen[a][1], a)), False)
-    if probe(lo) == 0:
-        return out(lo, True)
-    while hi - lo >= tol:
-        mid = 0.5 * (lo + hi)
-        lo, hi = (lo, mid) if probe(mid) == 0 else (mid, hi)
-    return out(hi, True)
 
 
 @dataclass(frozen=True)
@@ -309,12 +224,13 @@ def imazu_study(s: ImazuSettings) -> ImazuResult:
     )
     sc = build_scenarios(cfg).to(torch.float64)
     situation = classify(sc.start, sc.heading, sc.speed, sc.obstacles, sc.obstacle_velocity)
-    factor = math.cos(math.radians(float(cfg.guidance.tracking_error_deg)))
+    factor = math.cos(tracking_error(cfg))
     slower = slower_obstacles(sc, factor).tolist()
     disjoint = disjoint_discs(sc, float(meta["horizon_s"])).tolist()
-    avoidable: list[bool] | None = None  # the oracle is the Otter's (docs/otter_safety.md)
     if s.vehicle == "otter":  # the oracle against the moving discs (scoring.avoidability)
         avoidable = avoidability_section(cfg, sc, float(meta["step_s"]))[1].avoidable.tolist()
+    else:  # the unicycle's: straight and two-leg escapes, exact closest approaches
+        avoidable = unicycle_avoidability(sc, float(meta["horizon_s"])).avoidable.tolist()
     log.info("reference runs (targets removed) on %d cases", len(sc))
     reference = simulate(cfg, without_targets(sc))
     targets = tuple(c["targets"] for c in meta["cases"])
@@ -328,7 +244,7 @@ def imazu_study(s: ImazuSettings) -> ImazuResult:
         log.info("%s: %s", v.label, " ".join(overrides))
         arrays[v.key], rows[v.key] = ctx.rows(overrides)
         described.append({"key": v.key, "label": v.label, "overrides": list(overrides)})
-    ref_length = _lengths(reference["p"])[:, -1]
+    ref_length = lengths(reference["p"])[:, -1]
     ref_eps = np.abs(reference["eps"][..., 1]).max(axis=1)
     cases = [
         info

@@ -27,6 +27,7 @@ from matplotlib.patches import Circle
 
 from safeguard_nn.common.files import atomic_write_bytes, atomic_write_text
 from safeguard_nn.common.tables import fmt, table_lines
+from safeguard_nn.scoring.encounter_metrics import APPARENT_DEG, NEAR_MISS_M, STEADY_RATE_DEG_S
 
 
 class StudyResult(Protocol):
@@ -193,6 +194,26 @@ def markdown_report(p: dict[str, Any]) -> str:
     out += table_lines(TOTAL_COLUMNS, "lrrrrrrrrrr", rows)
     out += [
         "",
+        "## What collision-avoidance studies score by\n",
+        f"Near miss: a pass closer than {NEAR_MISS_M:g} m to a target's disc (one Otter hull "
+        f"length); a course change: a run turning one way faster than {STEADY_RATE_DEG_S:g} °/s, "
+        f"apparent from {APPARENT_DEG:g}° (COLREG Rule 8(b)); return: from the closest approach "
+        "until |cross-track| stays below 0.5 m (scoring.encounter_metrics).\n",
+    ]
+    scored = []
+    for v in variants:
+        t = p["totals"][v["key"]]
+        counts = (
+            t.get(k, "–") for k in ("near_misses", "course_changes", "apparent_course_changes")
+        )
+        back = fmt(t.get("mean_return_after_cpa_s"), ".1f")
+        scored.append(
+            (v["label"], *map(str, counts), f"{t.get('returned', '–')}/{t['cases']}", back)
+        )
+    columns = ("variant", "near misses", "course changes", "apparent", "returned")
+    out += table_lines((*columns, "mean return after CPA [s]"), "lrrrrr", scored)
+    out += [
+        "",
         "## Per case: collision · min CPA [m] · COLREG targets complied / applicable\n",
         "CPA: closest distance own ship ↔ target centre (a collision is CPA < the disc "
         f"radius {sc['radius_m']:g} m).\n",
@@ -346,9 +367,10 @@ def totals(
 ) -> dict[str, Any]:
     """Totals of one variant over the cases; ``hypotheses[s]``: both hold on case s;
     ``avoidable[s]``: the oracle found a manoeuvre avoiding every target of case s (None: no
-    oracle, the unicycle)."""
+    oracle was run)."""
     comp = [c["complied"] for r in rows for c in r["colreg"] if not math.isnan(c["complied"])]
     hit = [r["collision"] for r in rows]
+    back = [r["return_after_cpa_s"] for r in rows if r["return_after_cpa_s"] is not None]
     return {
         "cases": len(rows),
         "collisions": sum(hit),
@@ -365,4 +387,9 @@ def totals(
         "colreg_complied": int(sum(comp)),
         "colreg_rate": float(np.mean(comp)) if comp else None,
         "no_solution": sum(r["no_solution"] for r in rows),
+        "near_misses": sum(r["near_misses"] for r in rows),
+        "course_changes": sum(r["course_changes"] for r in rows),
+        "apparent_course_changes": sum(r["apparent_course_changes"] for r in rows),
+        "returned": len(back),
+        "mean_return_after_cpa_s": float(np.mean(back)) if back else None,
     }

@@ -43,13 +43,14 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from safeguard_nn.assembly.build import build_scenarios, tanh_saturation
+from safeguard_nn.assembly.build import build_scenarios, tanh_saturation, tracking_error
 from safeguard_nn.common.files import atomic_write_text
 from safeguard_nn.common.options import option, parse_options
 from safeguard_nn.common.tables import fmt, table_lines
 from safeguard_nn.saturation.laws import NeuralSaturation
 from safeguard_nn.scenarios.sets import ScenarioSet
 from safeguard_nn.scoring.existence import disjoint_discs, slower_obstacles
+from safeguard_nn.scoring.unicycle_avoidability import unicycle_avoidability
 from safeguard_nn.studies.safety import ClearanceResult, count_entries, simulate_clearance
 from safeguard_nn.studies.safety_otter import (
     OtterVariant,
@@ -71,7 +72,7 @@ MOVING_VARIANTS = (
     OtterVariant("Otter safeguard, default model", (), "pretrained/otter.ckpt"),
     OtterVariant(
         "Otter safeguard, COLREG side, default model",
-        ("guidance.side=colreg",),
+        ("safeguard.side=colreg",),
         "pretrained/otter.ckpt",
     ),
     OtterVariant(
@@ -172,6 +173,7 @@ def unicycle_part(s: MovingSettings) -> dict[str, Any]:
     cfg = report_config("unicycle", s.unicycle_count, rs, s.unicycle_step_s, s.unicycle_horizon_s)
     sc = build_scenarios(cfg)
     h = _hypotheses(sc, s.unicycle_horizon_s)
+    avoidable = unicycle_avoidability(sc, s.unicycle_horizon_s).avoidable.numpy()
     nets: list[tuple[str, str, NeuralSaturation, tuple[str, ...]]] = []
     for seed in s.fresh_seeds:
         sat = NeuralSaturation(seed=int(seed), inputs="moving").double()
@@ -184,7 +186,7 @@ def unicycle_part(s: MovingSettings) -> dict[str, Any]:
     nets.append((f"fresh seed={first}, inputs=moving, COLREG side", "moving", colreg, ("colreg",)))
     rows = []
     for label, inputs, sat, side in nets:
-        extra = [f"saturation.inputs={inputs}"] + [f"guidance.side={v}" for v in side]
+        extra = [f"saturation.inputs={inputs}"] + [f"safeguard.side={v}" for v in side]
         ncfg = report_config(
             "unicycle", s.unicycle_count, s.report(s.unicycle_speeds_mps, extra),
             s.unicycle_step_s, s.unicycle_horizon_s,
@@ -194,6 +196,7 @@ def unicycle_part(s: MovingSettings) -> dict[str, Any]:
         row = split_row(r, h["both"], label)
         row["entries where M1 fails"] = count_entries(r.min_clearance_m[~h["slower"]])
         row["entries where M2 fails"] = count_entries(r.min_clearance_m[~h["disjoint"]])
+        row["entries where avoidable"] = count_entries(r.min_clearance_m[avoidable])
         rows.append(row)
         log.info("unicycle %s: %s", label, row)
     return {
@@ -202,6 +205,7 @@ def unicycle_part(s: MovingSettings) -> dict[str, Any]:
         "M1 slower obstacles": int(h["slower"].sum()),
         "M2 disjoint discs": int(h["disjoint"].sum()),
         "both": int(h["both"].sum()),
+        "avoidable": int(avoidable.sum()),  # the unicycle's oracle (issue 31)
         "rows": rows,
     }
 
@@ -214,7 +218,7 @@ def otter_part(s: MovingSettings) -> dict[str, Any]:
     sc = build_scenarios(base)
     section, verdict = avoidability_section(base, sc, s.otter_step_s)
     avoidable = verdict.avoidable.numpy()
-    factor = math.cos(math.radians(float(base.guidance.tracking_error_deg)))
+    factor = math.cos(tracking_error(base))
     h = _hypotheses(sc, s.otter_horizon_s, factor)
     rows = []
     for v in s.variants:
@@ -247,6 +251,7 @@ def otter_part(s: MovingSettings) -> dict[str, Any]:
         SLOWER_OTTER: int(h["slower"].sum()),
         "M2 disjoint discs": int(h["disjoint"].sum()),
         "both": int(h["both"].sum()),
+        "avoidable": int(avoidable.sum()),  # the unicycle's oracle (issue 31)
         "rows": rows,
     }
 
@@ -298,7 +303,8 @@ def markdown(payload: dict[str, Any]) -> str:
             f"{u['encounters']} random encounters, every obstacle moving at "
             f"U({u['obstacle_speeds_mps'][0]:g}, {u['obstacle_speeds_mps'][1]:g}) m/s: "
             f"(M1) slower than the vehicle in {u['M1 slower obstacles']}, (M2) discs disjoint "
-            f"over the horizon in {u['M2 disjoint discs']}, both in {u['both']}.",
+            f"over the horizon in {u['M2 disjoint discs']}, both in {u['both']}; avoidable by "
+            f"the unicycle's oracle in {u.get('avoidable', '–')}.",
             "",
             *_table(u["rows"]),
         ]
