@@ -53,10 +53,18 @@ NEEDS = {
 }
 
 
+#: Options that only evaluate.py takes (train.py refuses them when it composes).
+EVALUATE_ONLY = {("guidance", "sbmpc")}  # SB-MPC: a fixed set of behaviours, nothing to learn
+
+
 @pytest.mark.parametrize(("primary", "group"), PRIMARY_GROUPS)
 def test_every_option_composes(primary: str, group: str) -> None:
     key = group
     for option in options(group):
+        if primary == "train" and (group, option) in EVALUATE_ONLY:
+            with pytest.raises(ConfigError, match="nothing to train"):
+                compose_config(primary, [f"{key}={option}"])
+            continue
         cfg = compose_config(primary, [f"{key}={option}", *NEEDS.get((group, option), [])])
         assert cfg.sim.method in ("rk4", "dopri5")
         assert cfg.vehicle.name in ("otter", "unicycle")

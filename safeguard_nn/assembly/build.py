@@ -22,6 +22,7 @@ from safeguard_nn.assembly.otter import (
     otter_parts,
     otter_setup,
 )
+from safeguard_nn.assembly.sbmpc import behaviour_table, controller
 from safeguard_nn.assembly.scenario_checks import validate_scenarios
 from safeguard_nn.assembly.scenario_sets import (
     PAPER_SET_SIZE,
@@ -236,10 +237,12 @@ def build_setup(
     validate_scenarios(sc, str(cfg.vehicle.name), guidance.safety_margin_m)
     system: nn.Module
     velocity, side = obstacle_motion(cfg, sc)
+    mpc = controller(cfg)
     if isinstance(cfg.vehicle, UnicycleConfig):
         step = discrete_step(cfg, moving=velocity is not None)
+        table = None if mpc is None else behaviour_table(mpc, sc, None)
         uni = UnicycleClosedLoop(
-            sc.path, sc.speed, sat, sc.obstacles, guidance, velocity, side, step
+            sc.path, sc.speed, sat, sc.obstacles, guidance, velocity, side, step, table
         )
         steep, overlaps = uni.discrete_claim_failures()
         if steep or overlaps:
@@ -254,7 +257,8 @@ def build_setup(
         system, x0 = uni, uni.initial_state(sc.start, sc.theta0)
     elif isinstance(cfg.vehicle, OtterConfig):
         own = parts if parts.otter.dtype == dtype else otter_parts(cfg, dtype)
-        system, x0 = otter_setup(own, sc, sat, guidance, velocity, side)
+        table = None if mpc is None else behaviour_table(mpc, sc, own)
+        system, x0 = otter_setup(own, sc, sat, guidance, velocity, side, table)
     else:
         raise TypeError(f"no closed loop of the vehicle kind {type(cfg.vehicle).__name__}")
     device = device_of(cfg)
@@ -263,7 +267,7 @@ def build_setup(
     options = None if step is None else {"step_size": float(step)}
     compile_ = bool(cfg.sim.compile)
     fused = None
-    if uses_fused(cfg):
+    if uses_fused(cfg) and mpc is None:
         assert step is not None  # uses_fused
         fused = fused_engine(system, float(step))
     return SimulationSetup(
@@ -277,8 +281,9 @@ def build_setup(
         rtol=float(cfg.sim.rtol),
         atol=float(cfg.sim.atol),
         adjoint=bool(cfg.sim.adjoint),
-        rhs=_compiled(system) if compile_ and fused is None else system,
+        rhs=_compiled(system) if compile_ and fused is None and mpc is None else system,
         fused=fused,
+        controller=mpc,
     )
 
 

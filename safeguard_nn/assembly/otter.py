@@ -178,9 +178,12 @@ def otter_setup(
     guidance: GuidanceParameters,
     obstacle_velocity: Tensor | None = None,
     obstacle_side: Tensor | None = None,
+    behaviour_forces: Tensor | None = None,
 ) -> tuple[OtterClosedLoop, Tensor]:
     """The Otter closed loop of ``parts`` on ``sc`` and its initial state (moving obstacles: the
-    velocities and COLREG sides of :func:`safeguard_nn.assembly.moving.obstacle_motion`).
+    velocities and COLREG sides of :func:`safeguard_nn.assembly.moving.obstacle_motion`;
+    SB-MPC: the surge forces of its speed factors, :func:`safeguard_nn.assembly.sbmpc.
+    behaviour_table`).
 
     With propellers, scenarios that ask for the propellers' largest surge force or more (a
     surge force above it, or a speed above the top speed, which :func:`speed_maps` maps to it)
@@ -220,5 +223,6 @@ def otter_setup(
         actuators,
         obstacle_velocity,
         obstacle_side,
+        behaviour_forces,
     )
     return loop, otter_initial_state(loop, sc)

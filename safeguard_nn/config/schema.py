@@ -31,6 +31,7 @@ from safeguard_nn.config.checks import (
     positive,
     solver_methods,
 )
+from safeguard_nn.config.guidance_kinds import GuidanceConfig, SbMpcGuidanceConfig
 from safeguard_nn.config.safeguard_kinds import (
     PaperSafeguardConfig,
     SafeguardConfig,
@@ -131,24 +132,6 @@ class NeuralSaturationConfig(SaturationConfig):
             where = "" if "saturation." in msg else "saturation.activations: "
             raise ConfigError(f"{where}{msg}") from err
         positive(self.init_a_m, "saturation.init_a_m")
-
-
-@dataclass
-class GuidanceConfig:
-    """LOS guidance, eqs. (5)–(9), the guidance-only obstacle margin and κ's tie band (the
-    side rule itself is the safeguard's, ``safeguard.side``)."""
-
-    lookahead_m: float = 20.0  # Δ [m]
-    mu: float = 0.5  # μ [1/s]
-    safety_margin_m: float = 0.0  # added to obstacle radii for guidance only [m]
-    side_tolerance: float = 1e-4  # tie band of the evasion side in kappa, eq. (14) [-]
-
-    def __post_init__(self) -> None:
-        positive(self.lookahead_m, "guidance.lookahead_m")
-        non_negative(self.mu, "guidance.mu")
-        non_negative(self.safety_margin_m, "guidance.safety_margin_m")
-        if non_negative(self.side_tolerance, "guidance.side_tolerance") >= 1:
-            raise ConfigError(f"guidance.side_tolerance must be < 1, got {self.side_tolerance}")
 
 
 @dataclass
@@ -320,6 +303,11 @@ class TrainConfig(RunConfig):
     def __post_init__(self) -> None:
         super().__post_init__()
         _checkpoint_file(self.resume, "resume")
+        if isinstance(self.guidance, SbMpcGuidanceConfig):
+            raise ConfigError(
+                "guidance=sbmpc has nothing to train (a fixed set of behaviours); evaluate it "
+                "with evaluate.py guidance=sbmpc"
+            )
 
 
 @dataclass
@@ -355,6 +343,7 @@ _Kind = (
     | SaturationConfig
     | SafeguardConfig
     | LossConfig
+    | GuidanceConfig
 )
 
 
@@ -379,6 +368,7 @@ def register_configs() -> None:
         "saturation": (TanhSaturationConfig, NeuralSaturationConfig),
         "safeguard": safeguard_kinds(),
         "loss": (LossConfig, EncounterLossConfig),
+        "guidance": (GuidanceConfig, SbMpcGuidanceConfig),
     }
     for group, classes in kinds.items():
         for cls in classes:

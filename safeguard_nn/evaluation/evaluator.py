@@ -6,7 +6,8 @@ Variants (config keys as in ``conf/evaluate.yaml``):
   :func:`safeguard_nn.saturation.checkpoint.load_saturation`, its shape checked against
   ``saturation.hidden``/``saturation.activations``);
 - tanh(B/a): ``saturation=tanh saturation.a=3.0 checkpoint=null``;
-- a freshly initialised network: ``saturation=neural saturation.seed=K checkpoint=null``.
+- a freshly initialised network: ``saturation=neural saturation.seed=K checkpoint=null``;
+- the SB-MPC baseline: ``guidance=sbmpc`` (σ and the checkpoint unused; docs/sbmpc.md).
 
 Outputs in the run directory, each complete or absent (written to a temporary name in the same
 folder and renamed; ``metrics.json`` is written last, so its presence means the run finished):
@@ -48,17 +49,14 @@ from safeguard_nn.assembly.build import (
 )
 from safeguard_nn.common.device import HOST
 from safeguard_nn.common.files import atomic_replace_dir, atomic_write_bytes, atomic_write_text
-from safeguard_nn.config.schema import (
-    EvaluateConfig,
-    NeuralSaturationConfig,
-    TanhSaturationConfig,
-)
+from safeguard_nn.config.guidance_kinds import SbMpcGuidanceConfig
+from safeguard_nn.config.schema import EvaluateConfig, NeuralSaturationConfig, TanhSaturationConfig
 from safeguard_nn.config.vehicle_kinds import OtterConfig
 from safeguard_nn.errors import ConfigError
 from safeguard_nn.geometry.plane import angle
 from safeguard_nn.plotting.plots import plot_trajectories
 from safeguard_nn.saturation.checkpoint import load_saturation
-from safeguard_nn.saturation.laws import Saturation
+from safeguard_nn.saturation.laws import Saturation, TanhSaturation
 from safeguard_nn.scenarios.sets import ScenarioSet
 from safeguard_nn.scoring.metrics import (
     RETURN_THRESHOLD_M,
@@ -100,13 +98,15 @@ class EvaluationResult:
 
 
 def build_variant(cfg: EvaluateConfig, parts: OtterParts | None = None) -> tuple[Saturation, str]:
-    """The σ to evaluate and a one-line description of it.
+    """The σ to evaluate and a one-line description of it (``guidance=sbmpc``: σ unused).
 
     Raises:
         ConfigError: ``checkpoint`` set together with ``saturation=tanh``.
         CheckpointError: unusable checkpoint or one whose network shape differs from the config.
     """
     ckpt, s = cfg.checkpoint, cfg.saturation
+    if isinstance(cfg.guidance, SbMpcGuidanceConfig):  # σ unused: κ does not act under SB-MPC
+        return TanhSaturation(1.0).to(dtype_of(cfg)), "SB-MPC (guidance=sbmpc)"
     if ckpt:
         if not isinstance(s, NeuralSaturationConfig):
             raise ConfigError(

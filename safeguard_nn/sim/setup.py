@@ -12,6 +12,7 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
+from safeguard_nn.guidance.sbmpc import SbMpcParameters
 from safeguard_nn.saturation.laws import Saturation
 from safeguard_nn.scenarios.currents import relative_steady_velocity
 from safeguard_nn.scenarios.sets import ScenarioSet
@@ -46,7 +47,9 @@ def on_step_grid(t: Tensor, step_s: float) -> bool:
 
 @dataclass
 class SimulationSetup:
-    """A ready-to-simulate closed loop: the ODE function, x₀, the output times, solver args."""
+    """A ready-to-simulate closed loop: the ODE function, x₀, the output times, solver args;
+    ``controller``: SB-MPC's tuning when the loop is driven by it (``guidance=sbmpc``:
+    :func:`~safeguard_nn.sim.sbmpc.run_sbmpc`), else None (the closed-form law)."""
 
     system: nn.Module
     x0: Tensor
@@ -60,6 +63,7 @@ class SimulationSetup:
     adjoint: bool
     rhs: Callable[[Tensor, Tensor], Tensor] | None = None
     fused: FusedRK4 | None = None
+    controller: SbMpcParameters | None = None
 
     def __post_init__(self) -> None:
         if self.rhs is None:

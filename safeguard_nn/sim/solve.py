@@ -8,6 +8,7 @@ from typing import Any
 from torch import Tensor
 from torchdiffeq import odeint, odeint_adjoint
 
+from safeguard_nn.sim.sbmpc import run_sbmpc
 from safeguard_nn.sim.setup import SimulationSetup
 from safeguard_nn.vehicles.closed_loop import ClosedLoop
 from safeguard_nn.vehicles.trajectory import Trajectory
@@ -75,8 +76,14 @@ def run_setup(setup: SimulationSetup, constant_guidance: bool = False) -> Trajec
     ``constant_guidance``: with the fused integrator and a recorded graph, the Otter
     trajectory's guidance outputs are the solver's records, without gradient (the closed
     loop's ``trajectory``; the unicycle always re-evaluates them); the default differentiates
-    every field.
+    every field. A setup with an SB-MPC ``controller`` runs it
+    (:func:`~safeguard_nn.sim.sbmpc.run_sbmpc`, the setup's solver between decisions).
     """
+    if setup.controller is not None:
+        solver: dict[str, Any] = {"method": setup.method, "options": setup.options}
+        solver |= {"rtol": setup.rtol, "atol": setup.atol}
+        loop: Any = setup.system  # a BehaviourLoop: built with the controller's table
+        return run_sbmpc(loop, setup.controller, setup.x0, setup.t, integrate, solver)
     if setup.fused is not None:
         xs, rec = setup.fused.solve_with_record(setup.x0, setup.t)
         return setup.system.trajectory(  # type: ignore[operator]

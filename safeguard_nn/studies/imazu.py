@@ -4,7 +4,8 @@
 simulates, on the selected cases (``scenario=imazu``, :mod:`safeguard_nn.scenarios.imazu`; one
 horizon for all: the largest scaled ``t_end_s``, 50 s; one output sample per rk4 step), the
 variants of :func:`variant_list` (the paper's law, the Otter safeguard, the COLREG side, the
-best safe tanh(B/a), the learned network with moving inputs) and one reference per case with
+best safe tanh(B/a), the learned network with moving inputs, the SB-MPC baseline
+``guidance=sbmpc``) and one reference per case with
 the targets removed. Per case and variant (:func:`case_rows`): collision, CPA per target,
 minimum clearance, extra path and time against the reference, max |ε₂|, no solution, and the
 COLREG situation, rule and compliance of each target; totals per variant (:func:`totals`),
@@ -127,6 +128,7 @@ def variant_list(vehicle: str, checkpoint_moving: str | None) -> list[Variant]:
     if checkpoint_moving:
         learned = (f"checkpoint={checkpoint_moving}", "saturation.inputs=moving")
         rows.append(Variant("learned", "learned (moving)", learned))
+    rows.append(Variant("sbmpc", "SB-MPC", ("guidance=sbmpc", "checkpoint=null")))
     return rows
 
 

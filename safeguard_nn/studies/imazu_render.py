@@ -50,6 +50,7 @@ COLOURS = {
     "colreg": "tab:orange",
     "tanh": "tab:purple",
     "learned": "tab:red",
+    "sbmpc": "tab:brown",
 }
 SHORT = {
     "SAFE": "safe",

@@ -16,7 +16,7 @@ from torch import Tensor, nn
 from safeguard_nn.geometry.paths import Path
 from safeguard_nn.vehicles.trajectory import Trajectory
 
-__all__ = ["ClosedLoop", "apply_to_tables"]
+__all__ = ["BehaviourLoop", "ClosedLoop", "apply_to_tables"]
 
 
 @runtime_checkable
@@ -27,6 +27,27 @@ class ClosedLoop(Protocol):
     def __call__(self, t: Tensor, x: Tensor) -> Tensor: ...
 
     def trajectory(self, t: Tensor, xs: Tensor) -> Trajectory: ...
+
+
+@runtime_checkable
+class BehaviourLoop(Protocol):
+    """A closed loop that holds an SB-MPC behaviour in its state (``guidance=sbmpc``): what
+    :mod:`safeguard_nn.sim.sbmpc` needs besides the ODE function."""
+
+    #: (S, n_P) the held second entry (Otter: surge force [N]; unicycle: speed [m/s]) of each
+    #: speed factor of the controller.
+    behaviour_table: Tensor | None
+    obstacles: Tensor | None
+    obstacle_velocity: Tensor | None
+
+    @property
+    def held(self) -> slice | None: ...
+
+    def __call__(self, t: Tensor, x: Tensor) -> Tensor: ...
+
+    def trajectory(self, t: Tensor, xs: Tensor) -> Trajectory: ...
+
+    def position_velocity(self, xs: Tensor) -> tuple[Tensor, Tensor]: ...
 
 
 def apply_to_tables(

@@ -4,7 +4,8 @@ ONE torchdiffeq ODE function over the state
 
     x = (Otter state (13): north, east, down [m], q (4), ν (6) | θ [m] | autopilot integral
          | actuator states: none, or the shaft speeds n₁, n₂ [rad/s] with propellers
-         | with moving obstacles: the clock t [s], ṫ = 1)
+         | with moving obstacles: the clock t [s], ṫ = 1
+         | with SB-MPC: the held behaviour (course offset χ_ca [rad], surge force u₁ [N]), 0 rate)
 
 batched over S scenarios (shape (..., S, 15 + n_a [+ 1])); slice names in
 :class:`OtterLoopState`. The clock keeps the closed loop autonomous (as the fused engine needs)
@@ -19,6 +20,7 @@ assignment uses it, and the autopilot blends its course measurement to the headi
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 
 import torch
 from torch import Tensor, nn
@@ -33,6 +35,7 @@ from safeguard_nn.guidance.law import (
     safe_guidance,
 )
 from safeguard_nn.guidance.los import path_errors_at
+from safeguard_nn.guidance.sbmpc import offset_course
 from safeguard_nn.saturation.laws import Saturation
 from safeguard_nn.vehicles.closed_loop import apply_to_tables
 from safeguard_nn.vehicles.otter.actuators import Actuators, GeneralizedForces
@@ -61,6 +64,12 @@ class OtterLoopState:
         """Index of the clock (moving obstacles only): after ``n_states`` actuator states."""
         return OtterLoopState.SIZE + n_states
 
+    @staticmethod
+    def behaviour(n_states: int, moving: bool) -> slice:
+        """The held SB-MPC behaviour (χ_ca [rad], u₁ [N]): the last two states."""
+        start = OtterLoopState.SIZE + n_states + int(moving)
+        return slice(start, start + 2)
+
 
 class OtterClosedLoop(nn.Module):
     """Closed loop of the Otter USV following the safe guidance law (15).
@@ -78,6 +87,10 @@ class OtterClosedLoop(nn.Module):
         obstacle_velocity: (S, K, 2) constant obstacle velocities [m/s] (the obstacles are
             then the discs at t = 0, and the state carries the clock), or None (static).
         obstacle_side: (S, K) side of κ per obstacle for ``safeguard.side=colreg``.
+        behaviour_forces: (S, n_P) surge forces [N] of SB-MPC's speed factors (``guidance=
+            sbmpc``), or None. The state then holds the behaviour (χ_ca, u₁) the controller
+            chose (:mod:`safeguard_nn.sim.sbmpc`), and the course command is the nominal LOS
+            course turned by χ_ca (κ does not act) with the held u₁ as surge force.
     """
 
     def __init__(
@@ -93,6 +106,7 @@ class OtterClosedLoop(nn.Module):
         actuators: Actuators | None = None,
         obstacle_velocity: Tensor | None = None,
         obstacle_side: Tensor | None = None,
+        behaviour_forces: Tensor | None = None,
     ) -> None:
         super().__init__()
         self.otter = otter
@@ -109,6 +123,8 @@ class OtterClosedLoop(nn.Module):
         self.obstacle_side = obstacle_side
         self._act = OtterLoopState.actuators(self.actuators.n_states)
         self._clock = OtterLoopState.clock(self.actuators.n_states)
+        self.behaviour_table = behaviour_forces
+        self._held = OtterLoopState.behaviour(self.actuators.n_states, self.moving)
 
     @property
     def moving(self) -> bool:
@@ -133,7 +149,7 @@ class OtterClosedLoop(nn.Module):
         if self.obstacle_velocity is not None:
             w, clock = self.obstacle_velocity.to(x.dtype), x[..., self._clock]
         side = None if self.obstacle_side is None else self.obstacle_side.to(x.dtype)
-        return safe_guidance(
+        g = safe_guidance(
             self.path,
             obs,
             self.saturation,
@@ -147,6 +163,19 @@ class OtterClosedLoop(nn.Module):
             clock,
             side,
         )
+        if self.behaviour_table is None:
+            return g
+        return replace(g, course=offset_course(g.nominal.course, x[..., self._held.start]))
+
+    @property
+    def held(self) -> slice | None:
+        """Where the state holds SB-MPC's behaviour (χ_ca [rad], u₁ [N]), or None."""
+        return None if self.behaviour_table is None else self._held
+
+    def position_velocity(self, xs: Tensor) -> tuple[Tensor, Tensor]:
+        """NED position [m] and velocity over ground [m/s] (..., S, 2) at states xs."""
+        xo = xs[..., OtterLoopState.OTTER]
+        return xo[..., OtterState.NE], Otter.velocity_ned(xo)[..., :2]
 
     def _inputs(self, x: Tensor, g: SafeGuidance) -> tuple[Tensor, Tensor, Tensor, Tensor]:
         """τ on the hull (..., 6), the delivered (u₁, u₆) (..., 2), ξ̇ and the actuator rates."""
@@ -155,7 +184,10 @@ class OtterClosedLoop(nn.Module):
         u6, integral_dot = self.autopilot.yaw_moment(
             g.course, xo, x[..., OtterLoopState.INTEGRAL], current
         )
-        u1 = self.surge_force.to(x.dtype).expand_as(u6)
+        if self.behaviour_table is None:
+            u1 = self.surge_force.to(x.dtype).expand_as(u6)
+        else:
+            u1 = x[..., self._held.start + 1]
         tau, act_dot = self.actuators.force(x[..., self._act], u1, u6)
         return tau, torch.stack((tau[..., 0], tau[..., 5]), dim=-1), integral_dot, act_dot
 
@@ -170,6 +202,8 @@ class OtterClosedLoop(nn.Module):
             parts.append(act_dot)
         if self.moving:
             parts.append(torch.ones_like(integral_dot).unsqueeze(-1))
+        if self.behaviour_table is not None:
+            parts.append(torch.zeros_like(x[..., self._held]))
         return torch.cat(parts, dim=-1), g, delivered
 
     def _extra(self, g: SafeGuidance, delivered: Tensor) -> list[Tensor]:
@@ -186,7 +220,8 @@ class OtterClosedLoop(nn.Module):
         """``nn.Module._apply`` plus the tables held as plain attributes (``.to(device)``
         moves them too: :func:`~safeguard_nn.vehicles.closed_loop.apply_to_tables`)."""
         super()._apply(fn, recurse)
-        apply_to_tables(self, fn, ("obstacles", "obstacle_velocity", "obstacle_side", "current"))
+        tables = ("obstacles", "obstacle_velocity", "obstacle_side", "current", "behaviour_table")
+        apply_to_tables(self, fn, tables)
         return self
 
     def forward(self, t: Tensor, x: Tensor) -> Tensor:
@@ -214,6 +249,9 @@ class OtterClosedLoop(nn.Module):
             parts.append(self.actuators.initial_state(force).to(x_otter.dtype))
         if self.moving:
             parts.append(zero.unsqueeze(-1).to(x_otter.dtype))
+        if self.behaviour_table is not None:  # the nominal behaviour (0, P = 1)
+            force = self.surge_force.to(x_otter.dtype).expand_as(th)
+            parts.append(torch.stack((zero.to(x_otter.dtype), force), -1))
         return torch.cat(parts, -1)
 
     def trajectory(
@@ -250,11 +288,15 @@ class OtterClosedLoop(nn.Module):
             u6 = r.extra[..., 0]
             u1 = r.extra[..., 1] if self.actuators.n_states else None
             eps = path_errors_at(self.path, p, theta) if recording else r.eps
-        if u1 is None:
+        if u1 is None and self.behaviour_table is not None:
+            u1 = xs[..., self._held.start + 1]
+        elif u1 is None:
             u1 = self.surge_force.to(xs.dtype).expand_as(theta)
         diagnostics = {"theta_dot": r.theta_dot, "z_o": r.z_o, "nu": nu}
         if self.actuators.n_states:
             diagnostics["shaft_speed"] = xs[..., self._act]
+        if self.behaviour_table is not None:
+            diagnostics["course_offset"] = xs[..., self._held.start]
         diagnostics.update(record.moving_fields(r, 1 + (self.actuators.n_states > 0)))
         return Trajectory(
             t=t,

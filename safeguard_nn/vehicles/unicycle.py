@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
+from dataclasses import replace
 from types import MappingProxyType
 from typing import Any, ClassVar
 
@@ -19,6 +20,7 @@ from safeguard_nn.guidance.law import (
     guide_in_blocks,
     safe_guidance,
 )
+from safeguard_nn.guidance.sbmpc import offset_course
 from safeguard_nn.saturation.laws import Saturation, TanhSaturation
 from safeguard_nn.vehicles.closed_loop import apply_to_tables
 from safeguard_nn.vehicles.trajectory import Trajectory, central_rate
@@ -27,9 +29,10 @@ __all__ = ["UnicycleClosedLoop", "UnicycleState"]
 
 
 class UnicycleState:
-    """Named slices of the unicycle state x = (p_north [m], p_east [m], θ [, t]), shape
-    (..., S, 3), or (..., S, 4) with moving obstacles: the clock t [s] (ṫ = 1), which keeps the
-    closed loop autonomous (the fused engine needs that) while the obstacles move."""
+    """Named slices of the unicycle state x = (p_north [m], p_east [m], θ [, t] [, χ_ca, v]),
+    shape (..., S, 3), or (..., S, 4) with moving obstacles: the clock t [s] (ṫ = 1), which
+    keeps the closed loop autonomous (the fused engine needs that) while the obstacles move;
+    with SB-MPC two more, the held behaviour (course offset χ_ca [rad], speed v [m/s])."""
 
     P = slice(0, 2)
     THETA = 2
@@ -43,6 +46,12 @@ class UnicycleState:
         if clock is not None:
             parts.append(clock.unsqueeze(-1))
         return torch.cat(parts, dim=-1)
+
+    @staticmethod
+    def behaviour(moving: bool) -> slice:
+        """The held SB-MPC behaviour (χ_ca [rad], v [m/s]): the last two states."""
+        start = UnicycleState.SIZE + int(moving)
+        return slice(start, start + 2)
 
 
 class UnicycleClosedLoop(nn.Module):
@@ -67,6 +76,10 @@ class UnicycleClosedLoop(nn.Module):
             enlarged by :func:`~safeguard_nn.guidance.kappa.discrete_margin`, so that no rk4
             step from outside a true disc ends inside it, for any weights (static obstacles;
             None: the paper's law on the true discs).
+        behaviour_speeds: (S, n_P) speeds [m/s] of SB-MPC's speed factors (``guidance=sbmpc``),
+            or None. The state then holds the behaviour (χ_ca, v) the controller chose
+            (:mod:`safeguard_nn.sim.sbmpc`): the course is the nominal LOS course turned by
+            χ_ca (κ does not act), the speed the held v.
     """
 
     #: Inductor options of the fused engine's compiled stage from ``aoti.PARALLEL_MIN_ROWS``
@@ -89,6 +102,7 @@ class UnicycleClosedLoop(nn.Module):
         obstacle_velocity: Tensor | None = None,
         obstacle_side: Tensor | None = None,
         discrete_step_s: float | None = None,
+        behaviour_speeds: Tensor | None = None,
     ) -> None:
         super().__init__()
         if discrete_step_s is not None and obstacle_velocity is not None:
@@ -103,6 +117,23 @@ class UnicycleClosedLoop(nn.Module):
         self.obstacles = obstacles
         self.obstacle_velocity = obstacle_velocity
         self.obstacle_side = obstacle_side
+        self.behaviour_table = behaviour_speeds
+        self._held = UnicycleState.behaviour(self.moving)
+
+    @property
+    def held(self) -> slice | None:
+        """Where the state holds SB-MPC's behaviour (χ_ca [rad], v [m/s]), or None."""
+        return None if self.behaviour_table is None else self._held
+
+    def _speed(self, x: Tensor) -> Tensor:
+        """The speed v [m/s] (..., S) at states x: the scenario's, or SB-MPC's held one."""
+        if self.behaviour_table is None:
+            return self.speed.to(x.dtype).expand_as(x[..., UnicycleState.THETA])
+        return x[..., self._held.start + 1]
+
+    def position_velocity(self, xs: Tensor) -> tuple[Tensor, Tensor]:
+        """NED position [m] and velocity [m/s] (..., S, 2) at states xs."""
+        return xs[..., UnicycleState.P], self._speed(xs).unsqueeze(-1) * self.guide(xs).course
 
     @property
     def moving(self) -> bool:
@@ -112,7 +143,7 @@ class UnicycleClosedLoop(nn.Module):
     def guide(self, x: Tensor) -> SafeGuidance:
         """Evaluate the guidance law at states x (..., S, 3) (4 with the clock)."""
         p, theta = x[..., UnicycleState.P], x[..., UnicycleState.THETA]
-        v = self.speed.to(x.dtype).expand_as(theta)
+        v = self._speed(x)
         vel = torch.stack((v, torch.zeros_like(v)), dim=-1)
         obs = None if self.obstacles is None else self.obstacles.to(x.dtype)
         if obs is not None and self.discrete_step_s is not None:
@@ -121,9 +152,12 @@ class UnicycleClosedLoop(nn.Module):
         if self.obstacle_velocity is not None:
             w, clock = self.obstacle_velocity.to(x.dtype), x[..., UnicycleState.CLOCK]
         side = None if self.obstacle_side is None else self.obstacle_side.to(x.dtype)
-        return safe_guidance(
+        g = safe_guidance(
             self.path, obs, self.saturation, self.params, p, theta, v, None, vel, w, clock, side
         )
+        if self.behaviour_table is None:
+            return g
+        return replace(g, course=offset_course(g.nominal.course, x[..., self._held.start]))
 
     def _with_discrete_margin(self, obs: Tensor) -> Tensor:
         """The discs (S, K, 3) enlarged by :func:`~safeguard_nn.guidance.kappa.discrete_margin`
@@ -156,7 +190,8 @@ class UnicycleClosedLoop(nn.Module):
         """``nn.Module._apply`` plus the tables held as plain attributes (``.to(device)``
         moves them too: :func:`~safeguard_nn.vehicles.closed_loop.apply_to_tables`)."""
         super()._apply(fn, recurse)
-        apply_to_tables(self, fn, ("obstacles", "obstacle_velocity", "obstacle_side"))
+        tables = ("obstacles", "obstacle_velocity", "obstacle_side", "behaviour_table")
+        apply_to_tables(self, fn, tables)
         return self
 
     def forward(self, t: Tensor, x: Tensor) -> Tensor:
@@ -171,16 +206,23 @@ class UnicycleClosedLoop(nn.Module):
         return self._rates(x, g), record.pack(g, record.moving_extra(g) if self.moving else ())
 
     def _rates(self, x: Tensor, g: SafeGuidance) -> Tensor:
-        v = self.speed.to(x.dtype)
+        v = self._speed(x)
         clock = torch.ones_like(g.nominal.theta_dot) if self.moving else None
-        return UnicycleState.pack(v.unsqueeze(-1) * g.course, g.nominal.theta_dot, clock)
+        dx = UnicycleState.pack(v.unsqueeze(-1) * g.course, g.nominal.theta_dot, clock)
+        if self.behaviour_table is None:
+            return dx
+        return torch.cat((dx, torch.zeros_like(x[..., self._held])), dim=-1)
 
     def initial_state(self, p0: Tensor, theta0: Tensor | None = None) -> Tensor:
         """x₀ from start positions p0 (S, 2); θ₀ defaults to the closest point of the path;
         the clock (moving obstacles) starts at t = 0."""
         p0 = p0.to(self.path.start.dtype)
         th = self.path.project(p0) if theta0 is None else theta0.to(p0.dtype)
-        return UnicycleState.pack(p0, th, torch.zeros_like(th) if self.moving else None)
+        x0 = UnicycleState.pack(p0, th, torch.zeros_like(th) if self.moving else None)
+        if self.behaviour_table is None:
+            return x0
+        held = torch.stack((torch.zeros_like(th), self.speed.to(th.dtype).expand_as(th)), -1)
+        return torch.cat((x0, held), dim=-1)  # the nominal behaviour (0, P = 1)
 
     def trajectory(
         self, t: Tensor, xs: Tensor, rec: Tensor | None = None, constant_guidance: bool = False
@@ -203,7 +245,10 @@ class UnicycleClosedLoop(nn.Module):
         else:
             r = record.unpack(rec)
         course = angle(r.course)
-        v = self.speed.to(xs.dtype).expand_as(course)
+        v = self._speed(xs)
+        diagnostics = {"theta_dot": r.theta_dot, "z_o": r.z_o, **record.moving_fields(r, 0)}
+        if self.behaviour_table is not None:
+            diagnostics["course_offset"] = xs[..., self._held.start]
         return Trajectory(
             t=t,
             x=xs,
@@ -219,5 +264,5 @@ class UnicycleClosedLoop(nn.Module):
             heading=course,
             turn_rate=central_rate(t, course),
             speed=v,
-            diagnostics={"theta_dot": r.theta_dot, "z_o": r.z_o, **record.moving_fields(r, 0)},
+            diagnostics=diagnostics,
         )
