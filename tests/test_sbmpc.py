@@ -46,9 +46,10 @@ def test_cost_is_the_papers_formula_on_a_hand_case() -> None:
     package's norm is smoothed at 0):
     H = max_τ [K|v − w|² τ^−p (d_safe/d)^q + κ μ] + k_P (1 − P) + k_χ χ² + k_ΔP |ΔP| + k_Δχ Δχ².
 
-    Own ship at (0, 0), (1, 0), (2, 0) heading North at 1 m/s; the target (radius 2) at
-    (3, 1), (3, 0.5), (3, 0.2) moving at w = (0, −0.5) m/s; d_safe = 2 + 3 = 5 m, d_close
-    = 2 + 15 m. The target is East, on the starboard side, in a head-on: μ = 1 at every sample.
+    Own ship at (0, 0), (1, 0), (2, 0) heading North at 1 m/s; the target (radius 1) at
+    (3, 1), (3, 0.5), (3, 0.2) moving at w = (0, −0.5) m/s; d is the clearance to its disc,
+    d_safe = 3 m, d_close = 15 m. The target is East, on the starboard side, in a head-on:
+    μ = 1 at every sample.
     Catches: a wrong exponent, the time weight, the side test, the sign of the change cost.
     """
     params = SbMpcParameters(k_dchi_port=1.7)
@@ -56,7 +57,7 @@ def test_cost_is_the_papers_formula_on_a_hand_case() -> None:
     pos = torch.tensor([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]], dtype=F64).view(3, 1, 1, 2)
     vel = torch.tensor([1.0, 0.0], dtype=F64).expand(3, 1, 1, 2)
     centres = torch.tensor([[3.0, 1.0], [3.0, 0.5], [3.0, 0.2]], dtype=F64)
-    discs = torch.cat((centres, torch.full((3, 1), 2.0, dtype=F64)), -1).view(3, 1, 1, 3)
+    discs = torch.cat((centres, torch.full((3, 1), 1.0, dtype=F64)), -1).view(3, 1, 1, 3)
     w = torch.tensor([[[0.0, -0.5]]], dtype=F64)
     chi, factor = math.radians(-15.0), 0.5
     got = behaviour_cost(
@@ -75,8 +76,8 @@ def test_cost_is_the_papers_formula_on_a_hand_case() -> None:
     closing = 0.5 * (1.0**2 + 0.5**2)  # K_coll |v − w|², v − w = (1, 0.5)
     hazards = []
     for k, (pn, cn, ce) in enumerate([(0.0, 3.0, 1.0), (1.0, 3.0, 0.5), (2.0, 3.0, 0.2)]):
-        d = math.hypot(cn - pn, ce)
-        risk = (1.0 / (k + 1.0)) * (5.0 / d) ** 4 if d <= 5.0 else 0.0
+        d = math.hypot(cn - pn, ce) - 1.0  # clearance to the disc of radius 1
+        risk = (1.0 / (k + 1.0)) * (3.0 / d) ** 4 if d <= 3.0 else 0.0
         hazards.append(closing * risk + 3.0 * 1.0)  # κ μ, μ = 1 (starboard, head-on, close)
     deviation = 2.5 * (1 - factor) + 1.3 * chi**2
     change = 2.0 * abs(factor - 1.0) + 1.7 * (chi - math.radians(15.0)) ** 2  # a port change

@@ -10,17 +10,19 @@ by the paper's cost
 
     H(b) = max_k max_τ [ C_k(τ) R_k(τ) + κ μ_k(τ) ] + f(P, χ_ca) + g(P, χ_ca),
 
-    R_k(τ) = τ^(−p) (d_safe,k / d_k(τ))^q   if d_k(τ) ≤ d_safe,k, else 0   (collision risk)
+    R_k(τ) = τ^(−p) (d_safe / d_k(τ))^q     if d_k(τ) ≤ d_safe, else 0     (collision risk)
     C_k(τ) = K_coll |v(τ) − w_k|²                                           (collision cost)
     μ_k(τ) = 1 if target k is a head-on or a give-way crossing (Rules 14–15) at the decision,
-             is within d_close,k and lies on own ship's starboard side at τ (the passage the
+             is within d_close and lies on own ship's starboard side at τ (the passage the
              rules forbid: starboard to starboard, or crossing ahead of it), else 0
     f      = k_P (1 − P) + k_χ χ_ca²                             (deviation)
     g      = k_ΔP |P − P_last| + k_Δχ± (χ_ca − χ_ca,last)²       (change; port costs more)
 
-with d_k the distance between own ship and target k's centre, d_safe,k = r_k + the safe margin
-and d_close,k = r_k + the close margin (the discs' radii r_k already hold the passing distance),
-τ ∈ (0, T] the prediction times after the decision, v own ship's predicted velocity over ground
+with d_k = |p − c_k| − r_k the clearance between own ship and target k's disc (the paper's
+ships are points with a safety distance; here the discs are the targets' domains, so the risk
+grows without bound at the disc's edge as the paper's does at a point ship), d_safe and d_close
+the safe and close margins, τ ∈ (0, T] the prediction times after the decision (the clearance
+is clamped at :data:`MIN_CLEARANCE_M` inside a disc), v own ship's predicted velocity over ground
 and w_k the target's constant velocity. The situation of each target is the package's one
 COLREG classification (:func:`safeguard_nn.guidance.colreg.classify`) at the decision time,
 rather than per-sample angle tests. Angles: from North towards East, so a positive offset turns
@@ -30,15 +32,19 @@ to starboard. docs/sbmpc.md gives the parameters' sources and scaling.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import torch
 from torch import Tensor
 
 from safeguard_nn.geometry.plane import S, dot, rotate, safe_norm, unit
 from safeguard_nn.guidance.colreg import CROSSING_GIVE_WAY, HEAD_ON
+from safeguard_nn.guidance.law import SafeGuidance
 
-__all__ = ["SbMpcParameters", "behaviour_cost", "behaviours", "offset_course"]
+__all__ = ["MIN_CLEARANCE_M", "SbMpcParameters", "behaviour_cost", "behaviours", "held_guidance"]
+
+#: Clearance [m] at which the collision risk stops growing (a predicted entry).
+MIN_CLEARANCE_M = 1e-3
 
 
 @dataclass(frozen=True)
@@ -51,8 +57,8 @@ class SbMpcParameters:
         decision_period_s: time between decisions [s]; the chosen behaviour is held meanwhile.
         horizon_s: prediction horizon T [s].
         prediction_step_s: rk4 step of the prediction [s]; the cost samples every step.
-        safe_margin_m: d_safe,k − r_k [m]: where the collision risk starts.
-        close_margin_m: d_close,k − r_k [m]: where the COLREG penalty applies.
+        safe_margin_m: d_safe [m]: the clearance below which the collision risk acts.
+        close_margin_m: d_close [m]: the clearance below which the COLREG penalty applies.
         exponent_p: p of R (weight of the time to the event), ≥ 1/2.
         exponent_q: q of R (weight of the distance inside d_safe), ≥ 1.
         k_coll: K_coll of C [s²/m²].
@@ -95,8 +101,8 @@ class SbMpcParameters:
             raise ValueError("SB-MPC prediction_step_s must not exceed horizon_s")
         if not self.exponent_p >= 0.5 or not self.exponent_q >= 1.0:
             raise ValueError("SB-MPC needs exponent_p >= 1/2 and exponent_q >= 1")
-        if not 0 <= self.safe_margin_m <= self.close_margin_m:
-            raise ValueError("SB-MPC needs 0 <= safe_margin_m <= close_margin_m")
+        if not 0 < self.safe_margin_m <= self.close_margin_m:
+            raise ValueError("SB-MPC needs 0 < safe_margin_m <= close_margin_m")
 
     @property
     def prediction_samples(self) -> int:
@@ -115,9 +121,13 @@ def behaviours(params: SbMpcParameters) -> tuple[Tensor, Tensor]:
     return offsets.repeat(len(speeds)), index
 
 
-def offset_course(course: Tensor, offset: Tensor) -> Tensor:
-    """The unit course κ̄ (..., 2) turned by χ_ca (...) [rad] (positive: to starboard)."""
-    return rotate(unit(offset.to(course.dtype)), course)
+def held_guidance(g: SafeGuidance, offset: Tensor) -> SafeGuidance:
+    """The guidance under a held behaviour: the nominal LOS course κ̄ turned by χ_ca (...)
+    [rad] (positive: to starboard) instead of κ's; nominal where χ_ca = 0, and no κ threshold
+    to miss (feasible everywhere). B and z_o stay the most critical disc's (the record)."""
+    course = rotate(unit(offset.to(g.nominal.course.dtype)), g.nominal.course)
+    feasible = torch.ones_like(g.feasible)
+    return replace(g, course=course, nominal_active=offset == 0, feasible=feasible)
 
 
 def behaviour_cost(
@@ -150,21 +160,19 @@ def behaviour_cost(
     """
     dt = position.dtype
     rel = discs[:, None, :, :, :2] - position.unsqueeze(-2)  # own ship -> target, (n, b, S, K, 2)
-    dist = safe_norm(rel)
-    radius = discs[:, None, :, :, 2]
-    d_safe = radius + params.safe_margin_m
+    clear = safe_norm(rel) - discs[:, None, :, :, 2]
+    d_safe = params.safe_margin_m
     t = tau.to(dt)[:, None, None, None]
+    ratio = d_safe / clear.clamp(min=MIN_CLEARANCE_M)
     risk = torch.where(
-        dist <= d_safe,
-        t.pow(-params.exponent_p) * (d_safe / dist.clamp(min=1e-9)).pow(params.exponent_q),
-        0.0,
+        clear <= d_safe, t.pow(-params.exponent_p) * ratio.pow(params.exponent_q), 0.0
     )
     closing = velocity.unsqueeze(-2) - target_velocity.to(dt)
     cost = params.k_coll * dot(closing, closing)
     heading = velocity / safe_norm(velocity).clamp(min=1e-9).unsqueeze(-1)
     starboard = dot(rel, S(heading).unsqueeze(-2)) > 0
     ruled = (situation == HEAD_ON) | (situation == CROSSING_GIVE_WAY)
-    close = dist <= radius + params.close_margin_m
+    close = clear <= params.close_margin_m
     mu = (ruled & close & starboard).to(dt)
     hazard = (cost * risk + params.kappa * mu).amax(dim=(0, -1))  # (b, S)
     off, fac = offset.to(dt)[:, None], factor.to(dt)[:, None]

@@ -66,7 +66,7 @@ __all__ = ["MOVING_VARIANTS", "QUICK", "MovingSettings", "moving_study", "split_
 
 #: The Otter rows: the paper's law with its model, the Otter safeguard with the default model,
 #: with the COLREG side, the network trained on moving encounters (if shipped), the best safe
-#: tanh, and three fresh networks.
+#: tanh, three fresh networks, and the SB-MPC baseline.
 MOVING_VARIANTS = (
     OtterVariant("paper law, paper model", ("safeguard=paper",), "pretrained/paper_otter.ckpt"),
     OtterVariant("Otter safeguard, default model", (), "pretrained/otter.ckpt"),
@@ -84,6 +84,8 @@ MOVING_VARIANTS = (
     OtterVariant("Otter safeguard, fresh network seed=0", (), None, fresh_seed=0),
     OtterVariant("Otter safeguard, fresh network seed=1", (), None, fresh_seed=1),
     OtterVariant("Otter safeguard, fresh network seed=2", (), None, fresh_seed=2),
+    # the SB-MPC baseline (docs/sbmpc.md): κ and σ unused, the checkpoint only fills the slot
+    OtterVariant("SB-MPC", ("guidance=sbmpc",), "pretrained/otter.ckpt"),
 )
 
 

@@ -20,7 +20,6 @@ assignment uses it, and the autopilot blends its course measurement to the headi
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import replace
 
 import torch
 from torch import Tensor, nn
@@ -35,7 +34,7 @@ from safeguard_nn.guidance.law import (
     safe_guidance,
 )
 from safeguard_nn.guidance.los import path_errors_at
-from safeguard_nn.guidance.sbmpc import offset_course
+from safeguard_nn.guidance.sbmpc import held_guidance
 from safeguard_nn.saturation.laws import Saturation
 from safeguard_nn.vehicles.closed_loop import apply_to_tables
 from safeguard_nn.vehicles.otter.actuators import Actuators, GeneralizedForces
@@ -165,7 +164,7 @@ class OtterClosedLoop(nn.Module):
         )
         if self.behaviour_table is None:
             return g
-        return replace(g, course=offset_course(g.nominal.course, x[..., self._held.start]))
+        return held_guidance(g, x[..., self._held.start])
 
     @property
     def held(self) -> slice | None:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import replace
 from types import MappingProxyType
 from typing import Any, ClassVar
 
@@ -20,7 +19,7 @@ from safeguard_nn.guidance.law import (
     guide_in_blocks,
     safe_guidance,
 )
-from safeguard_nn.guidance.sbmpc import offset_course
+from safeguard_nn.guidance.sbmpc import held_guidance
 from safeguard_nn.saturation.laws import Saturation, TanhSaturation
 from safeguard_nn.vehicles.closed_loop import apply_to_tables
 from safeguard_nn.vehicles.trajectory import Trajectory, central_rate
@@ -157,7 +156,7 @@ class UnicycleClosedLoop(nn.Module):
         )
         if self.behaviour_table is None:
             return g
-        return replace(g, course=offset_course(g.nominal.course, x[..., self._held.start]))
+        return held_guidance(g, x[..., self._held.start])
 
     def _with_discrete_margin(self, obs: Tensor) -> Tensor:
         """The discs (S, K, 3) enlarged by :func:`~safeguard_nn.guidance.kappa.discrete_margin`

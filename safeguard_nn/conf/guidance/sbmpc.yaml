@@ -18,9 +18,9 @@ speed_factors: [1.0, 0.5, 0.0]
 decision_period_s: 2.0  # a behaviour is chosen every period and held meanwhile [s]
 horizon_s: 30.0  # prediction horizon T [s]
 prediction_step_s: 0.25  # rk4 step of the prediction; the cost samples every step [s]
-safe_margin_m: 3.0  # d_safe = radius + this: the collision risk starts [m]
-close_margin_m: 15.0  # d_close = radius + this: the COLREG penalty applies [m]
-exponent_p: 1.0  # R = tau^-p (d_safe / d)^q
+safe_margin_m: 3.0  # d_safe: the collision risk acts at clearances to a target's disc below it [m]
+close_margin_m: 15.0  # d_close: the COLREG penalty applies at clearances below it [m]
+exponent_p: 1.0  # R = tau^-p (d_safe / d)^q, d the clearance
 exponent_q: 4.0
 k_coll: 0.5  # C = k_coll |v - w|^2 [s^2/m^2]
 kappa: 3.0  # COLREG penalty
