@@ -13,7 +13,8 @@ the hypotheses of the guarantee per case (:mod:`safeguard_nn.scoring.existence`)
 avoidability oracle's verdict per case (the Otter's :mod:`safeguard_nn.scoring.avoidability`,
 the unicycle's :mod:`safeguard_nn.scoring.unicycle_avoidability`).
 :mod:`safeguard_nn.studies.imazu_render` writes ``report.json``, ``report.md`` and
-``imazu.png``. ``quick=true``: imazu01, imazu02 and imazu05, bisection tolerance 1 m.
+``imazu.png`` (every variant) and ``imazu_sbmpc.png`` (the default variant and SB-MPC).
+``quick=true``: imazu01, imazu02 and imazu05, bisection tolerance 1 m.
 """
 
 from __future__ import annotations
@@ -301,7 +302,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     result.payload["meta"]["command"] = ["python", "-m", "safeguard_nn.studies.imazu", *given]
     files = save_study(result, args.out)
     md = files["report.md"].absolute()
-    sys.stdout.write(files_summary(list(files.values()), f"{md} (the tables) and imazu.png"))
+    sys.stdout.write(
+        files_summary(list(files.values()), f"{md} (the tables), imazu.png, imazu_sbmpc.png")
+    )
     return 0
 
 

@@ -42,7 +42,7 @@ class StudyResult(Protocol):
 __all__ = ["FILES", "StudyResult", "figure_imazu", "machine", "markdown_report", "save_study"]
 __all__ += ["totals"]
 
-FILES = ("report.json", "report.md", "imazu.png")
+FILES = ("report.json", "report.md", "imazu.png", "imazu_sbmpc.png")
 #: Each variant's colour in the figure.
 COLOURS = {
     "paper": "tab:blue",
@@ -353,10 +353,12 @@ def save_study(result: StudyResult, out_dir: str | Path) -> dict[str, Path]:
     out.mkdir(parents=True, exist_ok=True)
     files = {name: out / name for name in FILES}
     payload = _clean(result.payload)
-    fig = figure_imazu(payload, result.arrays, result.reference)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=130, bbox_inches="tight")
-    atomic_write_bytes(files["imazu.png"], buf.getvalue())
+    pair = (payload["meta"]["default_variant"], "sbmpc")  # the README's figure (issue 31)
+    for name, keys in (("imazu.png", tuple(result.arrays)), ("imazu_sbmpc.png", pair)):
+        fig = figure_imazu(payload, {k: result.arrays[k] for k in keys}, result.reference)
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=130, bbox_inches="tight")
+        atomic_write_bytes(files[name], buf.getvalue())
     atomic_write_text(files["report.md"], markdown_report(payload))
     text = json.dumps(payload, indent=1, allow_nan=False) + "\n"
     atomic_write_text(files["report.json"], text)
