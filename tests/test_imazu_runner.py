@@ -77,10 +77,11 @@ def test_files_exist_and_agree(study: tuple[ImazuResult, Path, dict[str, Any]]) 
         assert (out / name).is_file() and (out / name).stat().st_size > 0, name
     assert (out / "imazu.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert [c["name"] for c in report["cases"]] == list(CASES)
-    assert [v["key"] for v in report["variants"]] == ["paper", "colreg", "tanh", "sbmpc"]
+    assert [v["key"] for v in report["variants"]] == ["paper", "colreg", "vo", "tanh", "sbmpc"]
     assert "learned (moving): skipped" in report["meta"]["notes"][0]
     md = (out / "report.md").read_text("utf-8")
-    for text in (*CASES, "paper law", "COLREG side", "best safe tanh", "SB-MPC", "## Totals"):
+    labels = ("paper law", "COLREG side", "velocity obstacle", "best safe tanh", "SB-MPC")
+    for text in (*CASES, *labels, "## Totals"):
         assert text in md
     assert report["meta"]["horizon_s"] == 50.0 and report["meta"]["samples"] == 501
     for c in report["cases"]:

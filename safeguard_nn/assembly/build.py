@@ -179,6 +179,7 @@ def build_guidance(cfg: RunConfig) -> GuidanceParameters:
             "nominal" if str(sg.side) == "sgn" else str(sg.side),
             tracking_error(cfg),
             math.radians(float(band)),
+            bool(sg.velocity_obstacle),
         )
     except ValueError as err:
         raise ConfigError(str(err)) from err

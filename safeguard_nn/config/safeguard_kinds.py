@@ -52,6 +52,9 @@ class SafeguardConfig:
     # the evasion side from: nominal (alias sgn; the paper, sgn of kappa_bar) | course (the
     # vessel's course over ground) | colreg (COLREG Rules 13-15 for moving obstacles)
     side: str = "nominal"
+    # moving obstacles: kappa's course where its straight line clears every moving target for
+    # good, else the nearest course that does (guidance.velocity_obstacle; issue 31)
+    velocity_obstacle: bool = False
 
     def __post_init__(self) -> None:
         kind_of(self.kind, "safeguard.kind", self.KIND, SAFEGUARDS, "safeguard")

@@ -13,6 +13,7 @@ from torch import Tensor
 from safeguard_nn.geometry.obstacles import discs_at_clock
 from safeguard_nn.geometry.paths import Path
 from safeguard_nn.geometry.plane import S, dot, rotate, rotate_T, safe_norm, where_chain
+from safeguard_nn.guidance.colreg import STATIC_SPEED_MPS
 from safeguard_nn.guidance.kappa import (
     UNROLL_OBSTACLES,
     boundary_offset,
@@ -22,6 +23,7 @@ from safeguard_nn.guidance.kappa import (
     safeguard,
 )
 from safeguard_nn.guidance.los import NominalGuidance, nominal_guidance
+from safeguard_nn.guidance.velocity_obstacle import velocity_obstacle_filter
 from safeguard_nn.saturation.laws import Saturation
 
 __all__ = [
@@ -102,6 +104,10 @@ class GuidanceParameters:
             ~0.01° here), which flipped a tie band of 1e-4 back and forth at head-on starts and
             made the side a matter of the step size (issue 33); a band far wider than that
             swing decides it once. 0: the tie band ``side_tolerance`` as for the nominal side.
+        velocity_obstacle: with moving obstacles, filter κ's course through
+            :func:`~safeguard_nn.guidance.velocity_obstacle.velocity_obstacle_filter`: κ's
+            course where its straight line clears every moving target for good, else the
+            nearest course that does (targets at any speed, several at once).
     """
 
     lookahead_m: float = 20.0
@@ -111,6 +117,7 @@ class GuidanceParameters:
     side: str = "nominal"
     tracking_error_rad: float = 0.0
     starboard_band_rad: float = 0.0
+    velocity_obstacle: bool = False
 
     def __post_init__(self) -> None:
         if not self.lookahead_m > 0 or self.lookahead_m != self.lookahead_m:
@@ -259,6 +266,13 @@ def safe_guidance(
     side_offset = params.side_offset(side_ref is not None)
     course = safeguard(nom.course, z_o, threshold, side_offset, side_ref, rule)
     nominal = in_nominal_set(nom.course, z_o, threshold)
+    if params.velocity_obstacle and obstacle_velocity is not None:
+        moving = safe_norm(obstacle_velocity) >= STATIC_SPEED_MPS
+        kappa = course
+        course, feasible = velocity_obstacle_filter(
+            course, p, v, obstacles, obstacle_velocity, moving
+        )
+        nominal = nominal & (dot(course, kappa) >= 1.0 - 1e-12)
     return SafeGuidance(nom, B, z_o, sigma, course, nominal, threshold, feasible)
 
 

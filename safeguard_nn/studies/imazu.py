@@ -4,8 +4,8 @@
 simulates, on the selected cases (``scenario=imazu``, :mod:`safeguard_nn.scenarios.imazu`; one
 horizon for all: the largest scaled ``t_end_s``, 50 s; one output sample per rk4 step), the
 variants of :func:`variant_list` (the paper's law, the Otter safeguard, the COLREG side, the
-best safe tanh(B/a), the learned network with moving inputs, the SB-MPC baseline
-``guidance=sbmpc``) and one reference per case with
+velocity-obstacle filter, the best safe tanh(B/a), the learned network with moving inputs, the
+SB-MPC baseline ``guidance=sbmpc``) and one reference per case with
 the targets removed. Per case and variant (:func:`case_rows`): collision, CPA per target,
 minimum clearance, extra path and time against the reference, max |ε₂|, no solution, and the
 COLREG situation, rule and compliance of each target; totals per variant (:func:`totals`),
@@ -125,6 +125,7 @@ def variant_list(vehicle: str, checkpoint_moving: str | None) -> list[Variant]:
         default = ("saturation=tanh", "saturation.a=3.0", "checkpoint=null")
         rows = [Variant("paper", "paper law", default)]
     rows.append(Variant("colreg", "COLREG side", (*default, "safeguard.side=colreg")))
+    rows.append(Variant("vo", "velocity obstacle", (*default, "safeguard.velocity_obstacle=true")))
     rows.append(Variant("tanh", "best safe tanh", ("saturation=tanh", "checkpoint=null")))
     if checkpoint_moving:
         learned = (f"checkpoint={checkpoint_moving}", "saturation.inputs=moving")

@@ -51,6 +51,7 @@ COLOURS = {
     "tanh": "tab:purple",
     "learned": "tab:red",
     "sbmpc": "tab:brown",
+    "vo": "tab:cyan",
 }
 SHORT = {
     "SAFE": "safe",
