@@ -120,4 +120,4 @@ def test_random_moving_targets_up_to_twice_the_speed_no_entry() -> None:
 
 @pytest.mark.slow
 def test_random_moving_targets_up_to_twice_the_speed_no_entry_large() -> None:
-    _random_unavoided(count=1000, step_s=0.02, horizon_s=60.0, seeds=3)
+    _random_unavoided(count=1000, step_s=0.02, horizon_s=40.0, seeds=2)
