@@ -74,7 +74,7 @@ class SbMpcParameters:
     speed_factors: tuple[float, ...] = (1.0, 0.5, 0.0)
     decision_period_s: float = 2.0
     horizon_s: float = 30.0
-    prediction_step_s: float = 0.25
+    prediction_step_s: float = 0.1
     safe_margin_m: float = 3.0
     close_margin_m: float = 15.0
     exponent_p: float = 1.0
@@ -180,4 +180,5 @@ def behaviour_cost(
     k_dchi = torch.where(change >= 0, params.k_dchi_starboard, params.k_dchi_port)
     deviation = params.k_p * (1.0 - fac) + params.k_chi * off.square()
     switching = params.k_dp * (fac - last_factor.to(dt)).abs() + k_dchi * change.square()
-    return hazard + deviation + switching
+    # a prediction that diverged (non-finite states) must never be chosen
+    return torch.nan_to_num(hazard + deviation + switching, nan=math.inf)

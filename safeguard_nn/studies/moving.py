@@ -66,7 +66,8 @@ __all__ = ["MOVING_VARIANTS", "QUICK", "MovingSettings", "moving_study", "split_
 
 #: The Otter rows: the paper's law with its model, the Otter safeguard with the default model,
 #: with the COLREG side, the network trained on moving encounters (if shipped), the best safe
-#: tanh, three fresh networks, and the SB-MPC baseline.
+#: tanh, and three fresh networks. (SB-MPC is not a row: on the 1,000 encounters × 90 s it did
+#: not finish within 60 min on two cores; docs/sbmpc.md has its measurement on the first 100.)
 MOVING_VARIANTS = (
     OtterVariant("paper law, paper model", ("safeguard=paper",), "pretrained/paper_otter.ckpt"),
     OtterVariant("Otter safeguard, default model", (), "pretrained/otter.ckpt"),
@@ -84,8 +85,6 @@ MOVING_VARIANTS = (
     OtterVariant("Otter safeguard, fresh network seed=0", (), None, fresh_seed=0),
     OtterVariant("Otter safeguard, fresh network seed=1", (), None, fresh_seed=1),
     OtterVariant("Otter safeguard, fresh network seed=2", (), None, fresh_seed=2),
-    # the SB-MPC baseline (docs/sbmpc.md): κ and σ unused, the checkpoint only fills the slot
-    OtterVariant("SB-MPC", ("guidance=sbmpc",), "pretrained/otter.ckpt"),
 )
 
 

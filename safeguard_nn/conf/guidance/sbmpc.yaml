@@ -17,7 +17,7 @@ course_offsets_deg: [-90, -75, -60, -45, -30, -15, 0, 15, 30, 45, 60, 75, 90]
 speed_factors: [1.0, 0.5, 0.0]
 decision_period_s: 2.0  # a behaviour is chosen every period and held meanwhile [s]
 horizon_s: 30.0  # prediction horizon T [s]
-prediction_step_s: 0.25  # rk4 step of the prediction; the cost samples every step [s]
+prediction_step_s: 0.1  # rk4 step of the prediction (the Otter's own; 0.25 s diverged at 3-4 m/s); the cost samples every step [s]
 safe_margin_m: 3.0  # d_safe: the collision risk acts at clearances to a target's disc below it [m]
 close_margin_m: 15.0  # d_close: the COLREG penalty applies at clearances below it [m]
 exponent_p: 1.0  # R = tau^-p (d_safe / d)^q, d the clearance
