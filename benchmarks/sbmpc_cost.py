@@ -6,7 +6,7 @@ guidance law (LOS + κ + the shipped network σ) at the 22 states — what a boa
 learned guidance computes per control step; ``sbmpc`` times
 :func:`safeguard_nn.sim.sbmpc.decide` at the same states — every behaviour (13 offsets × 3
 speed factors) simulated over the 30 s horizon on the vehicle's own closed loop (rk4,
-0.25 s) and scored. Medians of ``--repeats`` after a warm-up, on ``--threads`` threads; and
+0.1 s) and scored. Medians of ``--repeats`` after a warm-up, on ``--threads`` threads; and
 ``prediction_error_m``: how far the prediction at its step is from rk4 at 0.02 s.
 
 Usage::
