@@ -57,6 +57,7 @@ def _held_slice(loop: BehaviourLoop) -> slice:
     return held
 
 
+@torch.no_grad()
 def decide(
     loop: BehaviourLoop,
     params: SbMpcParameters,
@@ -68,19 +69,7 @@ def decide(
 ) -> Decision:
     """The behaviour SB-MPC chooses at states x (S, n_x) and time t [s] (module docstring);
     no gradient (the choice is an argmin)."""
-    with torch.no_grad():
-        return _decide(loop, params, x.detach(), t, last_offset, last_factor, integrate)
-
-
-def _decide(
-    loop: BehaviourLoop,
-    params: SbMpcParameters,
-    x: Tensor,
-    t: float,
-    last_offset: Tensor,
-    last_factor: Tensor,
-    integrate: Integrator,
-) -> Decision:
+    x = x.detach()
     held = _held_slice(loop)
     assert loop.behaviour_table is not None
     offsets, index = behaviours(params)
