@@ -15,6 +15,7 @@ otter.ckpt:  # the default model since issue 30 (retrained in issue 33: the star
   stale_keys: []
   added_keys:  # did not exist when it was trained; these values are how it was trained
     safeguard.kind: otter  # issue 29: the safeguard is a typed kind (its keys moved there)
+    safeguard.velocity_obstacle: false  # issue 31: the velocity-obstacle filter did not exist (off)
   metrics:
     loss/total: 33707.73073393844  # the whole-encounter objective (loss.kind=encounter)
     loss/paper_total: 123335.79749865824
@@ -41,6 +42,7 @@ otter_speed.ckpt:  # the default model of issue 17 (then otter.ckpt)
   stale_keys: []
   added_keys:  # did not exist when it was trained; these values are how it was trained
     safeguard.kind: otter  # issue 29: the safeguard is a typed kind (its keys moved there)
+    safeguard.velocity_obstacle: false  # issue 31: the velocity-obstacle filter did not exist (off)
     safeguard.starboard_band_deg: 0.0  # issue 33: its side had the tie band only
     loss.kind: paper  # the loss (25)-(28); issue 30 added the whole-encounter objective
     loss.w_xt: any  # this and the next six act only with loss.kind=encounter (issue 30)
@@ -88,6 +90,7 @@ paper_otter.ckpt:
   stale_keys: []
   added_keys:  # did not exist when it was trained; these values are how it was trained
     safeguard.kind: paper  # issue 29: the safeguard is a typed kind (its keys moved there)
+    safeguard.velocity_obstacle: false  # issue 31: the velocity-obstacle filter did not exist (off)
     safeguard.discrete_guarantee: false  # issue 33: the unicycle's discrete-time margin, off
     loss.kind: paper  # the loss (25)-(28); issue 30 added the whole-encounter objective
     loss.w_xt: any  # this and the next six act only with loss.kind=encounter (issue 30)
@@ -135,6 +138,7 @@ current_otter.ckpt:
   stale_keys: []
   added_keys:  # did not exist when it was trained; these values are how it was trained
     safeguard.kind: otter  # issue 29: the safeguard is a typed kind (its keys moved there)
+    safeguard.velocity_obstacle: false  # issue 31: the velocity-obstacle filter did not exist (off)
     safeguard.starboard_band_deg: 0.0  # issue 33: its side had the tie band only
     loss.kind: paper  # the loss (25)-(28); issue 30 added the whole-encounter objective
     loss.w_xt: any  # this and the next six act only with loss.kind=encounter (issue 30)
@@ -175,6 +179,7 @@ curved_otter.ckpt:
   stale_keys: []
   added_keys:  # did not exist when it was trained; these values are how it was trained
     safeguard.kind: otter  # issue 29: the safeguard is a typed kind (its keys moved there)
+    safeguard.velocity_obstacle: false  # issue 31: the velocity-obstacle filter did not exist (off)
     safeguard.starboard_band_deg: 0.0  # issue 33: its side had the tie band only
     loss.kind: paper  # the loss (25)-(28); issue 30 added the whole-encounter objective
     loss.w_xt: any  # this and the next six act only with loss.kind=encounter (issue 30)
@@ -213,6 +218,7 @@ moving_otter.ckpt:
   stale_keys: []
   added_keys:  # did not exist when it was trained; these values are how it was trained
     safeguard.kind: otter  # issue 29: the safeguard is a typed kind (its keys moved there)
+    safeguard.velocity_obstacle: false  # issue 31: the velocity-obstacle filter did not exist (off)
     safeguard.starboard_band_deg: 0.0  # issue 33: its side had the tie band only
     loss.kind: paper  # the loss (25)-(28); issue 30 added the whole-encounter objective
     loss.w_xt: any  # this and the next six act only with loss.kind=encounter (issue 30)
