@@ -29,8 +29,7 @@ import torch
 from safeguard_nn.assembly.build import build_setup
 from safeguard_nn.config.composition import compose, to_typed
 from safeguard_nn.config.schema import EvaluateConfig
-from safeguard_nn.guidance.sbmpc import behaviours
-from safeguard_nn.sim.sbmpc import decide
+from safeguard_nn.sim.sbmpc import behaviour_states, decide
 from safeguard_nn.sim.solve import integrate
 
 
@@ -59,10 +58,7 @@ def prediction_error(vehicle: str, steps: tuple[float, ...] = (0.25, 0.1)) -> di
     setup = build_setup(_config(vehicle, ["guidance=sbmpc", cases]))
     assert setup.controller is not None
     loop: Any = setup.system
-    offsets, index = behaviours(setup.controller)
-    x = setup.x0.unsqueeze(0).repeat(len(offsets), 1, 1)
-    x[..., loop.held.start] = offsets.to(x)[:, None]
-    x[..., loop.held.start + 1] = loop.behaviour_table.to(x)[:, index].T
+    x = behaviour_states(loop, setup.controller, setup.x0)[0]
     t = torch.linspace(0.0, setup.controller.horizon_s, 61, dtype=x.dtype)
     with torch.no_grad():
         at = {

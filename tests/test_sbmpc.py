@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path as FilePath
+from typing import Any
 
 import pytest
 import torch
@@ -20,7 +21,8 @@ from safeguard_nn.errors import ConfigError
 from safeguard_nn.geometry.obstacles import clearance
 from safeguard_nn.guidance.colreg import HEAD_ON, SAFE
 from safeguard_nn.guidance.sbmpc import SbMpcParameters, behaviour_cost, behaviours
-from safeguard_nn.sim.sbmpc import decide
+from safeguard_nn.sim.sbmpc import Decision, decide
+from safeguard_nn.sim.setup import SimulationSetup
 from safeguard_nn.sim.solve import integrate, run_setup
 
 F64 = torch.float64
@@ -39,6 +41,14 @@ encounters:
     path = folder / "encounters.yaml"
     path.write_text(text)
     return path
+
+
+def _first_decision(setup: SimulationSetup) -> Decision:
+    """SB-MPC's decision at t = 0 of a one-encounter setup (nominal behaviour before it)."""
+    assert setup.controller is not None
+    zero = torch.zeros(1, dtype=setup.x0.dtype)
+    loop: Any = setup.system
+    return decide(loop, setup.controller, setup.x0, 0.0, zero, zero + 1, integrate)
 
 
 def test_cost_is_the_papers_formula_on_a_hand_case() -> None:
@@ -136,11 +146,7 @@ def test_head_on_otter_decides_starboard(tmp_path: FilePath) -> None:
     enc = _encounters(tmp_path, "{center: [40.0, 0.0], radius: 5.0, velocity: [-2.0, 0.0]}")
     args = [*EAGER, "vehicle=otter", "scenario=file", f"scenario.path={enc}"]
     args += ["sim.horizon_s=10.0", "sim.samples=101", "sim.step_s=0.1"]
-    setup = build_setup(compose_config("evaluate", args))
-    assert setup.controller is not None
-    zero = torch.zeros(1, dtype=setup.x0.dtype)
-    d = decide(setup.system, setup.controller, setup.x0, 0.0, zero, zero + 1, integrate)  # type: ignore[arg-type]
-    assert float(d.offset[0]) > 0.0
+    assert float(_first_decision(build_setup(compose_config("evaluate", args))).offset[0]) > 0.0
 
 
 def test_symmetric_static_obstacle_ties_go_to_starboard(tmp_path: FilePath) -> None:
@@ -151,11 +157,9 @@ def test_symmetric_static_obstacle_ties_go_to_starboard(tmp_path: FilePath) -> N
         enc = _encounters(tmp_path, f"{{center: [20.0, {east:.1e}], radius: 5.0}}")
         args = [*EAGER, "vehicle=unicycle", "scenario=file", f"scenario.path={enc}"]
         args += ["sim.horizon_s=2.0", "sim.samples=21", "sim.step_s=0.1"]
-        setup = build_setup(compose_config("evaluate", args))
-        assert setup.controller is not None
-        zero = torch.zeros(1, dtype=setup.x0.dtype)
-        d = decide(setup.system, setup.controller, setup.x0, 0.0, zero, zero + 1, integrate)  # type: ignore[arg-type]
-        sides.append(float(d.offset[0]))
+        sides.append(
+            float(_first_decision(build_setup(compose_config("evaluate", args))).offset[0])
+        )
     assert sides[0] > 0 and sides == [sides[0]] * 3
 
 

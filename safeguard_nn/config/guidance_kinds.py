@@ -14,7 +14,7 @@ this edge are in degrees (keys ``*_deg``); the assembly converts them.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import ClassVar
 
 from safeguard_nn.config.checks import non_negative, positive
@@ -83,21 +83,13 @@ class SbMpcGuidanceConfig(GuidanceConfig):
 
     def parameters(self) -> SbMpcParameters:
         """The controller's tuning in SI units (the one conversion of the degree keys)."""
+        values = {
+            f.name: getattr(self, f.name)
+            for f in fields(SbMpcParameters)
+            if f.name not in ("course_offsets_rad", "speed_factors")
+        }
         return SbMpcParameters(
             course_offsets_rad=tuple(math.radians(float(c)) for c in self.course_offsets_deg),
             speed_factors=tuple(float(p) for p in self.speed_factors),
-            decision_period_s=float(self.decision_period_s),
-            horizon_s=float(self.horizon_s),
-            prediction_step_s=float(self.prediction_step_s),
-            safe_margin_m=float(self.safe_margin_m),
-            close_margin_m=float(self.close_margin_m),
-            exponent_p=float(self.exponent_p),
-            exponent_q=float(self.exponent_q),
-            k_coll=float(self.k_coll),
-            kappa=float(self.kappa),
-            k_p=float(self.k_p),
-            k_chi=float(self.k_chi),
-            k_dp=float(self.k_dp),
-            k_dchi_starboard=float(self.k_dchi_starboard),
-            k_dchi_port=float(self.k_dchi_port),
+            **{k: float(v) for k, v in values.items()},
         )

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import torch
@@ -32,7 +33,7 @@ from safeguard_nn.guidance.sbmpc import SbMpcParameters, behaviour_cost, behavio
 from safeguard_nn.vehicles.closed_loop import BehaviourLoop
 from safeguard_nn.vehicles.trajectory import Trajectory
 
-__all__ = ["TIE_TOLERANCE", "Decision", "decide", "run_sbmpc"]
+__all__ = ["TIE_TOLERANCE", "Decision", "behaviour_states", "decide", "run_sbmpc"]
 
 log = logging.getLogger(__name__)
 
@@ -42,12 +43,15 @@ TIE_TOLERANCE = 1e-9
 Integrator = Callable[..., Tensor]
 
 
+@dataclass(frozen=True)
 class Decision:
     """One decision for S scenarios: the chosen course offset [rad], speed factor and held
     second entry (Otter: surge force [N]; unicycle: speed [m/s]), each (S,), and its cost."""
 
-    def __init__(self, offset: Tensor, factor: Tensor, held: Tensor, cost: Tensor) -> None:
-        self.offset, self.factor, self.held, self.cost = offset, factor, held, cost
+    offset: Tensor
+    factor: Tensor
+    held: Tensor
+    cost: Tensor
 
 
 def _held_slice(loop: BehaviourLoop) -> slice:
@@ -55,6 +59,22 @@ def _held_slice(loop: BehaviourLoop) -> slice:
     if held is None or loop.behaviour_table is None:
         raise ValueError("SB-MPC needs a closed loop built with a behaviour table")
     return held
+
+
+def behaviour_states(
+    loop: BehaviourLoop, params: SbMpcParameters, x: Tensor
+) -> tuple[Tensor, Tensor, Tensor]:
+    """States x (S, n_x) once per behaviour of :func:`~safeguard_nn.guidance.sbmpc.behaviours`,
+    each holding its behaviour: (n_b, S, n_x), with the behaviours' offsets [rad] and speed
+    factor indices (n_b,)."""
+    held = _held_slice(loop)
+    assert loop.behaviour_table is not None
+    offsets, index = behaviours(params)
+    offsets, index = offsets.to(x), index.to(x.device)
+    xb = x.unsqueeze(0).repeat(len(offsets), *([1] * x.dim()))  # (n_b, S, n_x)
+    xb[..., held.start] = offsets[:, None]
+    xb[..., held.start + 1] = loop.behaviour_table.to(x)[:, index].T
+    return xb, offsets, index
 
 
 @torch.no_grad()
@@ -70,24 +90,20 @@ def decide(
     """The behaviour SB-MPC chooses at states x (S, n_x) and time t [s] (module docstring);
     no gradient (the choice is an argmin)."""
     x = x.detach()
-    held = _held_slice(loop)
+    _held_slice(loop)
     assert loop.behaviour_table is not None
-    offsets, index = behaviours(params)
-    offsets, index = offsets.to(x), index.to(x.device)
-    factors = torch.tensor(params.speed_factors, dtype=x.dtype, device=x.device)[index]
     table = loop.behaviour_table.to(x)  # (S, n_P)
-    xb = x.unsqueeze(0).repeat(len(offsets), *([1] * x.dim()))  # (n_b, S, n_x)
-    xb[..., held.start] = offsets[:, None]
-    xb[..., held.start + 1] = table[:, index].T
+    obstacles = loop.obstacles
+    if obstacles is None:  # nothing to avoid: the nominal behaviour, no prediction
+        zero = torch.zeros_like(x[..., 0])
+        return Decision(zero, torch.ones_like(zero), table[:, 0], zero)
+    xb, offsets, index = behaviour_states(loop, params, x)
+    factors = torch.tensor(params.speed_factors, dtype=x.dtype, device=x.device)[index]
     n, h = params.prediction_samples, params.prediction_step_s
     tau = torch.arange(n + 1, dtype=x.dtype, device=x.device) * h
     xs = integrate(loop, xb, t + tau, method="rk4", options={"step_size": h})
     p, v = loop.position_velocity(xs[1:])
     p0, v0 = loop.position_velocity(x)
-    obstacles = loop.obstacles
-    if obstacles is None:  # nothing to avoid: the nominal behaviour
-        zero = torch.zeros_like(x[..., 0])
-        return Decision(zero, torch.ones_like(zero), table[:, 0], zero)
     obstacles = obstacles.to(x)
     w = loop.obstacle_velocity
     w = torch.zeros_like(obstacles[..., :2]) if w is None else w.to(x)
