@@ -77,7 +77,14 @@ def test_files_exist_and_agree(study: tuple[ImazuResult, Path, dict[str, Any]]) 
         assert (out / name).is_file() and (out / name).stat().st_size > 0, name
     assert (out / "imazu.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert [c["name"] for c in report["cases"]] == list(CASES)
-    assert [v["key"] for v in report["variants"]] == ["paper", "colreg", "vo", "tanh", "sbmpc"]
+    assert [v["key"] for v in report["variants"]] == [
+        "paper",
+        "colreg",
+        "vo",
+        "vo_colreg",
+        "tanh",
+        "sbmpc",
+    ]
     assert "learned (moving): skipped" in report["meta"]["notes"][0]
     md = (out / "report.md").read_text("utf-8")
     labels = ("paper law", "COLREG side", "velocity obstacle", "best safe tanh", "SB-MPC")
@@ -91,6 +98,14 @@ def test_files_exist_and_agree(study: tuple[ImazuResult, Path, dict[str, Any]]) 
             )
     for key, tot in report["totals"].items():
         assert tot["collisions"] == sum(c["rows"][key]["collision"] for c in report["cases"])
+        pairs = [p for c in report["cases"] for p in c["rows"][key]["colreg"]]
+        stand = [p["complied"] for p in pairs if p["situation"] == "CROSSING_STAND_ON"]
+        rule = [p["complied"] for p in pairs if p["situation"] != "CROSSING_STAND_ON"]
+        rule = [x for x in rule if not math.isnan(x)]
+        assert tot["colreg_stand_on"]["applicable"] == len(stand)  # counted apart (issue 31)
+        got = tot["colreg_rule"]
+        assert (got["applicable"], got["complied"]) == (len(rule), int(sum(rule)))
+        assert got["rate"] == (pytest.approx(sum(rule) / len(rule)) if rule else None)
 
 
 def test_collision_agrees_with_recomputed_clearance(

@@ -33,6 +33,7 @@ from safeguard_nn.assembly.scenario_sets import (
     randomisation,
 )
 from safeguard_nn.common.device import resolve_device
+from safeguard_nn.config.guidance_kinds import SbMpcGuidanceConfig
 from safeguard_nn.config.safeguard_kinds import (
     OtterSafeguardConfig,
     PaperSafeguardConfig,
@@ -47,6 +48,7 @@ from safeguard_nn.config.schema import (
 from safeguard_nn.config.vehicle_kinds import OtterConfig, UnicycleConfig
 from safeguard_nn.errors import ConfigError
 from safeguard_nn.guidance.law import GuidanceParameters
+from safeguard_nn.guidance.velocity_obstacle import TurnModel
 from safeguard_nn.saturation.laws import NeuralSaturation, Saturation, TanhSaturation
 from safeguard_nn.scenarios.sets import ScenarioSet
 from safeguard_nn.scoring.encounter import EncounterWeights
@@ -170,6 +172,13 @@ def build_guidance(cfg: RunConfig) -> GuidanceParameters:
     ``safeguard`` (its kind: the Otter's tracking margin and starboard band, else none)."""
     g, sg = cfg.guidance, cfg.safeguard
     band = sg.starboard_band_deg if isinstance(sg, OtterSafeguardConfig) else 0.0
+    turn = TurnModel()  # the unicycle's course is its command
+    if isinstance(sg, OtterSafeguardConfig):
+        turn = TurnModel(
+            math.radians(float(sg.turn_rate_deg_s)),
+            float(sg.turn_delay_s),
+            float(sg.turn_margin_m),
+        )
     try:
         return GuidanceParameters(
             float(g.lookahead_m),
@@ -179,7 +188,9 @@ def build_guidance(cfg: RunConfig) -> GuidanceParameters:
             "nominal" if str(sg.side) == "sgn" else str(sg.side),
             tracking_error(cfg),
             math.radians(float(band)),
-            bool(sg.velocity_obstacle),
+            # SB-MPC's held behaviour replaces κ's course, filtered or not: not computed
+            bool(sg.velocity_obstacle) and not isinstance(g, SbMpcGuidanceConfig),
+            turn,
         )
     except ValueError as err:
         raise ConfigError(str(err)) from err
@@ -266,9 +277,13 @@ def build_setup(
     system, x0, sc = system.to(device), x0.to(device), sc.to(device=device)
     step = cfg.sim.step_s
     options = None if step is None else {"step_size": float(step)}
-    compile_ = bool(cfg.sim.compile)
+    # the filter searches its grid only where κ's course is blocked (data-dependent): eager
+    filtered = guidance.velocity_obstacle and velocity is not None
+    if filtered and cfg.sim.compile:
+        log.info("the velocity-obstacle filter with moving targets: eager torchdiffeq rk4")
+    compile_ = bool(cfg.sim.compile) and not filtered
     fused = None
-    if uses_fused(cfg) and mpc is None:
+    if uses_fused(cfg) and mpc is None and not filtered:
         assert step is not None  # uses_fused
         fused = fused_engine(system, float(step))
     return SimulationSetup(

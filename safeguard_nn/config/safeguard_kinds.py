@@ -93,12 +93,23 @@ class OtterSafeguardConfig(SafeguardConfig):
     # how a network's output maps onto (a_lo, a_max): algebraic (its gradient decays only
     # algebraically) | logistic (the paper's, clamped); a tanh has no network and ignores it
     output: str = "algebraic"
+    velocity_obstacle: bool = True  # the Otter's default since issue 31 (the turn model below)
+    # the velocity-obstacle filter's model of how the vessel reaches a course (a course is
+    # clear when that manoeuvre is): straight for turn_delay_s, then a turn at turn_rate_deg_s
+    turn_rate_deg_s: float = 15.0
+    turn_delay_s: float = 0.5
+    # and added to every target's radius there, for what the vessel's tracking does not follow
+    turn_margin_m: float = 1.0
 
     def __post_init__(self) -> None:
         super().__post_init__()
         for key in ("tracking_error_deg", "starboard_band_deg"):
             if not 0 <= number(getattr(self, key), f"safeguard.{key}") < 90:
                 raise ConfigError(f"safeguard.{key} must be in [0, 90), got {getattr(self, key)}")
+        if not number(self.turn_rate_deg_s, "safeguard.turn_rate_deg_s") > 0:
+            raise ConfigError(f"safeguard.turn_rate_deg_s must be > 0, got {self.turn_rate_deg_s}")
+        non_negative(self.turn_delay_s, "safeguard.turn_delay_s")
+        non_negative(self.turn_margin_m, "safeguard.turn_margin_m")
         choice(self.floor, "safeguard.floor", FLOORS)
         if self.a_min_time_s is not None:
             non_negative(self.a_min_time_s, "safeguard.a_min_time_s")

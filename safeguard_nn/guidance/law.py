@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from typing import TypeVar
 
 import torch
@@ -23,7 +23,7 @@ from safeguard_nn.guidance.kappa import (
     safeguard,
 )
 from safeguard_nn.guidance.los import NominalGuidance, nominal_guidance
-from safeguard_nn.guidance.velocity_obstacle import velocity_obstacle_filter
+from safeguard_nn.guidance.velocity_obstacle import TurnModel, velocity_obstacle_filter
 from safeguard_nn.saturation.laws import Saturation
 
 __all__ = [
@@ -108,6 +108,9 @@ class GuidanceParameters:
             :func:`~safeguard_nn.guidance.velocity_obstacle.velocity_obstacle_filter`: κ's
             course where its straight line clears every moving target for good, else the
             nearest course that does (targets at any speed, several at once).
+        turn: how the vehicle reaches a course, for the filter (the Otter's turn model; the
+            default: at once, the unicycle). With ``side="colreg"`` the filter searches the
+            starboard turns first where a rule asks one.
     """
 
     lookahead_m: float = 20.0
@@ -118,6 +121,7 @@ class GuidanceParameters:
     tracking_error_rad: float = 0.0
     starboard_band_rad: float = 0.0
     velocity_obstacle: bool = False
+    turn: TurnModel = field(default_factory=TurnModel)
 
     def __post_init__(self) -> None:
         if not self.lookahead_m > 0 or self.lookahead_m != self.lookahead_m:
@@ -269,8 +273,14 @@ def safe_guidance(
     if params.velocity_obstacle and obstacle_velocity is not None:
         moving = safe_norm(obstacle_velocity) >= STATIC_SPEED_MPS
         kappa = course
+        own = None
+        if body_axis is not None:
+            own = course_direction(rotate(body_axis, body_velocity), body_axis)
+        starboard = None  # a rule asks a starboard turn for some moving target: search it first
+        if rule is not None and obstacle_side is not None:
+            starboard = ((obstacle_side < 0) & moving).any(dim=-1)
         course, feasible = velocity_obstacle_filter(
-            course, p, v, obstacles, obstacle_velocity, moving
+            course, p, v, obstacles, obstacle_velocity, moving, own, params.turn, starboard
         )
         nominal = nominal & (dot(course, kappa) >= 1.0 - 1e-12)
     return SafeGuidance(nom, B, z_o, sigma, course, nominal, threshold, feasible)

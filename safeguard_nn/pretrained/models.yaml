@@ -15,7 +15,10 @@ otter.ckpt:  # the default model since issue 30 (retrained in issue 33: the star
   stale_keys: []
   added_keys:  # did not exist when it was trained; these values are how it was trained
     safeguard.kind: otter  # issue 29: the safeguard is a typed kind (its keys moved there)
-    safeguard.velocity_obstacle: false  # issue 31: the velocity-obstacle filter did not exist (off)
+    safeguard.velocity_obstacle: any  # issue 31: did not exist; trained on static scenarios only, where the filter does not act
+    safeguard.turn_rate_deg_s: any  # this and the next two act only with the filter on
+    safeguard.turn_delay_s: any
+    safeguard.turn_margin_m: any
   metrics:
     loss/total: 33707.73073393844  # the whole-encounter objective (loss.kind=encounter)
     loss/paper_total: 123335.79749865824
@@ -43,6 +46,9 @@ otter_speed.ckpt:  # the default model of issue 17 (then otter.ckpt)
   added_keys:  # did not exist when it was trained; these values are how it was trained
     safeguard.kind: otter  # issue 29: the safeguard is a typed kind (its keys moved there)
     safeguard.velocity_obstacle: false  # issue 31: the velocity-obstacle filter did not exist (off)
+    safeguard.turn_rate_deg_s: any  # this and the next two act only with the filter on
+    safeguard.turn_delay_s: any
+    safeguard.turn_margin_m: any
     safeguard.starboard_band_deg: 0.0  # issue 33: its side had the tie band only
     loss.kind: paper  # the loss (25)-(28); issue 30 added the whole-encounter objective
     loss.w_xt: any  # this and the next six act only with loss.kind=encounter (issue 30)
@@ -139,6 +145,9 @@ current_otter.ckpt:
   added_keys:  # did not exist when it was trained; these values are how it was trained
     safeguard.kind: otter  # issue 29: the safeguard is a typed kind (its keys moved there)
     safeguard.velocity_obstacle: false  # issue 31: the velocity-obstacle filter did not exist (off)
+    safeguard.turn_rate_deg_s: any  # this and the next two act only with the filter on
+    safeguard.turn_delay_s: any
+    safeguard.turn_margin_m: any
     safeguard.starboard_band_deg: 0.0  # issue 33: its side had the tie band only
     loss.kind: paper  # the loss (25)-(28); issue 30 added the whole-encounter objective
     loss.w_xt: any  # this and the next six act only with loss.kind=encounter (issue 30)
@@ -180,6 +189,9 @@ curved_otter.ckpt:
   added_keys:  # did not exist when it was trained; these values are how it was trained
     safeguard.kind: otter  # issue 29: the safeguard is a typed kind (its keys moved there)
     safeguard.velocity_obstacle: false  # issue 31: the velocity-obstacle filter did not exist (off)
+    safeguard.turn_rate_deg_s: any  # this and the next two act only with the filter on
+    safeguard.turn_delay_s: any
+    safeguard.turn_margin_m: any
     safeguard.starboard_band_deg: 0.0  # issue 33: its side had the tie band only
     loss.kind: paper  # the loss (25)-(28); issue 30 added the whole-encounter objective
     loss.w_xt: any  # this and the next six act only with loss.kind=encounter (issue 30)
@@ -219,6 +231,9 @@ moving_otter.ckpt:
   added_keys:  # did not exist when it was trained; these values are how it was trained
     safeguard.kind: otter  # issue 29: the safeguard is a typed kind (its keys moved there)
     safeguard.velocity_obstacle: false  # issue 31: the velocity-obstacle filter did not exist (off)
+    safeguard.turn_rate_deg_s: any  # this and the next two act only with the filter on
+    safeguard.turn_delay_s: any
+    safeguard.turn_margin_m: any
     safeguard.starboard_band_deg: 0.0  # issue 33: its side had the tie band only
     loss.kind: paper  # the loss (25)-(28); issue 30 added the whole-encounter objective
     loss.w_xt: any  # this and the next six act only with loss.kind=encounter (issue 30)

@@ -4,7 +4,8 @@
 simulates, on the selected cases (``scenario=imazu``, :mod:`safeguard_nn.scenarios.imazu`; one
 horizon for all: the largest scaled ``t_end_s``, 50 s; one output sample per rk4 step), the
 variants of :func:`variant_list` (the paper's law, the Otter safeguard, the COLREG side, the
-velocity-obstacle filter, the best safe tanh(B/a), the learned network with moving inputs, the
+velocity-obstacle filter — on the Otter the row without it, the filter being its default —, the
+best safe tanh(B/a), the learned network with moving inputs, the
 SB-MPC baseline ``guidance=sbmpc``) and one reference per case with
 the targets removed. Per case and variant (:func:`case_rows`): collision, CPA per target,
 minimum clearance, extra path and time against the reference, max |ε₂|, no solution, and the
@@ -58,8 +59,8 @@ from safeguard_nn.scenarios.sets import ScenarioSet
 from safeguard_nn.scoring.existence import disjoint_discs, slower_obstacles
 from safeguard_nn.scoring.unicycle_avoidability import unicycle_avoidability
 from safeguard_nn.sim.solve import run_setup
-from safeguard_nn.studies.imazu_render import machine, save_study, totals
-from safeguard_nn.studies.imazu_rows import case_rows, lengths, search_tanh
+from safeguard_nn.studies.imazu_render import machine, save_study
+from safeguard_nn.studies.imazu_rows import case_rows, lengths, search_tanh, totals
 from safeguard_nn.studies.safety_otter import avoidability_section
 
 log = logging.getLogger(__name__)
@@ -125,7 +126,14 @@ def variant_list(vehicle: str, checkpoint_moving: str | None) -> list[Variant]:
         default = ("saturation=tanh", "saturation.a=3.0", "checkpoint=null")
         rows = [Variant("paper", "paper law", default)]
     rows.append(Variant("colreg", "COLREG side", (*default, "safeguard.side=colreg")))
-    rows.append(Variant("vo", "velocity obstacle", (*default, "safeguard.velocity_obstacle=true")))
+    if vehicle == "otter":  # the filter is the Otter's default: the row without it
+        off = (*default, "safeguard.velocity_obstacle=false")
+        rows.append(Variant("no_vo", "without the velocity-obstacle filter", off))
+    else:
+        on = (*default, "safeguard.velocity_obstacle=true")
+        rows.append(Variant("vo", "velocity obstacle", on))
+        both = (*on, "safeguard.side=colreg")
+        rows.append(Variant("vo_colreg", "velocity obstacle, COLREG side", both))
     rows.append(Variant("tanh", "best safe tanh", ("saturation=tanh", "checkpoint=null")))
     if checkpoint_moving:
         learned = (f"checkpoint={checkpoint_moving}", "saturation.inputs=moving")

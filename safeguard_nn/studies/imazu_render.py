@@ -14,7 +14,6 @@ import math
 import os
 import platform
 import subprocess
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -40,7 +39,6 @@ class StudyResult(Protocol):
 
 
 __all__ = ["FILES", "StudyResult", "figure_imazu", "machine", "markdown_report", "save_study"]
-__all__ += ["totals"]
 
 FILES = ("report.json", "report.md", "imazu.png", "imazu_sbmpc.png")
 #: Each variant's colour in the figure.
@@ -52,6 +50,8 @@ COLOURS = {
     "learned": "tab:red",
     "sbmpc": "tab:brown",
     "vo": "tab:cyan",
+    "no_vo": "tab:cyan",
+    "vo_colreg": "tab:pink",
 }
 SHORT = {
     "SAFE": "safe",
@@ -66,7 +66,8 @@ TOTAL_COLUMNS = (
     *("variant", "collisions", "collisions in avoidable cases"),
     *("collisions where the hypotheses hold", "min CPA [m]"),
     *("min clearance [m]", "mean extra path [m]", "mean extra time [s]"),
-    *("mean max abs cross-track [m]", "COLREG complied", "no solution"),
+    *("mean max abs cross-track [m]", "COLREG complied (head-on, give-way, overtaking)"),
+    *("stand-on complied", "no solution"),
 )
 
 
@@ -177,7 +178,8 @@ def markdown_report(p: dict[str, Any]) -> str:
     rows = []
     for v in variants:
         t = p["totals"][v["key"]]
-        rate = fmt(None if t["colreg_rate"] is None else 100 * t["colreg_rate"], ".0f")
+        rule, stand = t["colreg_rule"], t["colreg_stand_on"]
+        rate = fmt(None if rule["rate"] is None else 100 * rule["rate"], ".0f")
         rows.append(
             (
                 v["label"],
@@ -189,11 +191,12 @@ def markdown_report(p: dict[str, Any]) -> str:
                 fmt(t["mean_extra_path_m"], ".2f"),
                 fmt(t["mean_extra_time_s"], ".2f"),
                 fmt(t["mean_max_cross_track_m"], ".2f"),
-                f"{t['colreg_complied']}/{t['colreg_applicable']} ({rate} %)",
+                f"{rule['complied']}/{rule['applicable']} ({rate} %)",
+                f"{stand['complied']}/{stand['applicable']}",
                 str(t["no_solution"]),
             )
         )
-    out += table_lines(TOTAL_COLUMNS, "lrrrrrrrrrr", rows)
+    out += table_lines(TOTAL_COLUMNS, "lrrrrrrrrrrr", rows)
     out += [
         "",
         "## What collision-avoidance studies score by\n",
@@ -364,36 +367,3 @@ def save_study(result: StudyResult, out_dir: str | Path) -> dict[str, Path]:
     text = json.dumps(payload, indent=1, allow_nan=False) + "\n"
     atomic_write_text(files["report.json"], text)
     return files
-
-
-def totals(
-    rows: Sequence[dict[str, Any]], hypotheses: Sequence[bool], avoidable: Sequence[bool] | None
-) -> dict[str, Any]:
-    """Totals of one variant over the cases; ``hypotheses[s]``: both hold on case s;
-    ``avoidable[s]``: the oracle found a manoeuvre avoiding every target of case s (None: no
-    oracle was run)."""
-    comp = [c["complied"] for r in rows for c in r["colreg"] if not math.isnan(c["complied"])]
-    hit = [r["collision"] for r in rows]
-    back = [r["return_after_cpa_s"] for r in rows if r["return_after_cpa_s"] is not None]
-    return {
-        "cases": len(rows),
-        "collisions": sum(hit),
-        "collisions_avoidable": (
-            None if avoidable is None else sum(a and b for a, b in zip(hit, avoidable, strict=True))
-        ),
-        "collisions_hypotheses_hold": sum(a and b for a, b in zip(hit, hypotheses, strict=True)),
-        "min_cpa_m": min(min(r["cpa_m"]) for r in rows),
-        "min_clearance_m": min(r["min_clearance_m"] for r in rows),
-        "mean_extra_path_m": float(np.mean([r["extra_path_m"] for r in rows])),
-        "mean_extra_time_s": float(np.mean([r["extra_time_s"] for r in rows])),
-        "mean_max_cross_track_m": float(np.mean([r["max_cross_track_m"] for r in rows])),
-        "colreg_applicable": len(comp),
-        "colreg_complied": int(sum(comp)),
-        "colreg_rate": float(np.mean(comp)) if comp else None,
-        "no_solution": sum(r["no_solution"] for r in rows),
-        "near_misses": sum(r["near_misses"] for r in rows),
-        "course_changes": sum(r["course_changes"] for r in rows),
-        "apparent_course_changes": sum(r["apparent_course_changes"] for r in rows),
-        "returned": len(back),
-        "mean_return_after_cpa_s": float(np.mean(back)) if back else None,
-    }

@@ -20,7 +20,9 @@ from safeguard_nn.scoring.encounter_metrics import (
     return_after_cpa_s,
 )
 
-__all__ = ["case_rows", "lengths", "search_tanh"]
+__all__ = ["case_rows", "lengths", "search_tanh", "totals"]
+#: The situation that counts apart from the rules that ask the own ship to act.
+STAND_ON = "CROSSING_STAND_ON"
 
 log = logging.getLogger(__name__)
 
@@ -126,3 +128,51 @@ def search_tanh(
         mid = 0.5 * (lo + hi)
         lo, hi = (lo, mid) if probe(mid) == 0 else (mid, hi)
     return out(hi, True)
+
+
+def totals(
+    rows: Sequence[dict[str, Any]], hypotheses: Sequence[bool], avoidable: Sequence[bool] | None
+) -> dict[str, Any]:
+    """Totals of one variant over the cases; ``hypotheses[s]``: both hold on case s;
+    ``avoidable[s]``: the oracle found a manoeuvre avoiding every target of case s (None: no
+    oracle was run)."""
+    comp = [c["complied"] for r in rows for c in r["colreg"] if not math.isnan(c["complied"])]
+    pairs = [c for r in rows for c in r["colreg"]]
+    hit = [r["collision"] for r in rows]
+    back = [r["return_after_cpa_s"] for r in rows if r["return_after_cpa_s"] is not None]
+    return {
+        "cases": len(rows),
+        "collisions": sum(hit),
+        "collisions_avoidable": (
+            None if avoidable is None else sum(a and b for a, b in zip(hit, avoidable, strict=True))
+        ),
+        "collisions_hypotheses_hold": sum(a and b for a, b in zip(hit, hypotheses, strict=True)),
+        "min_cpa_m": min(min(r["cpa_m"]) for r in rows),
+        "min_clearance_m": min(r["min_clearance_m"] for r in rows),
+        "mean_extra_path_m": float(np.mean([r["extra_path_m"] for r in rows])),
+        "mean_extra_time_s": float(np.mean([r["extra_time_s"] for r in rows])),
+        "mean_max_cross_track_m": float(np.mean([r["max_cross_track_m"] for r in rows])),
+        "colreg_applicable": len(comp),
+        "colreg_complied": int(sum(comp)),
+        "colreg_rate": float(np.mean(comp)) if comp else None,
+        # the rules that ask the own ship to act (head-on, crossing give-way, overtaking), and
+        # stand-on separately (Rule 17: keep course and speed until the give-way ship fails)
+        "colreg_rule": _share([c for c in pairs if c["situation"] != STAND_ON]),
+        "colreg_stand_on": _share([c for c in pairs if c["situation"] == STAND_ON]),
+        "no_solution": sum(r["no_solution"] for r in rows),
+        "near_misses": sum(r["near_misses"] for r in rows),
+        "course_changes": sum(r["course_changes"] for r in rows),
+        "apparent_course_changes": sum(r["apparent_course_changes"] for r in rows),
+        "returned": len(back),
+        "mean_return_after_cpa_s": float(np.mean(back)) if back else None,
+    }
+
+
+def _share(pairs: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """How many of the target encounters with a rule complied: applicable, complied, rate."""
+    comp = [c["complied"] for c in pairs if not math.isnan(c["complied"])]
+    return {
+        "applicable": len(comp),
+        "complied": int(sum(comp)),
+        "rate": float(np.mean(comp)) if comp else None,
+    }

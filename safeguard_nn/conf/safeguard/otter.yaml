@@ -17,3 +17,11 @@ starboard_band_deg: 1.0
 floor: approach  # speed (T_a * U) | approach (T_a * max(Bdot, 0), at least 0.3 m)
 a_min_time_s: null  # T_a [s]; null: the autopilot's ramp lag / e
 output: algebraic  # algebraic | logistic (the network's output map onto (a_lo, a_max))
+# with moving targets (any speed, several at once): kappa's course where the vessel's
+# manoeuvre to it clears every target for good, else the nearest course whose manoeuvre does;
+# the manoeuvre: straight for turn_delay_s, then a turn at turn_rate_deg_s, on discs enlarged by
+# turn_margin_m (docs/moving_obstacles.md; off: the Otter safeguard of issue 30 alone)
+velocity_obstacle: true
+turn_rate_deg_s: 15.0
+turn_delay_s: 0.5
+turn_margin_m: 1.0  # added to every target's radius in the filter [m]

@@ -9,3 +9,4 @@ defaults:
 starboard_band_deg: 0.0  # the tie band only (as it was trained)
 floor: speed
 output: logistic
+velocity_obstacle: false  # as it was (issue 17; the filter came in issue 31)
