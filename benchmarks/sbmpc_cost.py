@@ -2,7 +2,8 @@
 (docs/benchmarks.md, "SB-MPC"; issue 31).
 
 On the 22 Imazu cases at t = 0 (``scenario=imazu``, one batch): ``law`` times the default
-guidance law (LOS + κ + the shipped network σ) at the 22 states — what a boat running the
+guidance law (LOS + κ + the shipped network σ, and on the Otter the velocity-obstacle filter,
+its default; ``law_without_filter_s`` without it) at the 22 states — what a boat running the
 learned guidance computes per control step; ``sbmpc`` times
 :func:`safeguard_nn.sim.sbmpc.decide` at the same states — every behaviour (13 offsets × 3
 speed factors) simulated over the 30 s horizon on the vehicle's own closed loop (rk4,
@@ -71,6 +72,7 @@ def prediction_error(vehicle: str, steps: tuple[float, ...] = (0.25, 0.1)) -> di
 def measure(vehicle: str, repeats: int) -> dict[str, Any]:
     """Median wall times [s] of one law evaluation and one SB-MPC decision on the 22 cases."""
     law = build_setup(_config(vehicle, []))
+    bare = build_setup(_config(vehicle, ["safeguard.velocity_obstacle=false"]))
     mpc = build_setup(_config(vehicle, ["guidance=sbmpc"]))
     assert mpc.controller is not None
     params, system = mpc.controller, mpc.system
@@ -81,10 +83,15 @@ def measure(vehicle: str, repeats: int) -> dict[str, Any]:
         with torch.no_grad():
             guide(law.x0)
 
+    def one_bare() -> None:  # the law without the velocity-obstacle filter
+        with torch.no_grad():
+            getattr(bare.system, "guide")(bare.x0)  # noqa: B009
+
     def one_decision() -> None:
         decide(system, params, mpc.x0, 0.0, zero, zero + 1, integrate)  # type: ignore[arg-type]
 
     law_s, mpc_s = _median_s(one_law, repeats), _median_s(one_decision, repeats)
+    bare_s = _median_s(one_bare, repeats)
     behaviours = len(params.course_offsets_rad) * len(params.speed_factors)
     return {
         "vehicle": vehicle,
@@ -92,6 +99,7 @@ def measure(vehicle: str, repeats: int) -> dict[str, Any]:
         "behaviours": behaviours,
         "prediction_steps": params.prediction_samples,
         "law_s": law_s,
+        "law_without_filter_s": bare_s,
         "decision_s": mpc_s,
         "ratio": mpc_s / law_s,
         "decision_per_scenario_s": mpc_s / mpc.x0.shape[0],

@@ -178,6 +178,34 @@ def test_turn_model_rejects_a_course_whose_turn_crosses_a_disc() -> None:
     assert _manoeuvre_clearance(p[0], north[0], out[0], 2.0, discs[0], w[0], turn) >= 0.0
 
 
+def test_turn_model_samples_the_start_of_each_leg() -> None:
+    """A fast small target (radius 0.6 m, 2.8 m/s) 4 m ahead, κ 179° to starboard: the
+    manoeuvre (0.5 s delay, 15°/s) enters its disc within the first second, between the
+    position now and the delay leg's first sample. The filter must not call κ clear, and a course
+    it calls clear is clear of the disc enlarged by the margin by the integrated reference; a state
+    already inside a disc is not feasible (found by a review: the legs' starts were not
+    sampled)."""
+    turn = TurnModel(math.radians(15.0), 0.5, 1.0)
+    p, speed = torch.zeros(1, 2, dtype=F64), torch.full((1,), 2.0, dtype=F64)
+    north = torch.tensor([[1.0, 0.0]], dtype=F64)
+    a, hd = math.radians(179.0), 3.767042235766815
+    kappa = torch.tensor([[math.cos(a), math.sin(a)]], dtype=F64)
+    w = 2.7975058555603027 * torch.tensor([[[math.cos(hd), math.sin(hd)]]], dtype=F64)
+    discs = torch.tensor([[[3.8039657164720415, 1.458462691164285, 0.5970460593700408]]], dtype=F64)
+    moving = torch.ones(1, 1, dtype=torch.bool)
+    assert _manoeuvre_clearance(p[0], north[0], kappa[0], 2.0, discs[0], w[0], turn) < 0.0
+    out, ok = velocity_obstacle_filter(kappa, p, speed, discs, w, moving, north, turn)
+    assert not (torch.equal(out, kappa) and bool(ok))  # κ is not called clear
+    if bool(ok):
+        big = discs[0] + torch.tensor([0.0, 0.0, 1.0], dtype=F64)
+        assert _manoeuvre_clearance(p[0], north[0], out[0], 2.0, big, w[0], turn) >= 0.0
+    inside = torch.tensor([[[0.5, 0.0, 0.6]]], dtype=F64)  # 0.1 m inside, moving out
+    away = torch.tensor([[[1.0, 0.0]]], dtype=F64)
+    south = torch.tensor([[-1.0, 0.0]], dtype=F64)
+    _, ok = velocity_obstacle_filter(south, p, speed, inside, away, moving, south, turn)
+    assert not bool(ok)
+
+
 def test_turn_model_is_sound_against_the_integrated_manoeuvre() -> None:
     """300 random states (1–3 targets at 0.2–3 m/s within 10–40 m, the vessel at 1–3.5 m/s on a
     random course, a random κ, random turn rates 8–25°/s and delays 0–1 s): wherever the filter

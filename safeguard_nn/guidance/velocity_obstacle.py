@@ -27,9 +27,9 @@ exists at the start, nothing is guaranteed (a target that outruns every escape).
 **A vehicle that turns at a bounded rate** (the Otter, :class:`TurnModel`): a course is clear
 when the *manoeuvre* that reaches it from the current course over ground is — straight for a
 delay, a constant-rate turn the shorter way, then the course's straight line — on discs
-enlarged by the model's margin; the same argument holds for a vehicle that follows the model
-(docs/moving_obstacles.md, "The Otter"). With ``starboard`` (a rule of the road asks a starboard
-turn) the search takes every starboard turn before the port ones.
+enlarged by the model's margin. Nothing is proved there (each evaluation restarts the delay);
+what it does is measured (docs/moving_obstacles.md, "The Otter"). With ``starboard`` (a rule
+of the road asks a starboard turn) the search takes every starboard turn before the port ones.
 """
 
 from __future__ import annotations
@@ -57,7 +57,8 @@ ARC_SAMPLES = 8
 #: where none of these is clear).
 SHORTLIST = 8
 #: Rank bounds of the chunks the turn model's search goes through, in order (the rest last):
-#: most blocked states find a clear manoeuvre within the first 60 candidates (±30°).
+#: most blocked states find a clear manoeuvre within the first 60 candidates (turns up to ±30°
+#: in the default order, up to 59° to starboard in the starboard-first one).
 CHUNKS = (60, 180)
 
 
@@ -153,17 +154,26 @@ class _Manoeuvre:
     def __init__(self, p: Tensor, speed: Tensor, own: Tensor, turn: TurnModel) -> None:
         self.p, self.v, self.u0, self.turn = p, speed[:, None, None], own[:, None], turn
         m = turn.samples
-        self.frac = torch.arange(1, m + 1, dtype=p.dtype, device=p.device) / m  # (M,)
+        # M + 1 samples per leg, its start included: every point of the leg is within half a
+        # sample gap (in time) of a sample
+        self.frac = torch.arange(0, m + 1, dtype=p.dtype, device=p.device) / m  # (M + 1,)
         self.p1 = p[:, None] + (self.v * turn.delay_s) * self.u0  # (R, 1, 2)
 
     def _delay(self, tg: _Targets) -> tuple[Tensor, Tensor, Tensor]:
-        """The delay leg's samples (R, 1, M, 2), their times (R, 1, M), slacks (R, 1, M, K)."""
+        """The delay leg's samples (R, 1, M + 1, 2) (the first: the position now), their times
+        (R, 1, M + 1), slacks (R, 1, M + 1, K)."""
         d = self.turn.delay_s
         tick = self.frac[:, None] * (self.v[..., 0] * d)[..., None, None]  # (R, 1, M, 1)
         pts = self.p[:, None, None] + tick * self.u0.unsqueeze(-2)
         times = (d * self.frac).expand(*pts.shape[:-1])
-        slack = 0.5 * (d / self.turn.samples) * (self.v.unsqueeze(-1) + tg.speed.unsqueeze(-2))
+        slack = self._slack(torch.full_like(times[..., :1], d / self.turn.samples), tg)
         return pts, times, slack.expand(*times.shape, -1)
+
+    def _slack(self, gap_s: Tensor, tg: _Targets) -> Tensor:
+        """Half the relative distance travelled in ``gap_s`` (..., 1) [s] between two samples,
+        per target (..., K): |d(p − c)/dt| ≤ v + |w|, so a sample clear by R + slack keeps the
+        path within half a gap of it out of the disc."""
+        return 0.5 * gap_s.unsqueeze(-1) * (self.v.unsqueeze(-1) + tg.speed.unsqueeze(-2))
 
     def turn_of(self, cand: Tensor) -> tuple[Tensor, Tensor]:
         """The turn δ (R, C) [rad] (starboard positive, the shorter way) and its duration [s]."""
@@ -182,7 +192,7 @@ class _Manoeuvre:
         """The arc's samples: after turning δf the chord is v·s·sinc(δf/2) along the
         mid-angle course, s = |δ|f / rate; every sample's disc enlarged by half the relative
         distance travelled between two samples, so the samples bound the model's continuous
-        path. Points (R, C, M, 2), times (R, C, M), slacks (R, C, M, K)."""
+        path. Points (R, C, M + 1, 2), times (R, C, M + 1), slacks (R, C, M + 1, K)."""
         delta, duration = self.turn_of(cand)
         turned = delta.unsqueeze(-1) * self.frac  # (R, C, M)
         s = duration.unsqueeze(-1) * self.frac
@@ -190,8 +200,7 @@ class _Manoeuvre:
         pts = self.p1.unsqueeze(-2) + chord.unsqueeze(-1) * rotate(
             self.u0.unsqueeze(-2), unit(turned / 2)
         )
-        gap = (duration / self.turn.samples)[..., None, None]  # (R, C, 1, 1)
-        slack = 0.5 * gap * (self.v.unsqueeze(-1) + tg.speed.unsqueeze(-2))
+        slack = self._slack((duration / self.turn.samples)[..., None], tg)  # (R, C, 1, K)
         return pts, self.turn.delay_s + s, slack.expand(*s.shape, -1)
 
     def delay_margin(self, tg: _Targets) -> Tensor:
@@ -226,6 +235,7 @@ class _States:
     turn: TurnModel
 
     def rows(self, idx: Tensor) -> _States:
+        """The states ``idx`` (T,) of these."""
         own = None if self.own is None else self.own[idx]
         return _States(
             self.p[idx],
@@ -238,6 +248,7 @@ class _States:
         )
 
     def _parts(self) -> tuple[_Targets, _Manoeuvre | None]:
+        """The targets, and the manoeuvres where there is a turn model."""
         tg = _Targets.of(self.discs, self.w, self.moving, self.turn)
         if self.own is None:
             return tg, None
@@ -319,6 +330,7 @@ class _States:
 
     @staticmethod
     def _first(worst: Tensor, rank: Tensor) -> tuple[Tensor, Tensor]:
+        """The clear column (worst ≥ 0) of lowest rank, else the largest worst; whether clear."""
         clear = worst >= 0
         ok = clear.any(dim=-1)
         first = torch.argmin(torch.where(clear, rank, rank.shape[-1]), -1)
