@@ -206,6 +206,26 @@ def test_turn_model_samples_the_start_of_each_leg() -> None:
     assert not bool(ok)
 
 
+def test_turn_model_best_effort_turns_out_of_the_way() -> None:
+    """No manoeuvre clears the enlarged disc (the vessel, 1.55 m/s north, is 1.7 m outside it
+    and closing): the best effort must still be a course whose manoeuvre stays out of the true
+    disc where one exists, by the integrated reference (κ, straight on, enters by 1.97 m). The
+    best effort by the delay leg and the last one, the delay leg being the same for every
+    candidate, took a course that entered by 1.1 m (found on random states; in the moving study
+    the Otter rode a target's disc inside its edge for tens of seconds with it)."""
+    turn = TurnModel(math.radians(15.0), 0.5, 1.0)
+    p, speed = torch.zeros(1, 2, dtype=F64), torch.full((1,), 1.548224, dtype=F64)
+    north = torch.tensor([[1.0, 0.0]], dtype=F64)
+    discs = torch.tensor([[[5.014850, 2.525291, 2.507985]]], dtype=F64)
+    w = torch.tensor([[[0.297673, -0.485346]]], dtype=F64)
+    moving = torch.ones(1, 1, dtype=torch.bool)
+    v = float(speed[0])
+    assert _manoeuvre_clearance(p[0], north[0], north[0], v, discs[0], w[0], turn) < -1.0
+    out, ok = velocity_obstacle_filter(north, p, speed, discs, w, moving, north, turn)
+    assert not bool(ok)
+    assert _manoeuvre_clearance(p[0], north[0], out[0], v, discs[0], w[0], turn) >= 0.0
+
+
 def test_turn_model_is_sound_against_the_integrated_manoeuvre() -> None:
     """300 random states (1–3 targets at 0.2–3 m/s within 10–40 m, the vessel at 1–3.5 m/s on a
     random course, a random κ, random turn rates 8–25°/s and delays 0–1 s): wherever the filter

@@ -262,9 +262,9 @@ class _States:
 
     def pick(self, cand: Tensor, rank: Tensor) -> tuple[Tensor, Tensor]:
         """The index of the clear candidate of lowest ``rank`` (R, C) in each row (the order
-        of preference), else of the largest worst margin (with the turn model: of its exact
-        legs, the delay and the last; the arcs are not sampled for it); and whether one was
-        clear.
+        of preference), else of the largest worst margin (with the turn model: of the turn
+        and the last leg; the delay leg, the same for every candidate, would tie them all);
+        and whether one was clear.
 
         With the turn model the candidates are searched in rank order in :data:`CHUNKS`
         (the rows still unresolved only), and in each chunk the arcs are sampled only for a
@@ -308,12 +308,13 @@ class _States:
             found[hit] = True
             lo = hi
         rest = (~found).nonzero().squeeze(-1)
-        if len(rest):  # nothing clear: the largest worst margin of the exact legs
-            part = self.rows(rest)
+        if len(rest):  # nothing clear: the largest worst margin of the turn and the last leg
+            part = self.rows(rest)  # (the delay leg, the same for every candidate, left out)
             tg_r, man_r = part._parts()
             assert man_r is not None
-            base = torch.minimum(man_r.final_margin(cand[rest], tg_r), man_r.delay_margin(tg_r))
-            pick[rest] = base.argmax(dim=-1)
+            c_r = cand[rest]
+            after = torch.minimum(man_r.final_margin(c_r, tg_r), man_r.arc_margin(c_r, tg_r))
+            pick[rest] = after.argmax(dim=-1)
         return pick, found
 
     @staticmethod
