@@ -310,9 +310,9 @@ def test_otter_fresh_networks_random_targets_up_to_and_above_its_speed() -> None
     own turn-and-hold manoeuvres) finds every one avoidable. With the filter (the Otter's
     default) two fresh networks enter none of those detected in time — the ≥ 300 whose initial
     course would not enter a disc within 5 s — including ≥ 60 with a target as fast as the
-    Otter or faster. (Of the rest, starts 2.4–4.4 s from an entry, seed 0 enters 3: the
-    filter's turn model finds no clear manoeuvre from there, where the oracle's witness is a
-    loiter; docs/moving_obstacles.md.)"""
+    Otter or faster. (Of the 8 avoidable ones that start closer, each network enters 2, which
+    start 2.0 and 2.4 s from an entry: the filter's turn model finds no clear manoeuvre from
+    there, where the oracle's witness is a loiter; docs/moving_obstacles.md.)"""
     args = ["vehicle=otter", "scenario=random_encounters", "scenario.count=330"]
     args += ["scenario.moving_share=1", "scenario.moving_speed_mps=[0.5,3.0]"]
     args += ["scenario.max_obstacles=2", "scenario.current_speed_max=0.5", "scenario.seed=7"]

@@ -159,6 +159,12 @@ def split_row(
     }
     if r.loss is not None:
         out["total loss"] = float(np.nansum(r.loss))
+    if r.max_abs_cross_track_m is not None:
+        out["mean max |cross-track| [m]"] = float(np.mean(r.max_abs_cross_track_m))
+    if r.return_after_cpa_s is not None:
+        back = r.return_after_cpa_s[np.isfinite(r.return_after_cpa_s)]
+        out["returned"] = int(back.size)
+        out["mean return after CPA [s]"] = float(back.mean()) if back.size else None
     return out
 
 

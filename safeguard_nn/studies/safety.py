@@ -41,6 +41,7 @@ from safeguard_nn.geometry.obstacles import entered
 from safeguard_nn.geometry.plane import angle, ssa
 from safeguard_nn.saturation.laws import Saturation
 from safeguard_nn.scenarios.sets import ScenarioSet
+from safeguard_nn.scoring.encounter_metrics import return_after_cpa_s
 from safeguard_nn.scoring.loss import closed_loop_loss
 from safeguard_nn.sim.solve import run_setup
 from safeguard_nn.studies.bisection import smallest_safe_on_grid
@@ -87,6 +88,9 @@ class ClearanceResult:
             (``loss`` group of the config, true radii for the entry term).
         no_solution: (moving obstacles) whether, at some sample, no course met κ's threshold
             (the existence condition failed, docs/moving_obstacles.md); None for static sets.
+        max_abs_cross_track_m: max over the samples of |ε₂| [m].
+        return_after_cpa_s: ``scoring.encounter_metrics.return_after_cpa_s`` (NaN: not back on
+            the path by the horizon).
     """
 
     min_clearance_m: FloatArray
@@ -96,6 +100,8 @@ class ClearanceResult:
     course_error_rad: FloatArray | None = None
     loss: FloatArray | None = None
     no_solution: NDArray[np.bool_] | None = None
+    max_abs_cross_track_m: FloatArray | None = None
+    return_after_cpa_s: FloatArray | None = None
 
     @property
     def entries(self) -> int:
@@ -157,6 +163,8 @@ def simulate_clearance(
     passed = np.empty(n, dtype=bool)
     course_error = np.zeros(n)
     loss = np.zeros(n)
+    cross = np.zeros(n)
+    back = np.zeros(n)
     no_solution: NDArray[np.bool_] | None = None
     weights = build_loss_weights(cfg)
     beyond = obstacle_progress(scenarios).numpy()
@@ -180,13 +188,17 @@ def simulate_clearance(
         clear[idx] = c.min(dim=0).values.numpy()
         when[idx] = traj.t.detach().to(torch.float64).numpy()[k.numpy()]
         passed[idx] = traj.theta[-1].detach().to(torch.float64).numpy() >= beyond[idx]
+        eps = traj.eps.detach().to(torch.float64)
+        cross[idx] = eps[..., 1].abs().amax(dim=0).numpy()
+        t_np = traj.t.detach().to(torch.float64).numpy()
+        back[idx] = return_after_cpa_s(t_np, eps.transpose(0, 1).numpy(), c.T.numpy())
         if "infeasible" in traj.diagnostics:
             if no_solution is None:
                 no_solution = np.zeros(n, dtype=bool)
             no_solution[idx] = traj.diagnostics["infeasible"].any(dim=0).numpy()
         log.debug("chunk %d-%d: min clearance %.3g m", lo, idx[-1], float(clear[idx].min()))
     wall = time.perf_counter() - t0
-    return ClearanceResult(clear, when, passed, wall, course_error, loss, no_solution)
+    return ClearanceResult(clear, when, passed, wall, course_error, loss, no_solution, cross, back)
 
 
 def histogram(
