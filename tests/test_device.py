@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 import torch
+import torch.fx.experimental._config as fx_config
 from torch import Tensor
 
 from safeguard_nn.assembly.build import build_loss_weights, build_setup, uses_fused
@@ -118,7 +119,11 @@ def _meta_run(overrides: list[str]) -> None:
          "otter-moving-current"],
 )  # fmt: skip
 def test_every_run_time_tensor_follows_the_device(overrides: list[str]) -> None:
-    _meta_run(overrides)
+    # The Otter's velocity-obstacle filter (its default with moving targets) searches only the
+    # rows that need it (torch.nonzero), which has no value on meta: there every row is taken
+    # to need it, so the whole search runs.
+    with fx_config.patch(meta_nonzero_assume_all_nonzero=True):
+        _meta_run(overrides)
 
 
 #: Where the package may name a device: the device module itself. Everything else follows its

@@ -237,15 +237,8 @@ class _States:
     def rows(self, idx: Tensor) -> _States:
         """The states ``idx`` (T,) of these."""
         own = None if self.own is None else self.own[idx]
-        return _States(
-            self.p[idx],
-            self.speed[idx],
-            self.discs[idx],
-            self.w[idx],
-            self.moving[idx],
-            own,
-            self.turn,
-        )
+        p, v, d, w, m = (t[idx] for t in (self.p, self.speed, self.discs, self.w, self.moving))
+        return _States(p, v, d, w, m, own, self.turn)
 
     def _parts(self) -> tuple[_Targets, _Manoeuvre | None]:
         """The targets, and the manoeuvres where there is a turn model."""
@@ -260,11 +253,11 @@ class _States:
         tg, man = self._parts()
         return _straight(cand, self.p, self.speed, tg) if man is None else man.margin(cand, tg)
 
-    def pick(self, cand: Tensor, rank: Tensor) -> tuple[Tensor, Tensor]:
+    def pick(self, cand: Tensor, rank: Tensor, side: Tensor) -> tuple[Tensor, Tensor]:
         """The index of the clear candidate of lowest ``rank`` (R, C) in each row (the order
-        of preference), else of the largest worst margin (with the turn model: of the turn
-        and the last leg; the delay leg, the same for every candidate, would tie them all);
-        and whether one was clear.
+        of preference), else of the largest worst margin among the candidates ``side`` (R, C)
+        allows (with the turn model: of the turn and the last leg; the delay leg, the same for
+        every candidate, would tie them all); and whether one was clear.
 
         With the turn model the candidates are searched in rank order in :data:`CHUNKS`
         (the rows still unresolved only), and in each chunk the arcs are sampled only for a
@@ -273,7 +266,8 @@ class _States:
         """
         tg, man = self._parts()
         if man is None:
-            return self._first(_straight(cand, self.p, self.speed, tg), rank)
+            worst = _straight(cand, self.p, self.speed, tg)
+            return self._first(worst, rank, torch.where(side, worst, -torch.inf))
         order = torch.argsort(rank, dim=-1)  # candidates by preference, per row
         rows = len(cand)
         pick = torch.zeros(rows, dtype=torch.long, device=cand.device)
@@ -314,7 +308,7 @@ class _States:
             assert man_r is not None
             c_r = cand[rest]
             after = torch.minimum(man_r.final_margin(c_r, tg_r), man_r.arc_margin(c_r, tg_r))
-            pick[rest] = after.argmax(dim=-1)
+            pick[rest] = torch.where(side[rest], after, -torch.inf).argmax(dim=-1)
         return pick, found
 
     @staticmethod
@@ -330,12 +324,13 @@ class _States:
         return short.gather(1, at).squeeze(-1), ok
 
     @staticmethod
-    def _first(worst: Tensor, rank: Tensor) -> tuple[Tensor, Tensor]:
-        """The clear column (worst ≥ 0) of lowest rank, else the largest worst; whether clear."""
+    def _first(worst: Tensor, rank: Tensor, effort: Tensor) -> tuple[Tensor, Tensor]:
+        """The clear column (worst ≥ 0) of lowest rank, else the largest ``effort``; whether
+        one was clear."""
         clear = worst >= 0
         ok = clear.any(dim=-1)
         first = torch.argmin(torch.where(clear, rank, rank.shape[-1]), -1)
-        return torch.where(ok, first, torch.argmax(worst, -1)), ok
+        return torch.where(ok, first, torch.argmax(effort, -1)), ok
 
 
 def velocity_obstacle_filter(
@@ -396,7 +391,10 @@ def velocity_obstacle_filter(
             sb = torch.where(deg >= 0, deg, 180 - deg)
             first = starboard.expand(lead).reshape(-1)[rows]
             rank = torch.where(first[:, None], sb, rank)
-        pick, ok = states.rows(rows).pick(cand, rank)
+            side = ~first[:, None] | (deg >= 0)  # nothing clear: the best effort on the rule's side
+        else:
+            side = torch.ones_like(rank, dtype=torch.bool)
+        pick, ok = states.rows(rows).pick(cand, rank, side)
         out[rows] = cand[torch.arange(len(rows), device=cand.device), pick]
         feasible[rows] = ok
     return out.reshape(course.shape), feasible.reshape(lead)
