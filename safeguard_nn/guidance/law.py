@@ -257,9 +257,12 @@ def safe_guidance(
         sigma = saturation(B, y, offset, approach)
     else:
         sigma = saturation(B, y, offset) if offset else saturation(B, y)
-    side_ref = None
-    if params.side in ("course", "colreg") and body_axis is not None:
-        side_ref = course_direction(rotate(body_axis, body_velocity), body_axis)
+    filtering = params.velocity_obstacle and obstacle_velocity is not None
+    from_course = params.side in ("course", "colreg")
+    own = None  # the course over ground: the side's reference and the filter's starting course
+    if body_axis is not None and (from_course or filtering):
+        own = course_direction(rotate(body_axis, body_velocity), body_axis)
+    side_ref = own if from_course else None
     rule = None
     if params.side == "colreg" and obstacle_side is not None:
         rule = select_rows(obstacle_side.unsqueeze(-1), idx).squeeze(-1)
@@ -270,12 +273,10 @@ def safe_guidance(
     side_offset = params.side_offset(side_ref is not None)
     course = safeguard(nom.course, z_o, threshold, side_offset, side_ref, rule)
     nominal = in_nominal_set(nom.course, z_o, threshold)
-    if params.velocity_obstacle and obstacle_velocity is not None:
+    if filtering:
+        assert obstacle_velocity is not None  # filtering
         moving = safe_norm(obstacle_velocity) >= STATIC_SPEED_MPS
         kappa = course
-        own = None
-        if body_axis is not None:
-            own = course_direction(rotate(body_axis, body_velocity), body_axis)
         starboard = None  # a rule asks a starboard turn for some moving target: search it first
         if rule is not None and obstacle_side is not None:
             starboard = ((obstacle_side < 0) & moving).any(dim=-1)

@@ -136,8 +136,8 @@ def totals(
     """Totals of one variant over the cases; ``hypotheses[s]``: both hold on case s;
     ``avoidable[s]``: the oracle found a manoeuvre avoiding every target of case s (None: no
     oracle was run)."""
-    comp = [c["complied"] for r in rows for c in r["colreg"] if not math.isnan(c["complied"])]
     pairs = [c for r in rows for c in r["colreg"]]
+    every = _share(pairs)
     hit = [r["collision"] for r in rows]
     back = [r["return_after_cpa_s"] for r in rows if r["return_after_cpa_s"] is not None]
     return {
@@ -152,9 +152,9 @@ def totals(
         "mean_extra_path_m": float(np.mean([r["extra_path_m"] for r in rows])),
         "mean_extra_time_s": float(np.mean([r["extra_time_s"] for r in rows])),
         "mean_max_cross_track_m": float(np.mean([r["max_cross_track_m"] for r in rows])),
-        "colreg_applicable": len(comp),
-        "colreg_complied": int(sum(comp)),
-        "colreg_rate": float(np.mean(comp)) if comp else None,
+        "colreg_applicable": every["applicable"],
+        "colreg_complied": every["complied"],
+        "colreg_rate": every["rate"],
         # the rules that ask the own ship to act (head-on, crossing give-way, overtaking), and
         # stand-on separately (Rule 17: keep course and speed until the give-way ship fails)
         "colreg_rule": _share([c for c in pairs if c["situation"] != STAND_ON]),
